@@ -1,0 +1,43 @@
+cmake_minimum_required(VERSION 3.25)
+project(paintbrush VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(PB_BUILD_TESTS "Build the test suites" ON)
+option(PB_BUILD_BENCH "Build the benchmarks" ON)
+
+set(THREADS_PREFER_PTHREAD_FLAG ON)
+find_package(Threads REQUIRED)
+find_package(absl CONFIG REQUIRED)
+find_package(Torch 1.13 REQUIRED)
+find_package(OpenEXR 3.1 CONFIG REQUIRED)
+find_package(TinyGLTF CONFIG REQUIRED)
+find_package(nlohmann_json 3 CONFIG REQUIRED)
+find_package(yaml-cpp CONFIG REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+
+# Torch adds its own flags to CMAKE_CXX_FLAGS; keep only ours warning-clean.
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+# The folders are the processes; each builds a library, the CLI links them.
+add_subdirectory(common)
+add_subdirectory(renderer)
+add_subdirectory(scorer)
+add_subdirectory(coordinator)
+add_subdirectory(tools)
+
+if(PB_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest CONFIG REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(PB_BUILD_BENCH)
+  find_package(benchmark CONFIG REQUIRED)
+  add_subdirectory(bench)
+endif()

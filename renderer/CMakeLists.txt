@@ -1,0 +1,21 @@
+# Geometry half of the renderer (no torch): meshes, atlas, texel map, cameras, rasterizer, export.
+add_library(pb_geometry STATIC
+  mesh.cc
+  obj_loader.cc
+  gltf_loader.cc
+  builtin_meshes.cc
+  uv_atlas.cc
+  texel_map.cc
+  camera.cc
+  rasterizer.cc
+  preview.cc
+  glb_writer.cc
+)
+target_link_libraries(pb_geometry PUBLIC pb_common PRIVATE TinyGLTF::TinyGLTF PkgConfig::STB Threads::Threads)
+
+# Neural half (LibTorch): the three fields, branch renders, Apply, checkpoints, texture export.
+add_library(pb_model STATIC
+  neural_field.cc
+  edit_model.cc
+)
+target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR)

@@ -1,0 +1,65 @@
+/** @file cascade_stage.h
+ *  @brief One stage of a cascaded diffusion model, seen from score distillation: it takes
+ *  renders and returns noise residuals eps_pred - eps. In-process backends and the gRPC client
+ *  implement the same interface. */
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/image.h"
+#include "common/status.h"
+#include "scorer/noise_schedule.h"
+
+namespace pb {
+
+struct ScoreRequest {
+  int stage = 1;                 // 1-based position in the cascade
+  ImageBatch images;             // [B,3,R,R] renders in [0,1] at this stage's resolution
+  ImageBatch lower_images;       // [B,3,r,r] renders of stage-1 (required when stage > 1)
+  std::vector<int> t;            // per view, in [0, T)
+  std::vector<int> s;            // per view, noise level of the lower image (stage > 1)
+  std::string prompt;
+  std::vector<uint64_t> noise_seeds;  // per view; eps is redrawn from these (see rng.h)
+};
+
+struct StageInfo {
+  int stage = 1;
+  int resolution = 64;
+  int lower_resolution = 0;  // 0 for the base stage
+  NoiseSchedule schedule;
+  std::string model_id;      // backend type and parameters, e.g. "mock:gaussian"
+  int max_batch = 64;
+};
+
+/// Streams of FillNormal() used for the two noises of a request.
+enum NoiseStream : uint64_t { kNoiseT = 1, kNoiseS = 2 };
+
+class CascadeStage {
+ public:
+  virtual ~CascadeStage() = default;
+  virtual const StageInfo& info() const = 0;
+  /// Residuals eps_pred - eps, [B,3,R,R], for x = 2 * image - 1 noised at t with the view's seed.
+  virtual absl::StatusOr<ImageBatch> Score(const ScoreRequest& request) = 0;
+};
+
+/// Selects a backend by type string ("zero", "gaussian", "region", ...). `params` holds
+/// backend-specific settings; unknown keys are an error.
+struct StageConfig {
+  std::string type = "gaussian";
+  int stage = 1;
+  int resolution = 64;
+  int lower_resolution = 0;
+  std::string schedule = "cosine";
+  std::map<std::string, std::string> params;
+};
+absl::StatusOr<std::unique_ptr<CascadeStage>> MakeStage(const StageConfig& config);
+
+/// Checks shapes, value ranges (finite pixels, t and s in range), seeds and prompt against `info`.
+/// The message names the offending field and the expected shape.
+absl::Status ValidateScoreRequest(const StageInfo& info, const ScoreRequest& request);
+
+}  // namespace pb

@@ -1,0 +1,1 @@
+#include "scorer/cascade_stage.h"

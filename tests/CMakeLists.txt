@@ -1,0 +1,29 @@
+include(GoogleTest)
+
+# One test executable per folder; each folder links the library it tests.
+function(pb_test_suite name folder)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cc)
+  if(NOT sources)
+    return()
+  endif()
+  file(GLOB helpers CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_util.cc)
+  add_executable(${name} ${sources} ${helpers})
+  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE
+    PB_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    PB_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+    PB_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES LABELS ${folder})
+endfunction()
+
+pb_test_suite(common_tests common pb_common)
+pb_test_suite(geometry_tests geometry pb_geometry)
+pb_test_suite(scorer_tests scorer pb_scorer)
+pb_test_suite(model_tests model pb_model torch)
+pb_test_suite(coordinator_tests coordinator pb_coordinator torch)
+# End-to-end tests run the real `paintbrush` binary and peers (gltf-validator, exrheader).
+pb_test_suite(cli_tests cli pb_common pb_geometry)
+if(TARGET cli_tests)
+  add_dependencies(cli_tests paintbrush)
+endif()

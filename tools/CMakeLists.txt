@@ -1,0 +1,6 @@
+# The single user binary: `paintbrush <subcommand>`.
+file(GLOB pb_cli_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cc)
+add_executable(paintbrush ${pb_cli_sources})
+target_link_libraries(paintbrush PRIVATE pb_coordinator pb_model pb_geometry pb_scorer pb_common
+  nlohmann_json::nlohmann_json)
+set_target_properties(paintbrush PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
