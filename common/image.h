@@ -2,6 +2,7 @@
  *  @brief Plain float images (HWC) and image batches (NCHW) shared by all processes. */
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 

@@ -9,6 +9,8 @@
 #include <stb_image_write.h>
 
 #include <algorithm>
+#include <climits>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 
@@ -39,6 +41,15 @@ void AppendToVector(void* context, void* data, int size) {
   out->insert(out->end(), p, p + size);
 }
 
+// The shape must match the data, or the encoders would read past the end of it.
+bool ValidShape(const Image& image) {
+  return image.channels >= 1 && image.channels <= 4 && image.width > 0 && image.height > 0 &&
+         image.data.size() == size_t(image.width) * image.height * image.channels;
+}
+
+// Larger EXR data windows come from corrupt headers; refuse them instead of allocating.
+constexpr int64_t kMaxExrPixels = int64_t(1) << 28;
+
 const char* kChannelNames[4][4] = {{"Y"}, {"Y", "A"}, {"R", "G", "B"}, {"R", "G", "B", "A"}};
 
 }  // namespace
@@ -46,40 +57,50 @@ const char* kChannelNames[4][4] = {{"Y"}, {"Y", "A"}, {"R", "G", "B"}, {"R", "G"
 absl::StatusOr<Image> ReadImage(const std::string& path) {
   int w = 0, h = 0, c = 0;
   unsigned char* px = stbi_load(path.c_str(), &w, &h, &c, 0);
-  if (!px) return absl::InvalidArgumentError(absl::StrCat("cannot read image ", path, ": ", stbi_failure_reason()));
+  if (!px)
+    return absl::InvalidArgumentError(
+        absl::StrCat("cannot read image ", path, ": ", stbi_failure_reason()));
   Image img = FromBytes(px, w, h, c);
   stbi_image_free(px);
   return img;
 }
 
-absl::StatusOr<Image> DecodeImage(const unsigned char* bytes, size_t size, const std::string& what) {
+absl::StatusOr<Image> DecodeImage(const unsigned char* bytes, size_t size,
+                                  const std::string& what) {
+  if (size > size_t(INT_MAX))
+    return absl::InvalidArgumentError(absl::StrCat("image ", what, " is too large"));
   int w = 0, h = 0, c = 0;
   unsigned char* px = stbi_load_from_memory(bytes, int(size), &w, &h, &c, 0);
-  if (!px) return absl::InvalidArgumentError(absl::StrCat("cannot decode image ", what, ": ", stbi_failure_reason()));
+  if (!px)
+    return absl::InvalidArgumentError(
+        absl::StrCat("cannot decode image ", what, ": ", stbi_failure_reason()));
   Image img = FromBytes(px, w, h, c);
   stbi_image_free(px);
   return img;
 }
 
 absl::StatusOr<std::vector<unsigned char>> EncodePng(const Image& image) {
-  if (image.channels < 1 || image.channels > 4 || image.width <= 0 || image.height <= 0)
-    return absl::InvalidArgumentError("EncodePng: image must have 1..4 channels and a positive size");
+  if (!ValidShape(image))
+    return absl::InvalidArgumentError(
+        "EncodePng: image must have 1..4 channels, a positive size and matching data");
   const std::vector<unsigned char> bytes = ToBytes(image);
   std::vector<unsigned char> png;
-  if (!stbi_write_png_to_func(AppendToVector, &png, image.width, image.height, image.channels, bytes.data(),
-                              image.width * image.channels))
+  if (!stbi_write_png_to_func(AppendToVector, &png, image.width, image.height, image.channels,
+                              bytes.data(), image.width * image.channels))
     return absl::InternalError("PNG encoding failed");
   return png;
 }
 
 absl::Status WritePng(const std::string& path, const Image& image) {
   ASSIGN_OR_RETURN(const std::vector<unsigned char> png, EncodePng(image));
-  return WriteFileAtomic(path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+  return WriteFileAtomic(path,
+                         std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
 }
 
 absl::Status WriteExr(const std::string& path, const Image& image) {
-  if (image.channels < 1 || image.channels > 4 || image.empty())
-    return absl::InvalidArgumentError("WriteExr: image must have 1..4 channels and a positive size");
+  if (!ValidShape(image))
+    return absl::InvalidArgumentError(
+        "WriteExr: image must have 1..4 channels, a positive size and matching data");
   const std::string tmp = TempPathFor(path);
   try {
     Imf::Header header(image.width, image.height);
@@ -113,7 +134,9 @@ absl::StatusOr<Image> ReadExr(const std::string& path) {
   try {
     Imf::InputFile file(path.c_str());
     const Imath::Box2i dw = file.header().dataWindow();
-    const int w = dw.max.x - dw.min.x + 1, h = dw.max.y - dw.min.y + 1;
+    const int64_t w = int64_t(dw.max.x) - dw.min.x + 1, h = int64_t(dw.max.y) - dw.min.y + 1;
+    if (w <= 0 || h <= 0 || w * h > kMaxExrPixels)
+      return absl::InvalidArgumentError(absl::StrCat(path, ": invalid data window ", w, "x", h));
     std::vector<std::string> names;
     for (auto it = file.header().channels().begin(); it != file.header().channels().end(); ++it)
       names.push_back(it.name());
@@ -127,8 +150,9 @@ absl::StatusOr<Image> ReadExr(const std::string& path) {
         break;
       }
     }
-    if (names.empty() || names.size() > 4) return absl::InvalidArgumentError(absl::StrCat(path, ": unsupported channel count"));
-    Image img(w, h, int(names.size()));
+    if (names.empty() || names.size() > 4)
+      return absl::InvalidArgumentError(absl::StrCat(path, ": unsupported channel count"));
+    Image img(int(w), int(h), int(names.size()));
     Imf::FrameBuffer fb;
     const size_t xs = sizeof(float) * img.channels, ys = xs * w;
     char* base = (char*)img.data.data() - (dw.min.x * xs + dw.min.y * ys);

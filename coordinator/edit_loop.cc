@@ -1,1 +1,382 @@
-// placeholder
+#include "coordinator/edit_loop.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/atomic_file.h"
+#include "common/image_io.h"
+#include "common/progress.h"
+#include "common/rng.h"
+#include "renderer/preview.h"
+
+namespace pb {
+namespace {
+
+using Json = nlohmann::ordered_json;
+using Clock = std::chrono::steady_clock;
+namespace fs = std::filesystem;
+
+constexpr int kSnapshotViews = 3;
+constexpr int kSnapshotTile = 128;
+constexpr uint64_t kCameraStream = 0xCA3E7A;
+
+double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// One view of an NCHW batch as an HWC image, box-filtered down to at most `max_size`.
+Image ViewImage(const ImageBatch& batch, int view, int max_size) {
+  const int factor = std::max(1, (batch.height + max_size - 1) / max_size);
+  const int h = batch.height / factor, w = batch.width / factor;
+  Image img(w, h, 3);
+  const float* src = batch.image(view);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int c = 0; c < 3; ++c) {
+        float sum = 0;
+        for (int dy = 0; dy < factor; ++dy)
+          for (int dx = 0; dx < factor; ++dx)
+            sum += src[(size_t(c) * batch.height + y * factor + dy) * batch.width + x * factor + dx];
+        // Quantized as a PNG would be, so a resumed run rebuilds progress.png bit for bit.
+        img.at(x, y, c) = std::round(std::clamp(sum / (factor * factor), 0.f, 1.f) * 255.f) / 255.f;
+      }
+  return img;
+}
+
+// Which branches are scored and which fields step, per the composition ablation and phase.
+struct Phase {
+  std::array<bool, kNumBranches> scored{true, true, true};
+  ApplyOptions apply;
+};
+
+}  // namespace
+
+struct EditLoop::State {
+  EditConfig config;
+  BranchPrompts prompts;
+  std::vector<std::unique_ptr<CascadeStage>> stages;
+  std::unique_ptr<EditModel> model;
+  int step = 0;
+  EditTimings timings;
+  StepReport last;
+  std::vector<Image> snapshot_rows;
+
+  int SnapshotInterval() const { return config.snapshots > 0 ? std::max(1, config.steps / config.snapshots) : 0; }
+
+  Phase PhaseAt(int k) const {
+    Phase p;
+    p.scored[kBackgroundBranch] = config.model.background_branch;
+    if (config.composition == Composition::kInSeries) {
+      if (k < config.steps / 2) {  // localization first ...
+        p.scored[kTextureBranch] = false;
+        p.apply.update_texture = false;
+      } else {  // ... then the texture inside the frozen localization
+        p.scored[kLocalizationBranch] = p.scored[kBackgroundBranch] = false;
+        p.apply.update_localization = p.apply.update_background = false;
+      }
+    }
+    return p;
+  }
+
+  bool StageActive(int i) const {
+    switch (config.stages) {
+      case StageSelection::kStage1Only:
+        return i == 0;
+      case StageSelection::kStage2Only:
+        return i == 1;
+      case StageSelection::kCascade:
+      default:
+        return true;
+    }
+  }
+
+  const std::string& Prompt(int branch) const {
+    return branch == kLocalizationBranch ? prompts.localization
+                                         : branch == kTextureBranch ? prompts.texture : prompts.background;
+  }
+
+  absl::Status Snapshot() {
+    const auto t0 = Clock::now();
+    const std::vector<Camera> cams = TurntableCameras(kSnapshotViews, 30.f, 1.5f, config.cameras.target);
+    ASSIGN_OR_RETURN(const BranchImages imgs, model->Render(cams));
+    std::vector<Image> tiles;
+    for (int br = 0; br < kNumBranches; ++br)
+      for (int v = 0; v < kSnapshotViews; ++v)
+        tiles.push_back(imgs.images[br].empty() ? Image(kSnapshotTile, kSnapshotTile, 3, 1.f)
+                                                : ViewImage(imgs.images[br].back(), v, kSnapshotTile));
+    snapshot_rows.push_back(ContactSheet(tiles, int(tiles.size())));
+    timings.snapshot += Since(t0);
+    return absl::OkStatus();
+  }
+
+  Json StateJson() const {
+    Json losses = Json::array();
+    for (const auto& stage : last.losses) losses.push_back({stage[0], stage[1], stage[2]});
+    return Json{{"step", step},
+                {"losses", losses},
+                {"grad_norm", last.grad_norm},
+                {"timings", {{"render", timings.render}, {"stage", timings.stage}, {"apply", timings.apply},
+                             {"checkpoint", timings.checkpoint}, {"snapshot", timings.snapshot}}},
+                {"snapshot_rows", snapshot_rows.size()}};
+  }
+
+  absl::Status WriteCheckpoint(const std::string& out_dir) {
+    const auto t0 = Clock::now();
+    const fs::path dir = fs::path(out_dir) / "checkpoint";
+    RETURN_IF_ERROR(EnsureWritableDir(dir.string()));
+    ASSIGN_OR_RETURN(const std::string bytes, model->SaveCheckpoint());
+    const std::string model_name = absl::StrCat("model-", step, ".pt");
+    RETURN_IF_ERROR(WriteFileAtomic((dir / model_name).string(), bytes));
+    for (size_t r = 0; r < snapshot_rows.size(); ++r) {
+      const fs::path row = dir / absl::StrCat("snapshot-", r, ".png");
+      if (!fs::exists(row)) RETURN_IF_ERROR(WritePng(row.string(), snapshot_rows[r]));
+    }
+    // state.json is the commit point: it names the model file, written completely before it.
+    Json state = StateJson();
+    state["model"] = model_name;
+    state["config"] = Json::parse(EditConfigToJson(config));
+    RETURN_IF_ERROR(WriteFileAtomic((dir / "state.json").string(), state.dump(2)));
+    for (const auto& entry : fs::directory_iterator(dir)) {
+      const std::string name = entry.path().filename().string();
+      if (name.rfind("model-", 0) == 0 && name != model_name) fs::remove(entry.path());
+    }
+    timings.checkpoint += Since(t0);
+    return absl::OkStatus();
+  }
+};
+
+EditLoop::EditLoop(std::unique_ptr<State> state) : s_(std::move(state)) {}
+EditLoop::~EditLoop() = default;
+int EditLoop::step() const { return s_->step; }
+const EditTimings& EditLoop::timings() const { return s_->timings; }
+EditModel& EditLoop::model() { return *s_->model; }
+
+absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config) {
+  std::vector<std::unique_ptr<CascadeStage>> stages;
+  for (size_t i = 0; i < config.stage_resolutions.size(); ++i) {
+    StageConfig sc;
+    sc.type = config.stage_types.empty() ? config.scorer : config.stage_types[i];
+    sc.stage = int(i) + 1;
+    sc.resolution = config.stage_resolutions[i];
+    sc.lower_resolution = i > 0 ? config.stage_resolutions[i - 1] : 0;
+    sc.schedule = config.schedule;
+    auto stage = MakeStage(sc);
+    if (!stage.ok())
+      return absl::Status(stage.status().code(),
+                          absl::StrCat("guidance stage ", i + 1, " (", sc.type, "): ", stage.status().message()));
+    stages.push_back(std::move(stage).value());
+  }
+  return stages;
+}
+
+absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& config,
+                                                           std::vector<std::unique_ptr<CascadeStage>> stages) {
+  RETURN_IF_ERROR(ValidateEditConfig(config));
+  if (stages.size() != config.stage_resolutions.size())
+    return absl::InvalidArgumentError(
+        absl::StrCat(stages.size(), " scorer stages for ", config.stage_resolutions.size(), " cascade stages"));
+  auto s = std::make_unique<State>();
+  s->config = config;
+  ASSIGN_OR_RETURN(s->prompts, BuildPrompts(config.prompt));
+  ModelConfig mc = config.model;
+  mc.seed = config.seed;
+  mc.stage_resolutions.clear();
+  for (size_t i = 0; i < stages.size(); ++i) {
+    const StageInfo& info = stages[i]->info();
+    if (info.stage != int(i) + 1)
+      return absl::InvalidArgumentError(absl::StrCat("scorer for stage ", i + 1, " reports stage ", info.stage));
+    mc.stage_resolutions.push_back(info.resolution);
+  }
+  if (config.composition == Composition::kIndependent) mc.texture_masking = TextureMasking::kUnmasked;
+  ASSIGN_OR_RETURN(Mesh mesh, LoadMesh(config.mesh));
+  ASSIGN_OR_RETURN(s->model, EditModel::Create(std::move(mesh), mc));
+  s->stages = std::move(stages);
+  s->timings.stage.assign(s->stages.size(), 0);
+  s->last.losses.assign(s->stages.size(), {0, 0, 0});
+  return std::unique_ptr<EditLoop>(new EditLoop(std::move(s)));
+}
+
+absl::StatusOr<EditConfig> EditLoop::ReadCheckpointConfig(const std::string& dir) {
+  const std::string path = (fs::path(dir) / "checkpoint" / "state.json").string();
+  ASSIGN_OR_RETURN(const std::string text, ReadFile(path));
+  EditConfig config;
+  try {
+    const Json state = Json::parse(text);
+    RETURN_IF_ERROR(MergeEditConfig(state.at("config").dump(), path, config));
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.what()));
+  }
+  return config;
+}
+
+absl::Status EditLoop::Resume(const std::string& dir) {
+  State& s = *s_;
+  const fs::path cdir = fs::path(dir) / "checkpoint";
+  const std::string path = (cdir / "state.json").string();
+  ASSIGN_OR_RETURN(const std::string text, ReadFile(path));
+  try {
+    const Json state = Json::parse(text);
+    ASSIGN_OR_RETURN(const std::string bytes, ReadFile((cdir / state.at("model").get<std::string>()).string()));
+    RETURN_IF_ERROR(s.model->LoadCheckpoint(bytes));
+    s.step = state.at("step");
+    if (s.step != s.model->step())
+      return absl::DataLossError(absl::StrCat(path, ": step ", s.step, " but the model file is at ", s.model->step()));
+    const Json& t = state.at("timings");
+    s.timings.render = t.at("render");
+    s.timings.stage = t.at("stage").get<std::vector<double>>();
+    s.timings.apply = t.at("apply");
+    s.timings.checkpoint = t.at("checkpoint");
+    s.timings.snapshot = t.at("snapshot");
+    s.last.losses.clear();
+    for (const Json& l : state.at("losses")) s.last.losses.push_back({l[0], l[1], l[2]});
+    s.last.grad_norm = state.at("grad_norm");
+    s.snapshot_rows.clear();
+    for (int r = 0; r < state.at("snapshot_rows").get<int>(); ++r) {
+      ASSIGN_OR_RETURN(Image row, ReadImage((cdir / absl::StrCat("snapshot-", r, ".png")).string()));
+      s.snapshot_rows.push_back(std::move(row));
+    }
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.what()));
+  }
+  if (s.timings.stage.size() != s.stages.size()) return absl::DataLossError(absl::StrCat(path, ": stage count differs"));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<StepReport> EditLoop::Step() {
+  State& s = *s_;
+  const EditConfig& c = s.config;
+  const int k = s.step;
+  const Phase phase = s.PhaseAt(k);
+
+  auto t0 = Clock::now();
+  const std::vector<Camera> cams = SampleCameras(c.cameras, NoiseKey(c.seed, k, 0, kCameraStream), c.views);
+  ASSIGN_OR_RETURN(const BranchImages render, s.model->Render(cams));
+  s.timings.render += Since(t0);
+
+  StepReport report;
+  report.total = c.steps;
+  report.losses.assign(s.stages.size(), {0, 0, 0});
+  BranchImages grads;
+  for (int br = 0; br < kNumBranches; ++br) grads.images[br].resize(render.images[br].size());
+  for (size_t i = 0; i < s.stages.size(); ++i) {
+    const double lambda = c.lambdas[i].At(k, c.steps);
+    if (!s.StageActive(int(i)) || lambda == 0) continue;  // a zero weight contributes nothing
+    t0 = Clock::now();
+    for (int br = 0; br < kNumBranches; ++br) {
+      if (!phase.scored[br] || render.images[br].empty()) continue;
+      const TimestepDraw draw = DrawTimesteps(c.distillation, c.seed, k, int(i) + 1, br, c.views);
+      ScoreRequest req;
+      req.stage = int(i) + 1;
+      req.images = render.images[br][i];
+      if (i > 0) req.lower_images = render.images[br][i - 1];
+      req.t = draw.t;
+      if (i > 0) req.s = draw.s;
+      req.prompt = s.Prompt(br);
+      req.noise_seeds = draw.noise_seeds;
+      auto residual = s.stages[i]->Score(req);
+      if (!residual.ok())
+        return absl::Status(residual.status().code(), absl::StrCat("step ", k, ", stage ", i + 1, ", ", BranchName(br),
+                                                                   " branch: ", residual.status().message()));
+      ASSIGN_OR_RETURN(StageGradient g, ImageGradient(*residual, draw.t, s.stages[i]->info().schedule, lambda,
+                                                      c.distillation));
+      grads.images[br][i] = std::move(g.gradient);
+      report.losses[i][br] = g.loss;
+    }
+    s.timings.stage[i] += Since(t0);
+  }
+
+  t0 = Clock::now();
+  ASSIGN_OR_RETURN(const ApplyStats stats, s.model->Apply(grads, phase.apply));
+  s.timings.apply += Since(t0);
+  s.step = stats.step;
+  report.step = s.step;
+  report.grad_norm = stats.grad_norm;
+  s.last = report;
+  return report;
+}
+
+absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
+  State& s = *s_;
+  const EditConfig& c = s.config;
+  if (options.out_dir.empty()) return absl::InvalidArgumentError("Run: no output folder");
+  RETURN_IF_ERROR(EnsureWritableDir(options.out_dir));
+
+  const int end = options.stop_after >= 0 ? std::min(options.stop_after, c.steps) : c.steps;
+  ProgressBar bar("edit", c.steps, s.step, options.progress_bar ? stderr : nullptr);
+  const int interval = s.SnapshotInterval();
+  while (s.step < end) {
+    ASSIGN_OR_RETURN(const StepReport r, Step());
+    if (interval > 0 && s.step % interval == 0 && int(s.snapshot_rows.size()) < c.snapshots)
+      RETURN_IF_ERROR(s.Snapshot());
+    if (c.checkpoint_every > 0 && s.step % c.checkpoint_every == 0) RETURN_IF_ERROR(s.WriteCheckpoint(options.out_dir));
+    if (options.on_step) options.on_step(r);
+    std::string status;
+    for (size_t i = 0; i < r.losses.size(); ++i)
+      absl::StrAppendFormat(&status, "s%d=%.4g ", i + 1, r.losses[i][0] + r.losses[i][1] + r.losses[i][2]);
+    bar.Update(s.step, status);
+  }
+  EditResult result;
+  result.steps_done = s.step;
+  result.last = s.last;
+  if (s.step < c.steps) {  // interrupted on purpose: leave a resumable checkpoint, no outputs
+    RETURN_IF_ERROR(s.WriteCheckpoint(options.out_dir));
+    result.timings = s.timings;
+    return result;
+  }
+  if (options.progress_bar) std::fprintf(stderr, "\n");
+  RETURN_IF_ERROR(s.WriteCheckpoint(options.out_dir));
+
+  auto t0 = Clock::now();
+  ASSIGN_OR_RETURN(const TextureMaps maps, s.model->BakeMaps(c.export_resolution));
+  RETURN_IF_ERROR(ExportTextureMaps(options.out_dir, maps, s.model->mesh(), s.model->normalization(), c.export_options));
+  if (!s.snapshot_rows.empty())
+    RETURN_IF_ERROR(WritePng((fs::path(options.out_dir) / "progress.png").string(), ContactSheet(s.snapshot_rows, 1)));
+  s.timings.export_ += Since(t0);
+
+  // edit.json last: its presence marks a complete output folder.
+  Json stage_timings = Json::object();
+  Json losses = Json::object();
+  Json scorers = Json::array();
+  for (size_t i = 0; i < s.stages.size(); ++i) {
+    const std::string name = absl::StrCat("stage", i + 1);
+    stage_timings[name] = s.timings.stage[i];
+    losses[name] = {{"localization", s.last.losses[i][0]}, {"texture", s.last.losses[i][1]},
+                    {"background", s.last.losses[i][2]}};
+    scorers.push_back(s.stages[i]->info().model_id);
+  }
+  const Mesh& mesh = s.model->mesh();
+  const Json edit{
+      {"config", Json::parse(EditConfigToJson(c))},
+      {"seed", c.seed},
+      {"steps", s.step},
+      {"prompts", {{"localization", s.prompts.localization}, {"texture", s.prompts.texture},
+                   {"background", s.prompts.background}}},
+      {"scorers", scorers},
+      {"mesh", {{"source", mesh.source}, {"vertices", mesh.positions.size()}, {"faces", mesh.faces.size()},
+                {"degenerate_skipped", mesh.degenerate_skipped}, {"atlas_charts", s.model->atlas_stats().charts},
+                {"atlas_utilization", s.model->atlas_stats().utilization}}},
+      {"parameters", s.model->num_parameters()},
+      {"final_losses", losses},
+      {"final_grad_norm", s.last.grad_norm},
+      {"timings_seconds",
+       {{"render", s.timings.render}, {"scoring", stage_timings}, {"apply", s.timings.apply},
+        {"checkpoint", s.timings.checkpoint}, {"snapshot", s.timings.snapshot}, {"export", s.timings.export_}}},
+  };
+  RETURN_IF_ERROR(WriteFileAtomic((fs::path(options.out_dir) / "edit.json").string(), edit.dump(2)));
+  result.finished = true;
+  result.timings = s.timings;
+  return result;
+}
+
+absl::StatusOr<EditResult> RunLocalEdit(const EditConfig& config, const RunOptions& options,
+                                        const std::string& resume_dir) {
+  ASSIGN_OR_RETURN(auto stages, MakeLocalStages(config));
+  ASSIGN_OR_RETURN(auto loop, EditLoop::Create(config, std::move(stages)));
+  if (!resume_dir.empty()) RETURN_IF_ERROR(loop->Resume(resume_dir));
+  return loop->Run(options);
+}
+
+}  // namespace pb

@@ -10,6 +10,7 @@ add_library(pb_geometry STATIC
   rasterizer.cc
   preview.cc
   glb_writer.cc
+  texture_export.cc
 )
 target_link_libraries(pb_geometry PUBLIC pb_common PRIVATE TinyGLTF::TinyGLTF PkgConfig::STB Threads::Threads)
 

@@ -1,1 +1,482 @@
-#include "renderer/mesh.h"
+#include "renderer/edit_model.h"
+
+#include <ATen/Parallel.h>
+
+#include <algorithm>
+#include <cmath>
+#include <mutex>
+#include <sstream>
+#include <unordered_map>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "renderer/neural_field.h"
+#include "renderer/rasterizer.h"
+#include "renderer/texel_map.h"
+
+namespace pb {
+namespace {
+
+// Kaolin's SH band-0/1 constants with the authors' lights [1,1,1,1,0...]: L = c0 + c1 (nx+ny+nz).
+constexpr float kShC0 = 0.28209479f;
+constexpr float kShC1 = 0.48860251f;
+constexpr int64_t kBakeChunk = 1 << 16;
+
+// torch's global RNG seeds the fields; serialize model creation so concurrent edits stay exact.
+std::mutex& CreationMutex() {
+  static std::mutex m;
+  return m;
+}
+
+absl::Status ValidateField(const FieldConfig& f, const char* name) {
+  if (f.fourier_features < 1 || f.width < 1 || f.depth < 0)
+    return absl::InvalidArgumentError(absl::StrCat(name, ": fourier_features and width must be >= 1, depth >= 0"));
+  if (!(f.sigma > 0) || !std::isfinite(f.sigma))
+    return absl::InvalidArgumentError(absl::StrCat(name, ".sigma must be a positive number"));
+  return absl::OkStatus();
+}
+
+absl::Status ValidateConfig(const ModelConfig& c) {
+  RETURN_IF_ERROR(ValidateField(c.localization, "localization"));
+  RETURN_IF_ERROR(ValidateField(c.texture, "texture"));
+  RETURN_IF_ERROR(ValidateField(c.background, "background"));
+  if (c.stage_resolutions.empty()) return absl::InvalidArgumentError("stage_resolutions: at least one stage");
+  const int top = c.stage_resolutions.back();
+  for (size_t i = 0; i < c.stage_resolutions.size(); ++i) {
+    const int r = c.stage_resolutions[i];
+    if (r < 4 || r > 4096)
+      return absl::InvalidArgumentError(absl::StrCat("stage_resolutions[", i, "] = ", r, ": must be in [4, 4096]"));
+    if (i > 0 && r <= c.stage_resolutions[i - 1])
+      return absl::InvalidArgumentError("stage_resolutions must be strictly ascending");
+    if (top % r != 0)
+      return absl::InvalidArgumentError(
+          absl::StrCat("stage_resolutions[", i, "] = ", r, " must divide the highest resolution ", top));
+  }
+  if (c.supersample < 1 || c.supersample > 8) return absl::InvalidArgumentError("supersample must be in [1, 8]");
+  if (c.texture_resolution < 8 || c.texture_resolution > 8192)
+    return absl::InvalidArgumentError("texture_resolution must be in [8, 8192]");
+  if (!(c.learning_rate > 0) || !std::isfinite(c.learning_rate))
+    return absl::InvalidArgumentError("learning_rate must be a positive number");
+  return absl::OkStatus();
+}
+
+bool UvsUsable(const Mesh& mesh) {
+  if (!mesh.has_uvs()) return false;
+  for (const Vec2& uv : mesh.uvs)
+    if (!(uv.x >= 0 && uv.x <= 1 && uv.y >= 0 && uv.y <= 1)) return false;
+  return !UvTrianglesOverlap(mesh);
+}
+
+torch::Tensor Colour(Vec3 c) { return torch::tensor({c.x, c.y, c.z}, torch::kFloat32).view({1, 3}); }
+
+// Bilinear sample with wrap-around, for resampling the mesh's own texture.
+Vec3 SampleWrapped(const Image& img, Vec2 uv) {
+  const float x = (uv.x - std::floor(uv.x)) * img.width - 0.5f;
+  const float y = (1.f - (uv.y - std::floor(uv.y))) * img.height - 0.5f;
+  const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
+  const float fx = x - x0, fy = y - y0;
+  auto px = [&](int xi, int yi, int c) {
+    xi = ((xi % img.width) + img.width) % img.width;
+    yi = ((yi % img.height) + img.height) % img.height;
+    return img.at(xi, yi, std::min(c, img.channels - 1));
+  };
+  float out[3];
+  for (int c = 0; c < 3; ++c)
+    out[c] = (1 - fy) * ((1 - fx) * px(x0, y0, c) + fx * px(x0 + 1, y0, c)) +
+             fy * ((1 - fx) * px(x0, y0 + 1, c) + fx * px(x0 + 1, y0 + 1, c));
+  return {out[0], out[1], out[2]};
+}
+
+ImageBatch ToImageBatch(const torch::Tensor& t) {
+  const torch::Tensor c = t.detach().contiguous();
+  ImageBatch out(int(c.size(0)), int(c.size(1)), int(c.size(2)), int(c.size(3)));
+  std::memcpy(out.data.data(), c.data_ptr<float>(), out.data.size() * sizeof(float));
+  return out;
+}
+
+}  // namespace
+
+const char* BranchName(int branch) {
+  static const char* kNames[kNumBranches] = {"localization", "texture", "background"};
+  return branch >= 0 && branch < kNumBranches ? kNames[branch] : "unknown";
+}
+
+struct EditModel::Impl {
+  ModelConfig config;
+  Mesh source;  // normalized, original UVs and texture
+  Mesh mesh;    // normalized, atlased
+  Similarity normalization;
+  AtlasStats atlas_stats;
+  NeuralField loc{nullptr}, tex{nullptr}, bg{nullptr};
+  std::unique_ptr<torch::optim::Adam> opt_loc, opt_tex, opt_bg;
+  int step = 0;
+
+  std::array<std::vector<torch::Tensor>, kNumBranches> pending;  // graph of the last Render
+  bool has_pending = false;
+  std::vector<int> coverage;
+
+  std::unique_ptr<TexelMap> texel_map;  // texel mode only
+  torch::Tensor texel_points;           // [M,3]
+
+  std::vector<torch::Tensor> Parameters() const {
+    std::vector<torch::Tensor> all;
+    for (const NeuralField* f : {&loc, &tex, &bg})
+      for (const auto& p : (*f)->parameters()) all.push_back(p);
+    return all;
+  }
+
+  // Per-point field values: localization probability [N,1], texture [N,3], background [N,3].
+  struct FieldValues {
+    torch::Tensor p, tex, bg;
+  };
+  FieldValues Evaluate(const torch::Tensor& points) {
+    FieldValues v;
+    v.p = torch::softmax(loc->forward(points), 1).narrow(1, 0, 1);
+    v.tex = ApplyActivation(tex->forward(points), config.texture.activation);
+    if (!config.background_branch) return v;
+    v.bg = config.background_from_texture ? v.tex
+                                          : ApplyActivation(bg->forward(points), config.background.activation);
+    return v;
+  }
+
+  // The unlit branch colours per point (texel-mode composites these per texel, as the authors).
+  std::array<torch::Tensor, kNumBranches> Composite(const FieldValues& v) {
+    const torch::Tensor yellow = Colour(config.highlight), gray = Colour(config.gray);
+    std::array<torch::Tensor, kNumBranches> out;
+    out[kLocalizationBranch] = v.p * yellow + (1 - v.p) * gray;
+    switch (config.texture_masking) {
+      case TextureMasking::kMasked:
+        out[kTextureBranch] = v.p * v.tex + (1 - v.p) * gray;
+        break;
+      case TextureMasking::kMaskedDetached: {
+        const torch::Tensor p = v.p.detach();
+        out[kTextureBranch] = p * v.tex + (1 - p) * gray;
+        break;
+      }
+      case TextureMasking::kUnmasked:
+        out[kTextureBranch] = v.tex;
+        break;
+    }
+    if (config.background_branch) out[kBackgroundBranch] = v.p * yellow + (1 - v.p) * v.bg;
+    return out;
+  }
+};
+
+EditModel::EditModel(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+EditModel::~EditModel() = default;
+
+absl::StatusOr<std::unique_ptr<EditModel>> EditModel::Create(Mesh mesh, const ModelConfig& config) {
+  RETURN_IF_ERROR(ValidateConfig(config));
+  RETURN_IF_ERROR(ValidateMesh(mesh));
+  auto impl = std::make_unique<Impl>();
+  impl->config = config;
+  impl->normalization = NormalizeMesh(mesh, config.normalize);
+  if (mesh.normals.empty()) ComputeNormals(mesh);
+  impl->source = mesh;
+  const bool reatlas = config.atlas_mode == AtlasMode::kAlways ||
+                       (config.atlas_mode == AtlasMode::kAuto && !UvsUsable(mesh));
+  if (config.atlas_mode == AtlasMode::kNever && !mesh.has_uvs())
+    return absl::InvalidArgumentError(absl::StrCat(mesh.source, ": mesh has no UVs and atlas_mode is never"));
+  if (reatlas) {
+    impl->atlas_stats = BuildUvAtlas(mesh, config.atlas);
+  } else {
+    impl->atlas_stats.charts = -1;  // the mesh's own UVs
+  }
+  impl->mesh = std::move(mesh);
+  if (config.threads > 0) at::set_num_threads(config.threads);
+
+  {
+    std::lock_guard<std::mutex> lock(CreationMutex());
+    torch::manual_seed(config.seed);
+    impl->loc = NeuralField(config.localization, 2);
+    impl->tex = NeuralField(config.texture, 3);
+    impl->bg = NeuralField(config.background, 3);
+  }
+  const auto adam = torch::optim::AdamOptions(config.learning_rate);
+  impl->opt_loc = std::make_unique<torch::optim::Adam>(impl->loc->parameters(), adam);
+  impl->opt_tex = std::make_unique<torch::optim::Adam>(impl->tex->parameters(), adam);
+  impl->opt_bg = std::make_unique<torch::optim::Adam>(impl->bg->parameters(), adam);
+
+  if (config.sampling == SamplingMode::kTexel) {
+    impl->texel_map = std::make_unique<TexelMap>(BuildTexelMap(impl->mesh, config.texture_resolution));
+    const TexelMap& tm = *impl->texel_map;
+    impl->texel_points = torch::empty({tm.size(), 3});
+    std::memcpy(impl->texel_points.data_ptr<float>(), tm.point.data(), sizeof(float) * 3 * tm.size());
+  }
+  return std::unique_ptr<EditModel>(new EditModel(std::move(impl)));
+}
+
+absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& cameras) {
+  Impl& m = *impl_;
+  if (cameras.empty()) return absl::InvalidArgumentError("Render: no cameras");
+  const int B = int(cameras.size());
+  const int top = m.config.stage_resolutions.back();
+  const int R = top * m.config.supersample;
+  const bool texel = m.config.sampling == SamplingMode::kTexel;
+  const int RT = texel ? m.texel_map->resolution : 0;
+
+  // Rasterize every view and gather the visible pixels.
+  std::vector<int64_t> pixel;     // b*R*R + row*R + col
+  std::vector<float> points;      // surface mode: 3 per pixel
+  std::vector<float> light;       // 1 per pixel, SH lighting from the camera-space normal
+  std::vector<int64_t> corner;    // texel mode: 4 mapped-texel indices per pixel
+  std::vector<float> weight;      // texel mode: 4 bilinear weights per pixel
+  m.coverage.assign(B, 0);
+  RasterOptions ro;
+  ro.threads = m.config.threads;
+  for (int b = 0; b < B; ++b) {
+    const RasterBuffers rb = Rasterize(m.mesh, cameras[b], R, R, ro);
+    for (int i = 0; i < R * R; ++i) {
+      const int f = rb.face[i];
+      if (f < 0) continue;
+      ++m.coverage[b];
+      pixel.push_back(int64_t(b) * R * R + i);
+      const Vec3 n = rb.normal[i];
+      light.push_back(kShC0 + kShC1 * (n.x + n.y + n.z));
+      if (!texel) {
+        points.insert(points.end(), {rb.point[i].x, rb.point[i].y, rb.point[i].z});
+        continue;
+      }
+      const float* bc = &rb.bary[size_t(i) * 3];
+      Vec2 uv{0, 0};
+      for (int k = 0; k < 3; ++k) uv = uv + m.mesh.uvs[m.mesh.face_uvs[f][k]] * bc[k];
+      const float x = uv.x * RT - 0.5f, y = (1.f - uv.y) * RT - 0.5f;
+      const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
+      const float fx = x - x0, fy = y - y0;
+      const int xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
+      float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+      int64_t idx[4];
+      float total = 0;
+      for (int k = 0; k < 4; ++k) {
+        const int cx = std::clamp(xs[k], 0, RT - 1), cy = std::clamp(ys[k], 0, RT - 1);
+        idx[k] = m.texel_map->lookup[size_t(cy) * RT + cx];
+        if (idx[k] < 0) w[k] = 0;
+        total += w[k];
+      }
+      // The texel map's gutter makes every neighbour mapped; guard anyway.
+      int64_t fallback = -1;
+      for (int k = 0; k < 4; ++k)
+        if (idx[k] >= 0) fallback = idx[k];
+      if (fallback < 0) return absl::InternalError("texel map: pixel samples an unmapped texel block");
+      for (int k = 0; k < 4; ++k) {
+        corner.push_back(idx[k] >= 0 ? idx[k] : fallback);
+        weight.push_back(total > 0 ? w[k] / total : 0.25f);
+      }
+    }
+  }
+  const int64_t N = int64_t(pixel.size());
+  if (N == 0) return absl::FailedPreconditionError("Render: the object is not visible from any camera");
+
+  auto from = [](auto& v, std::vector<int64_t> shape, c10::ScalarType type) {
+    return torch::from_blob(v.data(), shape, type).clone();
+  };
+  const torch::Tensor pix = from(pixel, {N}, torch::kInt64);
+  const torch::Tensor lit = from(light, {N, 1}, torch::kFloat32);
+
+  std::array<torch::Tensor, kNumBranches> colours;
+  if (!texel) {
+    colours = m.Composite(m.Evaluate(from(points, {N, 3}, torch::kFloat32)));
+  } else {
+    // Evaluate only the texels this step's pixels read: the same maps, a fraction of the work.
+    const torch::Tensor corners = from(corner, {N * 4}, torch::kInt64);
+    auto [unique, inverse] = torch::_unique(corners, /*sorted=*/true, /*return_inverse=*/true);
+    const auto texel_colours = m.Composite(m.Evaluate(m.texel_points.index_select(0, unique)));
+    const torch::Tensor w = from(weight, {N, 4, 1}, torch::kFloat32);
+    for (int br = 0; br < kNumBranches; ++br) {
+      if (!texel_colours[br].defined()) continue;
+      colours[br] = (texel_colours[br].index_select(0, inverse).view({N, 4, 3}) * w).sum(1);
+    }
+  }
+  if (m.config.shade_localization)
+    colours[kLocalizationBranch] = (colours[kLocalizationBranch].clamp(0, 1) * lit).clamp(0, 1);
+
+  BranchImages out;
+  for (auto& p : m.pending) p.clear();
+  const int stages = int(m.config.stage_resolutions.size());
+  for (int br = 0; br < kNumBranches; ++br) {
+    if (!colours[br].defined()) continue;
+    // White background, object pixels scattered in; index_copy keeps the graph to `colours`.
+    torch::Tensor img = torch::ones({int64_t(B) * R * R, 3}).index_copy(0, pix, colours[br]);
+    img = img.view({B, R, R, 3}).permute({0, 3, 1, 2});
+    if (m.config.supersample > 1) img = torch::avg_pool2d(img, m.config.supersample);
+    img = img.contiguous();
+    m.pending[br].resize(stages);
+    out.images[br].resize(stages);
+    for (int s = stages - 1; s >= 0; --s) {
+      const int factor = top / m.config.stage_resolutions[s];
+      m.pending[br][s] = factor == 1 ? img : torch::avg_pool2d(img, factor);
+      out.images[br][s] = ToImageBatch(m.pending[br][s]);
+    }
+  }
+  m.has_pending = true;
+  return out;
+}
+
+absl::StatusOr<ApplyStats> EditModel::Apply(const BranchImages& gradients, const ApplyOptions& options) {
+  Impl& m = *impl_;
+  if (!m.has_pending) return absl::FailedPreconditionError("Apply: no Render to backpropagate through");
+  std::vector<torch::Tensor> outputs, grads;
+  for (int br = 0; br < kNumBranches; ++br) {
+    const auto& g = gradients.images[br];
+    if (g.empty()) continue;
+    if (g.size() != m.pending[br].size())
+      return absl::InvalidArgumentError(absl::StrCat("Apply: ", BranchName(br), " has ", g.size(),
+                                                     " stages of gradients, the render has ", m.pending[br].size()));
+    for (size_t s = 0; s < g.size(); ++s) {
+      if (g[s].data.empty()) continue;
+      const torch::Tensor& out = m.pending[br][s];
+      if (g[s].batch != out.size(0) || g[s].channels != 3 || g[s].height != out.size(2) || g[s].width != out.size(3))
+        return absl::InvalidArgumentError(absl::StrCat(
+            "Apply: gradient ", BranchName(br), "[stage ", s + 1, "]: expected [", out.size(0), ",3,", out.size(2),
+            ",", out.size(3), "], got [", g[s].batch, ",", g[s].channels, ",", g[s].height, ",", g[s].width, "]"));
+      if (g[s].data.size() != size_t(out.numel()))
+        return absl::InvalidArgumentError(absl::StrCat("Apply: gradient ", BranchName(br), " stage ", s + 1,
+                                                       ": data size does not match its shape"));
+      torch::Tensor gt = torch::from_blob(const_cast<float*>(g[s].data.data()), out.sizes(), torch::kFloat32);
+      outputs.push_back(out);
+      grads.push_back(torch::nan_to_num(gt, 0.0, 0.0, 0.0).clone());
+    }
+  }
+  for (torch::optim::Adam* o : {m.opt_loc.get(), m.opt_tex.get(), m.opt_bg.get()}) o->zero_grad();
+  if (!outputs.empty()) torch::autograd::backward(outputs, grads);
+  for (auto& p : m.pending) p.clear();
+  m.has_pending = false;
+
+  ApplyStats stats;
+  double sq = 0;
+  for (const auto& p : m.Parameters())
+    if (p.grad().defined()) sq += p.grad().pow(2).sum().item<double>();
+  stats.grad_norm = std::sqrt(sq);
+  if (options.update_localization) m.opt_loc->step();
+  if (options.update_texture) m.opt_tex->step();
+  if (options.update_background && m.config.background_branch && !m.config.background_from_texture)
+    m.opt_bg->step();
+  stats.step = ++m.step;
+  return stats;
+}
+
+absl::StatusOr<std::string> EditModel::SaveCheckpoint() const {
+  const Impl& m = *impl_;
+  try {
+    torch::serialize::OutputArchive archive;
+    const std::pair<const char*, const NeuralField*> fields[] = {{"localization", &m.loc}, {"texture", &m.tex},
+                                                                 {"background", &m.bg}};
+    for (const auto& [name, field] : fields) {
+      torch::serialize::OutputArchive a;
+      (*field)->save(a);
+      archive.write(name, a);
+    }
+    const std::pair<const char*, torch::optim::Adam*> opts[] = {
+        {"adam_localization", m.opt_loc.get()}, {"adam_texture", m.opt_tex.get()}, {"adam_background", m.opt_bg.get()}};
+    for (const auto& [name, opt] : opts) {
+      torch::serialize::OutputArchive a;
+      opt->save(a);
+      archive.write(name, a);
+    }
+    archive.write("step", torch::tensor(int64_t(m.step)));
+    std::ostringstream os;
+    archive.save_to(os);
+    return os.str();
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("saving checkpoint: ", e.what_without_backtrace()));
+  }
+}
+
+absl::Status EditModel::LoadCheckpoint(const std::string& bytes) {
+  Impl& m = *impl_;
+  try {
+    torch::serialize::InputArchive archive;
+    std::istringstream is(bytes);
+    archive.load_from(is);
+    const std::pair<const char*, NeuralField*> fields[] = {{"localization", &m.loc}, {"texture", &m.tex},
+                                                           {"background", &m.bg}};
+    for (const auto& [name, field] : fields) {
+      torch::serialize::InputArchive a;
+      archive.read(name, a);
+      (*field)->load(a);
+    }
+    const std::pair<const char*, torch::optim::Adam*> opts[] = {
+        {"adam_localization", m.opt_loc.get()}, {"adam_texture", m.opt_tex.get()}, {"adam_background", m.opt_bg.get()}};
+    for (const auto& [name, opt] : opts) {
+      torch::serialize::InputArchive a;
+      archive.read(name, a);
+      opt->load(a);
+    }
+    torch::Tensor step;
+    archive.read("step", step);
+    m.step = int(step.item<int64_t>());
+  } catch (const c10::Error& e) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("checkpoint does not match this model (architecture or file): ", e.what_without_backtrace()));
+  }
+  for (auto& p : m.pending) p.clear();
+  m.has_pending = false;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TextureMaps> EditModel::BakeMaps(int resolution) {
+  Impl& m = *impl_;
+  if (resolution < 8 || resolution > 8192) return absl::InvalidArgumentError("BakeMaps: resolution must be in [8, 8192]");
+  const TexelMap tm = BuildTexelMap(m.mesh, resolution);
+  TextureMaps maps;
+  maps.resolution = resolution;
+  const Vec3 g = m.config.gray;
+  maps.localization = Image(resolution, resolution, 1, 0.f);
+  maps.texture = Image(resolution, resolution, 3);
+  maps.background = Image(resolution, resolution, 3);
+  maps.base = Image(resolution, resolution, 3);
+  maps.coverage = Image(resolution, resolution, 1, 0.f);
+  for (Image* img : {&maps.texture, &maps.background, &maps.base})
+    for (size_t i = 0; i < img->data.size(); i += 3) img->data[i] = g.x, img->data[i + 1] = g.y, img->data[i + 2] = g.z;
+
+  torch::NoGradGuard no_grad;
+  for (int64_t begin = 0; begin < tm.size(); begin += kBakeChunk) {
+    const int64_t n = std::min<int64_t>(kBakeChunk, tm.size() - begin);
+    torch::Tensor pts = torch::from_blob(const_cast<Vec3*>(tm.point.data() + begin), {n, 3}, torch::kFloat32);
+    const Impl::FieldValues v = m.Evaluate(pts);
+    const torch::Tensor p = v.p.contiguous(), t = v.tex.contiguous();
+    const torch::Tensor b = v.bg.defined() ? v.bg.contiguous() : t;
+    const float *pp = p.data_ptr<float>(), *tp = t.data_ptr<float>(), *bp = b.data_ptr<float>();
+    for (int64_t i = 0; i < n; ++i) {
+      const int texel = tm.texel[begin + i];
+      maps.localization.data[texel] = pp[i];
+      maps.coverage.data[texel] = tm.inside[begin + i] ? 1.f : 0.5f;
+      for (int c = 0; c < 3; ++c) {
+        maps.texture.data[texel * 3 + c] = tp[i * 3 + c];
+        maps.background.data[texel * 3 + c] = bp[i * 3 + c];
+      }
+    }
+  }
+  // The mesh's own texture, carried into the (possibly new) atlas through (face, barycentrics).
+  const Mesh& src = m.source;
+  const bool has_texture = src.base_color.has_value() && src.has_uvs();
+  for (int i = 0; i < tm.size(); ++i) {
+    Vec3 c = g;
+    if (has_texture) {
+      Vec2 uv{0, 0};
+      for (int k = 0; k < 3; ++k) uv = uv + src.uvs[src.face_uvs[tm.face[i]][k]] * tm.bary[i * 3 + k];
+      c = SampleWrapped(*src.base_color, uv);
+    }
+    const Vec3 f = src.base_color_factor;
+    const int texel = tm.texel[i];
+    maps.base.data[texel * 3 + 0] = c.x * f.x;
+    maps.base.data[texel * 3 + 1] = c.y * f.y;
+    maps.base.data[texel * 3 + 2] = c.z * f.z;
+  }
+  return maps;
+}
+
+const std::vector<int>& EditModel::last_coverage() const { return impl_->coverage; }
+const Mesh& EditModel::mesh() const { return impl_->mesh; }
+const Mesh& EditModel::source_mesh() const { return impl_->source; }
+const Similarity& EditModel::normalization() const { return impl_->normalization; }
+const AtlasStats& EditModel::atlas_stats() const { return impl_->atlas_stats; }
+const ModelConfig& EditModel::config() const { return impl_->config; }
+int EditModel::step() const { return impl_->step; }
+int64_t EditModel::num_parameters() const {
+  int64_t n = 0;
+  for (const auto& p : impl_->Parameters()) n += p.numel();
+  return n;
+}
+
+}  // namespace pb

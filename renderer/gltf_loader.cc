@@ -1,1 +1,651 @@
+// glTF 2.0 / GLB reader on top of tinygltf: the default scene's triangles, baked to world space.
+
+#include <tiny_gltf.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <filesystem>
+#include <limits>
+#include <unordered_map>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "common/image_io.h"
 #include "renderer/mesh.h"
+#include "renderer/mesh_loaders.h"
+
+namespace pb {
+namespace {
+
+constexpr Vec3 kMissingTextureGrey{0.5f, 0.5f, 0.5f};
+
+// Handed to the image callback: which model is being filled, and whether to keep the bytes.
+struct ImageCapture {
+  const tinygltf::Model* model = nullptr;
+  bool keep = true;
+};
+
+// Keeps the encoded bytes instead of letting tinygltf decode them, so that an undecodable
+// texture is a warning (decoded later by DecodeImage) rather than a failed load.
+bool CaptureImage(tinygltf::Image* image, const int index, std::string* err, std::string* warn,
+                  int /*req_width*/, int /*req_height*/, const unsigned char* bytes, int size,
+                  void* user_data) {
+  const auto* capture = static_cast<const ImageCapture*>(user_data);
+  if (image->bufferView >= 0) {
+    // tinygltf checks that the view and its buffer exist, but not that the view fits.
+    const tinygltf::BufferView& view = capture->model->bufferViews[image->bufferView];
+    const size_t buffer_size = capture->model->buffers[view.buffer].data.size();
+    if (view.byteLength > buffer_size || view.byteOffset > buffer_size - view.byteLength) {
+      if (err)
+        absl::StrAppend(err, "images[", index, "].bufferView: bufferViews[", image->bufferView,
+                        "] (offset ", view.byteOffset, ", length ", view.byteLength,
+                        ") exceeds buffers[", view.buffer, "] (", buffer_size, " bytes)\n");
+      return false;
+    }
+  }
+  image->as_is = true;
+  if (capture->keep && bytes != nullptr && size > 0) image->image.assign(bytes, bytes + size);
+  return true;
+}
+
+struct Vec3Key {
+  std::array<uint32_t, 3> bits;
+  bool operator==(const Vec3Key& o) const { return bits == o.bits; }
+};
+struct Vec3KeyHash {
+  size_t operator()(const Vec3Key& k) const {
+    return size_t(SplitMix(k.bits[0]) ^ SplitMix(k.bits[1] + 0x9E37u) ^
+                  SplitMix(k.bits[2] + 0x7F4Au));
+  }
+  static uint64_t SplitMix(uint64_t x) {
+    x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+    return x ^ (x >> 27);
+  }
+};
+
+// Merges exactly equal values, so non-indexed glTF triangles share their corners again.
+class Welder {
+ public:
+  int Add(Vec3 v, std::vector<Vec3>* out) {
+    Vec3Key key{{Bits(v.x), Bits(v.y), Bits(v.z)}};
+    const auto [it, inserted] = ids_.emplace(key, int(out->size()));
+    if (inserted) out->push_back(v);
+    return it->second;
+  }
+
+ private:
+  // +0 and -0 are the same point.
+  static uint32_t Bits(float f) {
+    f += 0.0f;
+    uint32_t b;
+    std::memcpy(&b, &f, sizeof b);
+    return b;
+  }
+  std::unordered_map<Vec3Key, int, Vec3KeyHash> ids_;
+};
+
+Mat4 Translation(const std::vector<double>& t) {
+  Mat4 m;
+  m(0, 3) = float(t[0]);
+  m(1, 3) = float(t[1]);
+  m(2, 3) = float(t[2]);
+  return m;
+}
+
+Mat4 Rotation(const std::vector<double>& q) {
+  const double len = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  const double x = q[0] / len, y = q[1] / len, z = q[2] / len, w = q[3] / len;
+  Mat4 m;
+  m(0, 0) = float(1 - 2 * (y * y + z * z));
+  m(0, 1) = float(2 * (x * y - z * w));
+  m(0, 2) = float(2 * (x * z + y * w));
+  m(1, 0) = float(2 * (x * y + z * w));
+  m(1, 1) = float(1 - 2 * (x * x + z * z));
+  m(1, 2) = float(2 * (y * z - x * w));
+  m(2, 0) = float(2 * (x * z - y * w));
+  m(2, 1) = float(2 * (y * z + x * w));
+  m(2, 2) = float(1 - 2 * (x * x + y * y));
+  return m;
+}
+
+Mat4 Scale(const std::vector<double>& s) {
+  Mat4 m;
+  m(0, 0) = float(s[0]);
+  m(1, 1) = float(s[1]);
+  m(2, 2) = float(s[2]);
+  return m;
+}
+
+float Det3(const Mat4& m) {
+  return m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) -
+         m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0)) +
+         m(0, 2) * (m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0));
+}
+
+// Inverse transpose of the upper 3x3 up to a positive factor: the cofactor matrix, with the
+// determinant's sign so that mirrored normals still point outwards.
+Mat4 NormalMatrix(const Mat4& m) {
+  Mat4 c;
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) {
+      const int r1 = (r + 1) % 3, r2 = (r + 2) % 3, k1 = (k + 1) % 3, k2 = (k + 2) % 3;
+      c(r, k) = m(r1, k1) * m(r2, k2) - m(r1, k2) * m(r2, k1);
+    }
+  if (Det3(m) < 0)
+    for (int r = 0; r < 3; ++r)
+      for (int k = 0; k < 3; ++k) c(r, k) = -c(r, k);
+  return c;
+}
+
+bool AllFinite(const std::vector<double>& v) {
+  return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); });
+}
+
+// A typed window into a buffer, bounds already checked.
+struct AccessorView {
+  const unsigned char* data = nullptr;
+  size_t stride = 0, count = 0;
+  int component_type = 0, components = 0;
+  bool normalized = false;
+};
+
+float ReadComponent(const unsigned char* p, int type, bool normalized) {
+  // Normalised integers as the glTF spec maps them to [-1, 1] / [0, 1].
+  switch (type) {
+    case TINYGLTF_COMPONENT_TYPE_FLOAT: {
+      float v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case TINYGLTF_COMPONENT_TYPE_BYTE: {
+      const auto v = static_cast<signed char>(*p);
+      return normalized ? std::max(v / 127.f, -1.f) : float(v);
+    }
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+      return normalized ? *p / 255.f : float(*p);
+    case TINYGLTF_COMPONENT_TYPE_SHORT: {
+      int16_t v;
+      std::memcpy(&v, p, 2);
+      return normalized ? std::max(v / 32767.f, -1.f) : float(v);
+    }
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+      uint16_t v;
+      std::memcpy(&v, p, 2);
+      return normalized ? v / 65535.f : float(v);
+    }
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
+      uint32_t v;
+      std::memcpy(&v, p, 4);
+      return float(v);
+    }
+    default:
+      return 0;
+  }
+}
+
+// Per primitive vertex: the attribute values read for it.
+struct PrimitiveData {
+  std::vector<Vec3> positions, normals;
+  std::vector<Vec2> uvs;
+  std::vector<uint32_t> indices;  // one per triangle corner
+};
+
+class GltfReader {
+ public:
+  GltfReader(std::string path, const tinygltf::Model& model, const LoadOptions& options)
+      : path_(std::move(path)), model_(model), options_(options) {}
+
+  absl::StatusOr<Mesh> Read() {
+    mesh_.source = path_;
+    RETURN_IF_ERROR(CheckExtensions());
+    RETURN_IF_ERROR(VisitScene());
+    if (mesh_.faces.empty())
+      return absl::InvalidArgumentError(
+          absl::StrCat(path_, ": no triangles in the scene (meshes: ", model_.meshes.size(), ")"));
+    FinishAttributes();
+    RemoveDegenerateFaces(mesh_);
+    if (mesh_.faces.empty())
+      return absl::InvalidArgumentError(
+          absl::StrCat(path_, ": all ", mesh_.degenerate_skipped, " triangles are degenerate"));
+    if (mesh_.degenerate_skipped > 0)
+      mesh_.warnings.push_back(
+          absl::StrCat(path_, ": skipped ", mesh_.degenerate_skipped, " degenerate triangles"));
+    RETURN_IF_ERROR(ApplyMaterial());
+    return std::move(mesh_);
+  }
+
+ private:
+  absl::Status Error(absl::string_view field, absl::string_view message) const {
+    return absl::InvalidArgumentError(absl::StrCat(path_, ": ", field, ": ", message));
+  }
+
+  absl::Status CheckExtensions() const {
+    for (const std::string& ext : model_.extensionsRequired) {
+      // Compressed geometry would silently read as garbage; other extensions only add looks.
+      if (ext == "KHR_draco_mesh_compression" || ext == "EXT_meshopt_compression")
+        return Error("extensionsRequired", absl::StrCat("'", ext, "' is not supported"));
+    }
+    return absl::OkStatus();
+  }
+
+  absl::StatusOr<AccessorView> View(int index, int type, const std::string& field) const {
+    if (index < 0 || size_t(index) >= model_.accessors.size())
+      return Error(field, absl::StrCat("accessor index ", index, " is out of range (",
+                                       model_.accessors.size(), " accessors)"));
+    const tinygltf::Accessor& acc = model_.accessors[index];
+    const std::string name = absl::StrCat("accessors[", index, "]");
+    if (acc.sparse.isSparse) return Error(name + ".sparse", "sparse accessors are not supported");
+    if (acc.type != type)
+      return Error(name + ".type",
+                   absl::StrCat("is ", acc.type, ", expected ", type, " for ", field));
+    const int component_size = tinygltf::GetComponentSizeInBytes(uint32_t(acc.componentType));
+    if (component_size <= 0 || acc.componentType == TINYGLTF_COMPONENT_TYPE_DOUBLE ||
+        acc.componentType == TINYGLTF_COMPONENT_TYPE_INT)
+      return Error(name + ".componentType", absl::StrCat("invalid value ", acc.componentType));
+    if (acc.bufferView < 0 || size_t(acc.bufferView) >= model_.bufferViews.size())
+      return Error(name + ".bufferView",
+                   absl::StrCat("bufferView ", acc.bufferView, " is missing or out of range (",
+                                model_.bufferViews.size(), " bufferViews)"));
+    const tinygltf::BufferView& bv = model_.bufferViews[acc.bufferView];
+    const std::string bv_name = absl::StrCat("bufferViews[", acc.bufferView, "]");
+    if (bv.buffer < 0 || size_t(bv.buffer) >= model_.buffers.size())
+      return Error(bv_name + ".buffer", absl::StrCat("buffer ", bv.buffer, " is out of range"));
+    const size_t buffer_size = model_.buffers[bv.buffer].data.size();
+    if (bv.byteLength > buffer_size || bv.byteOffset > buffer_size - bv.byteLength)
+      return Error(bv_name + ".byteLength",
+                   absl::StrCat("offset ", bv.byteOffset, " + length ", bv.byteLength,
+                                " exceeds buffers[", bv.buffer, "] (", buffer_size, " bytes)"));
+    const int stride = acc.ByteStride(bv);
+    const int components = tinygltf::GetNumComponentsInType(uint32_t(acc.type));
+    const size_t element = size_t(component_size) * components;
+    if (stride <= 0 || size_t(stride) < element)
+      return Error(bv_name + ".byteStride", absl::StrCat("invalid stride ", bv.byteStride));
+    if (acc.count > 0) {
+      // Overflow-safe form of offset + (count - 1) * stride + element <= length.
+      const bool fits = acc.byteOffset <= bv.byteLength &&
+                        bv.byteLength - acc.byteOffset >= element &&
+                        (acc.count - 1) <= (bv.byteLength - acc.byteOffset - element) / stride;
+      if (!fits)
+        return Error(name + ".count",
+                     absl::StrCat(acc.count, " elements of ", element, " bytes (stride ", stride,
+                                  ", offset ", acc.byteOffset, ") do not fit in ", bv_name, " (",
+                                  bv.byteLength, " bytes)"));
+    }
+    AccessorView view;
+    view.data = model_.buffers[bv.buffer].data.data() + bv.byteOffset + acc.byteOffset;
+    view.stride = size_t(stride);
+    view.count = acc.count;
+    view.component_type = acc.componentType;
+    view.components = components;
+    view.normalized = acc.normalized;
+    return view;
+  }
+
+  // Reads a VEC2/VEC3 float attribute; every value must be finite.
+  absl::StatusOr<std::vector<float>> ReadFloats(int index, int type,
+                                                const std::string& field) const {
+    ASSIGN_OR_RETURN(const AccessorView view, View(index, type, field));
+    std::vector<float> out(view.count * view.components);
+    const int size = tinygltf::GetComponentSizeInBytes(uint32_t(view.component_type));
+    for (size_t i = 0; i < view.count; ++i)
+      for (int c = 0; c < view.components; ++c) {
+        const float v = ReadComponent(view.data + i * view.stride + size_t(c) * size,
+                                      view.component_type, view.normalized);
+        if (!std::isfinite(v))
+          return Error(field, absl::StrCat("accessors[", index, "] element ", i, " is not finite"));
+        out[i * view.components + c] = v;
+      }
+    return out;
+  }
+
+  absl::StatusOr<std::vector<uint32_t>> ReadIndices(int index, const std::string& field) const {
+    ASSIGN_OR_RETURN(const AccessorView view, View(index, TINYGLTF_TYPE_SCALAR, field));
+    std::vector<uint32_t> out(view.count);
+    for (size_t i = 0; i < view.count; ++i) {
+      const unsigned char* p = view.data + i * view.stride;
+      switch (view.component_type) {
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+          out[i] = *p;
+          break;
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+          uint16_t v;
+          std::memcpy(&v, p, 2);
+          out[i] = v;
+          break;
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
+          std::memcpy(&out[i], p, 4);
+          break;
+        default:
+          return Error(absl::StrCat("accessors[", index, "].componentType"),
+                       absl::StrCat(view.component_type, " is not an index type"));
+      }
+    }
+    return out;
+  }
+
+  absl::Status VisitScene() {
+    std::vector<int> roots;
+    std::string roots_field;
+    if (!model_.scenes.empty()) {
+      if (model_.defaultScene >= int(model_.scenes.size()))
+        return Error("scene", absl::StrCat(model_.defaultScene, " is out of range (",
+                                           model_.scenes.size(), " scenes)"));
+      const int scene = std::max(model_.defaultScene, 0);
+      roots = model_.scenes[scene].nodes;
+      roots_field = absl::StrCat("scenes[", scene, "].nodes");
+    } else {
+      // No scene: every node that is nobody's child is a root.
+      std::vector<bool> is_child(model_.nodes.size());
+      for (const tinygltf::Node& node : model_.nodes)
+        for (int c : node.children)
+          if (c >= 0 && size_t(c) < is_child.size()) is_child[c] = true;
+      for (size_t i = 0; i < is_child.size(); ++i)
+        if (!is_child[i]) roots.push_back(int(i));
+      roots_field = "nodes";
+    }
+    std::vector<bool> visited(model_.nodes.size());
+    struct Pending {
+      int node;
+      Mat4 parent;
+      std::string field;
+    };
+    std::vector<Pending> stack;
+    for (size_t i = roots.size(); i-- > 0;)
+      stack.push_back({roots[i], Mat4(), absl::StrCat(roots_field, "[", i, "]")});
+    while (!stack.empty()) {
+      const Pending item = std::move(stack.back());
+      stack.pop_back();
+      if (item.node < 0 || size_t(item.node) >= model_.nodes.size())
+        return Error(item.field, absl::StrCat("node ", item.node, " is out of range (",
+                                              model_.nodes.size(), " nodes)"));
+      if (visited[item.node])
+        return Error(item.field, absl::StrCat("nodes[", item.node,
+                                              "] is reached twice (a cycle or a shared child)"));
+      visited[item.node] = true;
+      const tinygltf::Node& node = model_.nodes[item.node];
+      ASSIGN_OR_RETURN(const Mat4 local, LocalMatrix(item.node));
+      const Mat4 world = item.parent * local;
+      if (node.mesh >= 0 || node.mesh < -1) RETURN_IF_ERROR(AddMesh(item.node, world));
+      for (size_t c = node.children.size(); c-- > 0;)
+        stack.push_back(
+            {node.children[c], world, absl::StrCat("nodes[", item.node, "].children[", c, "]")});
+    }
+    return absl::OkStatus();
+  }
+
+  absl::StatusOr<Mat4> LocalMatrix(int index) const {
+    const tinygltf::Node& node = model_.nodes[index];
+    const std::string name = absl::StrCat("nodes[", index, "]");
+    if (!node.matrix.empty()) {
+      if (node.matrix.size() != 16 || !AllFinite(node.matrix))
+        return Error(name + ".matrix", "must be 16 finite numbers");
+      // glTF stores matrices column-major.
+      Mat4 m;
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) m(r, c) = float(node.matrix[c * 4 + r]);
+      return m;
+    }
+    const auto check = [&](const std::vector<double>& v, size_t n, const char* what) {
+      return v.empty() || (v.size() == n && AllFinite(v))
+                 ? absl::OkStatus()
+                 : Error(absl::StrCat(name, ".", what),
+                         absl::StrCat("must be ", n, " finite numbers"));
+    };
+    RETURN_IF_ERROR(check(node.translation, 3, "translation"));
+    RETURN_IF_ERROR(check(node.rotation, 4, "rotation"));
+    RETURN_IF_ERROR(check(node.scale, 3, "scale"));
+    Mat4 m;
+    if (!node.translation.empty()) m = m * Translation(node.translation);
+    if (!node.rotation.empty()) {
+      const auto& q = node.rotation;
+      if (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] == 0)
+        return Error(name + ".rotation", "is a zero quaternion");
+      m = m * Rotation(q);
+    }
+    if (!node.scale.empty()) m = m * Scale(node.scale);
+    return m;
+  }
+
+  absl::Status AddMesh(int node_index, const Mat4& world) {
+    const int mesh_index = model_.nodes[node_index].mesh;
+    if (size_t(mesh_index) >= model_.meshes.size() || mesh_index < 0)
+      return Error(
+          absl::StrCat("nodes[", node_index, "].mesh"),
+          absl::StrCat(mesh_index, " is out of range (", model_.meshes.size(), " meshes)"));
+    const tinygltf::Mesh& mesh = model_.meshes[mesh_index];
+    for (size_t p = 0; p < mesh.primitives.size(); ++p)
+      RETURN_IF_ERROR(AddPrimitive(mesh_index, int(p), world));
+    return absl::OkStatus();
+  }
+
+  absl::StatusOr<PrimitiveData> ReadPrimitive(const tinygltf::Primitive& prim,
+                                              const std::string& field) const {
+    PrimitiveData data;
+    const auto attribute = [&](const char* name) {
+      const auto it = prim.attributes.find(name);
+      return it == prim.attributes.end() ? -1 : it->second;
+    };
+    const int pos = attribute("POSITION");
+    if (pos < 0) return Error(field + ".attributes.POSITION", "is missing");
+    ASSIGN_OR_RETURN(const std::vector<float> p,
+                     ReadFloats(pos, TINYGLTF_TYPE_VEC3, field + ".attributes.POSITION"));
+    const size_t n = p.size() / 3;
+    for (size_t i = 0; i < n; ++i) data.positions.push_back({p[3 * i], p[3 * i + 1], p[3 * i + 2]});
+
+    if (const int nrm = attribute("NORMAL"); nrm >= 0) {
+      const std::string f = field + ".attributes.NORMAL";
+      ASSIGN_OR_RETURN(const std::vector<float> v, ReadFloats(nrm, TINYGLTF_TYPE_VEC3, f));
+      if (v.size() / 3 != n)
+        return Error(f, absl::StrCat(v.size() / 3, " normals for ", n, " positions"));
+      for (size_t i = 0; i < n; ++i) data.normals.push_back({v[3 * i], v[3 * i + 1], v[3 * i + 2]});
+    }
+    if (const int tex = attribute("TEXCOORD_0"); tex >= 0) {
+      const std::string f = field + ".attributes.TEXCOORD_0";
+      ASSIGN_OR_RETURN(const std::vector<float> v, ReadFloats(tex, TINYGLTF_TYPE_VEC2, f));
+      if (v.size() / 2 != n)
+        return Error(f, absl::StrCat(v.size() / 2, " texcoords for ", n, " positions"));
+      // glTF puts v = 0 at the top of the image, OBJ (and Mesh) at the bottom.
+      for (size_t i = 0; i < n; ++i) data.uvs.push_back({v[2 * i], 1.f - v[2 * i + 1]});
+    }
+    if (prim.indices >= 0) {
+      ASSIGN_OR_RETURN(data.indices, ReadIndices(prim.indices, field + ".indices"));
+      for (size_t i = 0; i < data.indices.size(); ++i)
+        if (data.indices[i] >= n)
+          return Error(field + ".indices", absl::StrCat("index ", data.indices[i], " at position ",
+                                                        i, " is out of range (", n, " vertices)"));
+    } else {
+      data.indices.resize(n);
+      for (size_t i = 0; i < n; ++i) data.indices[i] = uint32_t(i);
+    }
+    return data;
+  }
+
+  absl::Status AddPrimitive(int mesh_index, int prim_index, const Mat4& world) {
+    const tinygltf::Primitive& prim = model_.meshes[mesh_index].primitives[prim_index];
+    const std::string field = absl::StrCat("meshes[", mesh_index, "].primitives[", prim_index, "]");
+    const int mode = prim.mode < 0 ? TINYGLTF_MODE_TRIANGLES : prim.mode;
+    if (mode < TINYGLTF_MODE_TRIANGLES) {
+      mesh_.warnings.push_back(
+          absl::StrCat(path_, ": ", field, ": points/lines primitive (mode ", mode, ") skipped"));
+      return absl::OkStatus();
+    }
+    if (mode > TINYGLTF_MODE_TRIANGLE_FAN)
+      return Error(field + ".mode", absl::StrCat("unknown mode ", mode));
+    if (prim.material < -1 || prim.material >= int(model_.materials.size()))
+      return Error(field + ".material", absl::StrCat(prim.material, " is out of range (",
+                                                     model_.materials.size(), " materials)"));
+    ASSIGN_OR_RETURN(const PrimitiveData data, ReadPrimitive(prim, field));
+
+    const std::vector<uint32_t>& idx = data.indices;
+    std::vector<std::array<uint32_t, 3>> tris;
+    if (mode == TINYGLTF_MODE_TRIANGLES) {
+      if (idx.size() % 3 != 0)
+        return Error(prim.indices >= 0 ? field + ".indices" : field + ".attributes.POSITION",
+                     absl::StrCat("count ", idx.size(), " is not a multiple of 3"));
+      for (size_t i = 0; i + 2 < idx.size(); i += 3)
+        tris.push_back({idx[i], idx[i + 1], idx[i + 2]});
+    } else if (mode == TINYGLTF_MODE_TRIANGLE_STRIP) {
+      // Every other strip triangle is flipped to keep one winding.
+      for (size_t i = 0; i + 2 < idx.size(); ++i)
+        tris.push_back(i % 2 == 0 ? std::array<uint32_t, 3>{idx[i], idx[i + 1], idx[i + 2]}
+                                  : std::array<uint32_t, 3>{idx[i + 1], idx[i], idx[i + 2]});
+    } else {
+      for (size_t i = 1; i + 1 < idx.size(); ++i) tris.push_back({idx[0], idx[i], idx[i + 1]});
+    }
+    if (int64_t(mesh_.faces.size() + tris.size()) > options_.max_faces)
+      return absl::ResourceExhaustedError(absl::StrCat(path_, ": ", field, ": more than ",
+                                                       options_.max_faces,
+                                                       " triangles (LoadOptions.max_faces)"));
+
+    // A mirroring transform flips the winding; swapping two corners restores counter-clockwise.
+    const bool mirrored = Det3(world) < 0;
+    const Mat4 normal_matrix = NormalMatrix(world);
+    std::vector<int> pos_id(data.positions.size()), nrm_id, uv_id;
+    for (size_t i = 0; i < data.positions.size(); ++i)
+      pos_id[i] = positions_.Add(world.TransformPoint(data.positions[i]), &mesh_.positions);
+    for (const Vec3& n : data.normals)
+      nrm_id.push_back(normals_.Add(Normalize(normal_matrix.TransformDir(n)), &mesh_.normals));
+    for (const Vec2& uv : data.uvs) uv_id.push_back(uvs_.Add({uv.x, uv.y, 0}, &uv3_));
+
+    const auto corners = [&](const std::vector<int>& ids, const std::array<uint32_t, 3>& t) {
+      if (ids.empty()) return Tri{-1, -1, -1};
+      return mirrored ? Tri{ids[t[0]], ids[t[2]], ids[t[1]]} : Tri{ids[t[0]], ids[t[1]], ids[t[2]]};
+    };
+    for (const auto& t : tris) {
+      mesh_.faces.push_back(corners(pos_id, t));
+      uv_faces_.push_back(corners(uv_id, t));
+      normal_faces_.push_back(corners(nrm_id, t));
+    }
+    if (prim.material >= 0 && std::find(used_materials_.begin(), used_materials_.end(),
+                                        prim.material) == used_materials_.end())
+      used_materials_.push_back(prim.material);
+    return absl::OkStatus();
+  }
+
+  // UVs and normals are all-or-nothing per mesh (as in obj_loader.cc).
+  void FinishAttributes() {
+    for (const Vec3& uv : uv3_) mesh_.uvs.push_back({uv.x, uv.y});
+    const auto count_with = [](const std::vector<Tri>& tris) {
+      return size_t(
+          std::count_if(tris.begin(), tris.end(), [](const Tri& t) { return t[0] >= 0; }));
+    };
+    const size_t with_uv = count_with(uv_faces_);
+    if (with_uv == 0) {
+      mesh_.uvs.clear();
+    } else {
+      if (with_uv < uv_faces_.size()) {
+        const int fallback = int(mesh_.uvs.size());
+        mesh_.uvs.push_back({0, 0});
+        for (Tri& t : uv_faces_)
+          if (t[0] < 0) t = {fallback, fallback, fallback};
+        mesh_.warnings.push_back(absl::StrCat(path_, ": ", uv_faces_.size() - with_uv,
+                                              " triangles have no TEXCOORD_0; they get (0,0)"));
+      }
+      mesh_.face_uvs = std::move(uv_faces_);
+    }
+    if (count_with(normal_faces_) == normal_faces_.size()) {
+      mesh_.face_normals = std::move(normal_faces_);
+    } else {
+      // LoadMesh computes normals for the whole mesh.
+      mesh_.normals.clear();
+    }
+  }
+
+  absl::Status ApplyMaterial() {
+    if (used_materials_.empty()) return absl::OkStatus();
+    const int m = used_materials_.front();
+    if (used_materials_.size() > 1)
+      mesh_.warnings.push_back(absl::StrCat(path_, ": ", used_materials_.size(),
+                                            " materials used; only materials[", m,
+                                            "] is kept (one base colour per mesh)"));
+    const tinygltf::PbrMetallicRoughness& pbr = model_.materials[m].pbrMetallicRoughness;
+    const std::string field = absl::StrCat("materials[", m, "].pbrMetallicRoughness");
+    const std::vector<double>& f = pbr.baseColorFactor;
+    if (f.size() != 4 || !AllFinite(f))
+      return Error(field + ".baseColorFactor", "must be 4 finite numbers");
+    mesh_.base_color_factor = {float(f[0]), float(f[1]), float(f[2])};
+    const int tex = pbr.baseColorTexture.index;
+    if (tex < 0 || !options_.load_textures) return absl::OkStatus();
+    if (size_t(tex) >= model_.textures.size())
+      return Error(field + ".baseColorTexture.index",
+                   absl::StrCat(tex, " is out of range (", model_.textures.size(), " textures)"));
+    if (pbr.baseColorTexture.texCoord != 0)
+      mesh_.warnings.push_back(absl::StrCat(path_, ": ", field,
+                                            ".baseColorTexture uses a TEXCOORD other than 0; "
+                                            "TEXCOORD_0 is used"));
+    const int source = model_.textures[tex].source;
+    if (source < -1 || source >= int(model_.images.size()))
+      return Error(absl::StrCat("textures[", tex, "].source"),
+                   absl::StrCat(source, " is out of range (", model_.images.size(), " images)"));
+    absl::StatusOr<Image> image = absl::NotFoundError("the texture has no image source");
+    if (source >= 0) {
+      const tinygltf::Image& img = model_.images[source];
+      const std::string what = absl::StrCat(path_, " images[", source, "]");
+      image = img.image.empty()
+                  ? absl::NotFoundError(absl::StrCat("'", img.uri, "' could not be read"))
+                  : DecodeImage(img.image.data(), img.image.size(), what);
+    }
+    if (image.ok()) {
+      mesh_.base_color = ToRgbOrRgba(*std::move(image));
+      return absl::OkStatus();
+    }
+    mesh_.warnings.push_back(absl::StrCat(path_, ": ", field,
+                                          ".baseColorTexture: ", image.status().message(),
+                                          "; continuing without texture"));
+    // Without its texture the declared factor is the colour; white would only mean "unset".
+    const Vec3 c = mesh_.base_color_factor;
+    if (c.x == 1 && c.y == 1 && c.z == 1) mesh_.base_color_factor = kMissingTextureGrey;
+    return absl::OkStatus();
+  }
+
+  const std::string path_;
+  const tinygltf::Model& model_;
+  const LoadOptions& options_;
+  Mesh mesh_;
+  Welder positions_, normals_, uvs_;
+  std::vector<Vec3> uv3_;                     // UVs welded as (u, v, 0)
+  std::vector<Tri> uv_faces_, normal_faces_;  // -1 where a primitive lacks the attribute
+  std::vector<int> used_materials_;
+};
+
+}  // namespace
+
+absl::StatusOr<Mesh> LoadGltf(const std::string& path, const LoadOptions& options) {
+  ASSIGN_OR_RETURN(const std::string bytes, ReadMeshFile(path, options.max_file_bytes));
+  if (bytes.size() > std::numeric_limits<unsigned int>::max())
+    return absl::ResourceExhaustedError(
+        absl::StrCat(path, ": glTF files over 4 GiB are not supported"));
+  tinygltf::Model model;
+  tinygltf::TinyGLTF parser;
+  ImageCapture capture{&model, options.load_textures};
+  parser.SetImageLoader(CaptureImage, &capture);
+  std::string err, warn;
+  const std::string base_dir = std::filesystem::path(path).parent_path().string();
+  const bool binary = bytes.size() >= 4 && bytes.compare(0, 4, "glTF") == 0;
+  bool ok = false;
+  try {
+    ok = binary ? parser.LoadBinaryFromMemory(&model, &err, &warn,
+                                              reinterpret_cast<const unsigned char*>(bytes.data()),
+                                              static_cast<unsigned int>(bytes.size()), base_dir)
+                : parser.LoadASCIIFromString(&model, &err, &warn, bytes.data(),
+                                             static_cast<unsigned int>(bytes.size()), base_dir);
+  } catch (const std::exception& e) {
+    // tinygltf's JSON layer may throw on some malformed input; keep it inside this module.
+    err = e.what();
+  }
+  if (!ok) {
+    while (!err.empty() && (err.back() == '\n' || err.back() == ' ')) err.pop_back();
+    return absl::InvalidArgumentError(absl::StrCat(path, ": invalid ", binary ? "GLB" : "glTF",
+                                                   ": ", err.empty() ? "parse error" : err));
+  }
+  ASSIGN_OR_RETURN(Mesh mesh, GltfReader(path, model, options).Read());
+  while (!warn.empty() && warn.back() == '\n') warn.pop_back();
+  if (!warn.empty()) mesh.warnings.insert(mesh.warnings.begin(), absl::StrCat(path, ": ", warn));
+  return mesh;
+}
+
+}  // namespace pb

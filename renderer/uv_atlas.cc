@@ -1,1 +1,800 @@
-#include "renderer/mesh.h"
+#include "renderer/uv_atlas.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <deque>
+#include <limits>
+#include <numeric>
+#include <queue>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+namespace pb {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Chart geometry runs in double so that projection, rotation and packing add no visible
+// rounding; only the final UVs are stored as float.
+struct D2 {
+  double x = 0, y = 0;
+};
+struct D3 {
+  double x = 0, y = 0, z = 0;
+};
+
+D2 Sub(D2 a, D2 b) { return {a.x - b.x, a.y - b.y}; }
+double Cross(D2 a, D2 b) { return a.x * b.y - a.y * b.x; }
+double Dot(D2 a, D2 b) { return a.x * b.x + a.y * b.y; }
+D3 ToD3(Vec3 v) { return {v.x, v.y, v.z}; }
+D3 Sub(D3 a, D3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+D3 Add(D3 a, D3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+D3 Scale(D3 a, double s) { return {a.x * s, a.y * s, a.z * s}; }
+double Dot(D3 a, D3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+D3 Cross(D3 a, D3 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
+double Length(D3 a) { return std::sqrt(Dot(a, a)); }
+D3 Normalized(D3 a) {
+  const double n = Length(a);
+  return n > 0 ? Scale(a, 1 / n) : D3{0, 0, 0};
+}
+
+using Tri2 = std::array<D2, 3>;
+
+struct Box {
+  double x0, y0, x1, y1;
+};
+
+Box BoundsOf(const Tri2& t) {
+  return {std::min({t[0].x, t[1].x, t[2].x}), std::min({t[0].y, t[1].y, t[2].y}),
+          std::max({t[0].x, t[1].x, t[2].x}), std::max({t[0].y, t[1].y, t[2].y})};
+}
+
+bool BoxesMeet(const Box& a, const Box& b) {
+  return a.x0 <= b.x1 && b.x0 <= a.x1 && a.y0 <= b.y1 && b.y0 <= a.y1;
+}
+
+double SignedArea(const Tri2& t) { return 0.5 * Cross(Sub(t[1], t[0]), Sub(t[2], t[0])); }
+
+// Separating-axis test for two triangles of either winding. They "overlap" when every edge
+// normal of both sees their projections interpenetrate by more than `eps`; shared edges and
+// vertices, and zero-width slivers, therefore do not count. For convex polygons whose
+// interiors are disjoint some edge normal separates them, so the test is exact up to `eps`.
+bool TrianglesOverlap(const Tri2& a, const Tri2& b, double eps) {
+  int axes = 0;
+  for (int t = 0; t < 2; ++t) {
+    const Tri2& tri = t == 0 ? a : b;
+    for (int e = 0; e < 3; ++e) {
+      const D2 d = Sub(tri[(e + 1) % 3], tri[e]);
+      const double len = std::sqrt(Dot(d, d));
+      if (!(len > 0)) continue;
+      const D2 n{-d.y / len, d.x / len};
+      double a0 = Dot(n, a[0]), a1 = a0, b0 = Dot(n, b[0]), b1 = b0;
+      for (int k = 1; k < 3; ++k) {
+        a0 = std::min(a0, Dot(n, a[k]));
+        a1 = std::max(a1, Dot(n, a[k]));
+        b0 = std::min(b0, Dot(n, b[k]));
+        b1 = std::max(b1, Dot(n, b[k]));
+      }
+      if (std::min(a1, b1) - std::max(a0, b0) <= eps) return false;
+      ++axes;
+    }
+  }
+  return axes > 0;
+}
+
+// Spatial hash of triangle bounding boxes. Triangles are inserted one by one and each new one
+// is queried against those already in, so every pair is tested once. Boxes that would cover
+// too many cells go to a list that every query scans, which bounds memory for odd inputs.
+class TriangleHash {
+ public:
+  TriangleHash(double cell, int max_id) : inv_cell_(1 / cell), stamp_(max_id, 0) {}
+
+  void Clear() {
+    cells_.clear();
+    large_.clear();
+  }
+
+  void Insert(int id, const Box& box) {
+    int ix0, iy0, ix1, iy1;
+    if (!CellRange(box, &ix0, &iy0, &ix1, &iy1)) {
+      large_.push_back(id);
+      return;
+    }
+    for (int iy = iy0; iy <= iy1; ++iy)
+      for (int ix = ix0; ix <= ix1; ++ix) cells_[Key(ix, iy)].push_back(id);
+  }
+
+  // Calls `fn(id)` once per stored id whose cells meet `box`; returns true as soon as fn does.
+  template <typename Fn>
+  bool AnyOf(const Box& box, Fn fn) {
+    ++query_;
+    auto visit = [&](int id) {
+      if (stamp_[id] == query_) return false;
+      stamp_[id] = query_;
+      return fn(id);
+    };
+    for (int id : large_)
+      if (visit(id)) return true;
+    int ix0, iy0, ix1, iy1;
+    if (!CellRange(box, &ix0, &iy0, &ix1, &iy1)) {
+      for (const auto& [key, ids] : cells_)
+        for (int id : ids)
+          if (visit(id)) return true;
+      return false;
+    }
+    for (int iy = iy0; iy <= iy1; ++iy)
+      for (int ix = ix0; ix <= ix1; ++ix) {
+        const auto it = cells_.find(Key(ix, iy));
+        if (it == cells_.end()) continue;
+        for (int id : it->second)
+          if (visit(id)) return true;
+      }
+    return false;
+  }
+
+ private:
+  static constexpr int64_t kMaxCellsPerBox = 1024;
+
+  static uint64_t Key(int ix, int iy) { return (uint64_t(uint32_t(ix)) << 32) | uint32_t(iy); }
+
+  int ToCell(double v) const {
+    const double c = std::floor(v * inv_cell_);
+    return int(std::clamp(c, -1e9, 1e9));
+  }
+
+  bool CellRange(const Box& box, int* ix0, int* iy0, int* ix1, int* iy1) const {
+    *ix0 = ToCell(box.x0);
+    *iy0 = ToCell(box.y0);
+    *ix1 = ToCell(box.x1);
+    *iy1 = ToCell(box.y1);
+    return int64_t(*ix1 - *ix0 + 1) * int64_t(*iy1 - *iy0 + 1) <= kMaxCellsPerBox;
+  }
+
+  double inv_cell_;
+  std::unordered_map<uint64_t, std::vector<int>> cells_;
+  std::vector<int> large_;
+  std::vector<int> stamp_;
+  int query_ = 0;
+};
+
+// Per-face data the chart builder needs.
+struct FaceInfo {
+  D3 normal;  // unit, or zero for degenerate faces
+  double area = 0;
+  bool valid = false;       // indices in range and positions finite
+  bool degenerate = false;  // valid but (numerically) zero area: fits any chart
+};
+
+struct MeshInfo {
+  std::vector<D3> positions;
+  std::vector<FaceInfo> faces;
+  std::vector<std::vector<int>> neighbours;  // faces sharing an edge (by position index)
+  double mean_edge = 1;
+};
+
+MeshInfo AnalyzeMesh(const Mesh& mesh) {
+  MeshInfo info;
+  const int nf = mesh.num_faces();
+  const int nv = int(mesh.positions.size());
+  info.positions.reserve(nv);
+  for (const Vec3& p : mesh.positions) info.positions.push_back(ToD3(p));
+  info.faces.resize(nf);
+
+  double edge_sum = 0;
+  int64_t edge_count = 0;
+  for (int f = 0; f < nf; ++f) {
+    const Tri& t = mesh.faces[f];
+    FaceInfo& fi = info.faces[f];
+    if (t[0] < 0 || t[1] < 0 || t[2] < 0 || t[0] >= nv || t[1] >= nv || t[2] >= nv) continue;
+    const D3 a = info.positions[t[0]], b = info.positions[t[1]], c = info.positions[t[2]];
+    if (!IsFinite(mesh.positions[t[0]]) || !IsFinite(mesh.positions[t[1]]) ||
+        !IsFinite(mesh.positions[t[2]]))
+      continue;
+    fi.valid = true;
+    const D3 n = Cross(Sub(b, a), Sub(c, a));
+    fi.area = 0.5 * Length(n);
+    fi.normal = Normalized(n);
+    edge_sum += Length(Sub(b, a)) + Length(Sub(c, b)) + Length(Sub(a, c));
+    edge_count += 3;
+  }
+  if (edge_count > 0 && edge_sum > 0) info.mean_edge = edge_sum / double(edge_count);
+  // Relative threshold: a face this thin has no usable normal, and its projection has no area
+  // to overlap with, so it may join whichever chart reaches it.
+  const double tiny_area = 1e-12 * info.mean_edge * info.mean_edge;
+  for (FaceInfo& fi : info.faces)
+    if (fi.valid && (fi.area <= tiny_area || Length(fi.normal) == 0)) fi.degenerate = true;
+
+  // Edge adjacency by sorting (edge key, face) pairs; non-manifold edges link all their faces.
+  std::vector<std::pair<uint64_t, int>> edges;
+  edges.reserve(size_t(3) * nf);
+  for (int f = 0; f < nf; ++f) {
+    if (!info.faces[f].valid) continue;
+    const Tri& t = mesh.faces[f];
+    for (int e = 0; e < 3; ++e) {
+      const uint32_t a = uint32_t(t[e]), b = uint32_t(t[(e + 1) % 3]);
+      if (a == b) continue;
+      edges.push_back({(uint64_t(std::min(a, b)) << 32) | std::max(a, b), f});
+    }
+  }
+  std::sort(edges.begin(), edges.end());
+  info.neighbours.resize(nf);
+  for (size_t i = 0; i < edges.size();) {
+    size_t j = i;
+    while (j < edges.size() && edges[j].first == edges[i].first) ++j;
+    for (size_t p = i; p < j; ++p)
+      for (size_t q = i; q < j; ++q)
+        if (p != q && edges[p].second != edges[q].second)
+          info.neighbours[edges[p].second].push_back(edges[q].second);
+    i = j;
+  }
+  for (auto& n : info.neighbours) {
+    std::sort(n.begin(), n.end());
+    n.erase(std::unique(n.begin(), n.end()), n.end());
+  }
+  return info;
+}
+
+// Orthonormal (u, v) with u x v = n, so counter-clockwise faces (seen from n) stay
+// counter-clockwise in the chart.
+std::pair<D3, D3> PlaneBasis(D3 n) {
+  const D3 helper = std::abs(n.x) < 0.6 ? D3{1, 0, 0} : D3{0, 1, 0};
+  const D3 u = Normalized(Cross(helper, n));
+  return {u, Cross(n, u)};
+}
+
+struct Projection {
+  D3 normal, u, v;
+  explicit Projection(D3 n) : normal(n) { std::tie(u, v) = PlaneBasis(n); }
+  D2 operator()(const D3& p) const { return {Dot(p, u), Dot(p, v)}; }
+};
+
+// Grows and checks charts; holds scratch buffers shared by all charts of one mesh.
+class ChartBuilder {
+ public:
+  ChartBuilder(const Mesh& mesh, const MeshInfo& info, double max_angle_deg)
+      : mesh_(mesh),
+        info_(info),
+        min_cos_(std::cos(std::clamp(max_angle_deg, 0.0, 179.0) * kPi / 180.0) - 1e-9),
+        eps_(1e-9 * info.mean_edge),
+        hash_(info.mean_edge, mesh.num_faces()),
+        seen_(mesh.num_faces(), 0),
+        tris_(mesh.num_faces()) {}
+
+  // Best-first growth from `seed` over faces with owner -1, most aligned with `normal` first.
+  // Faces that were tried and refused are appended to `refused` (candidate later seeds).
+  std::vector<int> Grow(int seed, D3 normal, const std::vector<int>& owner,
+                        std::vector<int>* refused) {
+    const Projection proj(normal);
+    hash_.Clear();
+    ++round_;
+    std::vector<int> chart;
+    using Item = std::pair<double, int>;  // (alignment, -face): larger first, then lower face
+    std::priority_queue<Item> queue;
+    queue.push({2.0, -seed});  // the seed goes first whatever its alignment
+    seen_[seed] = round_;
+    while (!queue.empty()) {
+      const int f = -queue.top().second;
+      queue.pop();
+      if (!Accept(f, proj)) {
+        if (refused) refused->push_back(f);
+        continue;
+      }
+      chart.push_back(f);
+      for (int g : info_.neighbours[f]) {
+        if (owner[g] != -1 || seen_[g] == round_ || !info_.faces[g].valid) continue;
+        seen_[g] = round_;
+        queue.push({Dot(info_.faces[g].normal, normal), -g});
+      }
+    }
+    return chart;
+  }
+
+  // True when all `faces` fit one chart projected along `normal`: cone, winding and overlap.
+  bool Fits(const std::vector<int>& faces, D3 normal) {
+    const Projection proj(normal);
+    hash_.Clear();
+    ++round_;
+    for (int f : faces)
+      if (!Accept(f, proj)) return false;
+    return true;
+  }
+
+  // Area-weighted mean normal of `faces` (unit), or `fallback` when it vanishes.
+  D3 MeanNormal(const std::vector<int>& faces, D3 fallback) const {
+    D3 sum{0, 0, 0};
+    for (int f : faces) sum = Add(sum, Scale(info_.faces[f].normal, info_.faces[f].area));
+    const D3 n = Normalized(sum);
+    return Length(n) > 0 ? n : fallback;
+  }
+
+  double min_cos() const { return min_cos_; }
+
+ private:
+  Tri2 Project(int f, const Projection& proj) const {
+    const Tri& t = mesh_.faces[f];
+    return {proj(info_.positions[t[0]]), proj(info_.positions[t[1]]),
+            proj(info_.positions[t[2]])};
+  }
+
+  // Adds face f to the current chart if it is inside the cone, keeps its winding and
+  // overlaps nothing already there.
+  bool Accept(int f, const Projection& proj) {
+    const FaceInfo& fi = info_.faces[f];
+    tris_[f] = Project(f, proj);
+    if (fi.degenerate) return true;  // no area: cannot overlap, any plane will do
+    if (Dot(fi.normal, proj.normal) < min_cos_) return false;
+    const Tri2& tri = tris_[f];
+    if (SignedArea(tri) <= 0) return false;
+    const Box box = BoundsOf(tri);
+    const bool overlaps = hash_.AnyOf(box, [&](int g) {
+      return BoxesMeet(box, BoundsOf(tris_[g])) && TrianglesOverlap(tri, tris_[g], eps_);
+    });
+    if (overlaps) return false;
+    hash_.Insert(f, box);
+    return true;
+  }
+
+  const Mesh& mesh_;
+  const MeshInfo& info_;
+  double min_cos_;
+  double eps_;
+  TriangleHash hash_;
+  std::vector<int> seen_;
+  int round_ = 0;
+  std::vector<Tri2> tris_;
+};
+
+struct Chart {
+  D3 normal;
+  std::vector<int> faces;
+  double area = 0;
+};
+
+// Greedy chart growth. Each chart is grown from its seed, then regrown around the area-weighted
+// mean normal of what it covered (which centres the cone and usually covers more). Refused faces
+// queue up as the next seeds so that charts tile the surface as a front rather than leaving
+// islands between them.
+std::vector<Chart> GrowCharts(const MeshInfo& info, ChartBuilder& builder,
+                              std::vector<int>& owner) {
+  const int nf = int(info.faces.size());
+  std::vector<Chart> charts;
+  std::deque<int> seeds;
+  int next_index = 0;
+  auto next_seed = [&]() {
+    while (!seeds.empty()) {
+      const int f = seeds.front();
+      seeds.pop_front();
+      if (owner[f] == -1 && !info.faces[f].degenerate) return f;
+    }
+    while (next_index < nf) {
+      const int f = next_index++;
+      if (owner[f] == -1 && info.faces[f].valid && !info.faces[f].degenerate) return f;
+    }
+    return -1;
+  };
+  for (int seed = next_seed(); seed != -1; seed = next_seed()) {
+    D3 normal = info.faces[seed].normal;
+    std::vector<int> refused;
+    std::vector<int> faces = builder.Grow(seed, normal, owner, &refused);
+    for (int iter = 0; iter < 2; ++iter) {
+      const D3 mean = builder.MeanNormal(faces, normal);
+      if (Dot(info.faces[seed].normal, mean) < builder.min_cos()) break;
+      std::vector<int> refused_again;
+      std::vector<int> regrown = builder.Grow(seed, mean, owner, &refused_again);
+      if (regrown.size() <= faces.size()) break;
+      faces = std::move(regrown);
+      refused = std::move(refused_again);
+      normal = mean;
+    }
+    const int id = int(charts.size());
+    Chart chart{normal, std::move(faces), 0};
+    for (int f : chart.faces) {
+      owner[f] = id;
+      chart.area += info.faces[f].area;
+    }
+    charts.push_back(std::move(chart));
+    seeds.insert(seeds.end(), refused.begin(), refused.end());
+  }
+  // Degenerate faces nobody reached (e.g. whose neighbours are all degenerate) form charts of
+  // their own; they have no area, so they only cost a gutter.
+  for (int f = 0; f < nf; ++f) {
+    if (owner[f] != -1 || !info.faces[f].valid) continue;
+    const D3 normal{0, 0, 1};
+    std::vector<int> faces = builder.Grow(f, normal, owner, nullptr);
+    const int id = int(charts.size());
+    for (int g : faces) owner[g] = id;
+    charts.push_back({normal, std::move(faces), 0});
+  }
+  return charts;
+}
+
+// Folds small charts into a neighbour when the union still satisfies every chart rule,
+// projected along the union's mean normal; each chart saved is one gutter less.
+void MergeSmallCharts(const MeshInfo& info, ChartBuilder& builder, std::vector<Chart>& charts,
+                      std::vector<int>& owner) {
+  if (charts.size() < 2) return;
+  double total = 0;
+  for (const Chart& c : charts) total += c.area;
+  const double small_area = 0.25 * total / double(charts.size());
+  constexpr size_t kSmallFaces = 8;
+
+  std::vector<int> order(charts.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return charts[a].area < charts[b].area; });
+  for (int c : order) {
+    Chart& small = charts[c];
+    if (small.faces.empty() || (small.area >= small_area && small.faces.size() >= kSmallFaces))
+      continue;
+    // Neighbouring charts by number of shared edges, most first.
+    std::unordered_map<int, int> shared;
+    for (int f : small.faces)
+      for (int g : info.neighbours[f])
+        if (owner[g] != c && owner[g] >= 0) ++shared[owner[g]];
+    std::vector<std::pair<int, int>> candidates;  // (-shared, chart)
+    for (const auto& [d, n] : shared) candidates.push_back({-n, d});
+    std::sort(candidates.begin(), candidates.end());
+    for (const auto& [unused, d] : candidates) {
+      Chart& big = charts[d];
+      std::vector<int> merged = big.faces;
+      merged.insert(merged.end(), small.faces.begin(), small.faces.end());
+      D3 normal = big.normal;
+      bool fits = builder.Fits(merged, normal);
+      if (!fits) {
+        normal = builder.MeanNormal(merged, big.normal);
+        fits = builder.Fits(merged, normal);
+      }
+      if (!fits) continue;
+      for (int f : small.faces) owner[f] = d;
+      big.faces = std::move(merged);
+      big.area += small.area;
+      big.normal = normal;
+      small.faces.clear();
+      small.area = 0;
+      break;
+    }
+  }
+  std::vector<Chart> kept;
+  for (Chart& c : charts)
+    if (!c.faces.empty()) kept.push_back(std::move(c));
+  charts = std::move(kept);
+  for (size_t c = 0; c < charts.size(); ++c)
+    for (int f : charts[c].faces) owner[f] = int(c);
+}
+
+// A chart flattened into its own frame: points rotated so that its minimum-area bounding
+// rectangle is [0, width] x [0, height] with width >= height.
+struct FlatChart {
+  std::vector<int> vertices;  // mesh position index per chart point
+  std::vector<D2> points;
+  std::vector<Tri> faces;  // chart point indices, parallel to Chart::faces
+  double width = 0, height = 0;
+};
+
+std::vector<D2> ConvexHull(std::vector<D2> pts) {
+  std::sort(pts.begin(), pts.end(),
+            [](D2 a, D2 b) { return a.x < b.x || (a.x == b.x && a.y < b.y); });
+  if (pts.size() < 3) return pts;
+  std::vector<D2> hull(2 * pts.size());
+  size_t k = 0;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    while (k >= 2 && Cross(Sub(hull[k - 1], hull[k - 2]), Sub(pts[i], hull[k - 2])) <= 0) --k;
+    hull[k++] = pts[i];
+  }
+  for (size_t i = pts.size() - 1, lower = k + 1; i > 0; --i) {
+    while (k >= lower && Cross(Sub(hull[k - 1], hull[k - 2]), Sub(pts[i - 1], hull[k - 2])) <= 0)
+      --k;
+    hull[k++] = pts[i - 1];
+  }
+  hull.resize(k - 1);
+  return hull;
+}
+
+// Unit direction of the hull edge whose bounding rectangle has the least area (rotating
+// calipers, quadratic in hull size, which is small for these charts).
+D2 MinAreaRectDirection(const std::vector<D2>& hull) {
+  D2 best{1, 0};
+  double best_area = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < hull.size(); ++i) {
+    const D2 d = Sub(hull[(i + 1) % hull.size()], hull[i]);
+    const double len = std::sqrt(Dot(d, d));
+    if (!(len > 0)) continue;
+    const D2 e{d.x / len, d.y / len};
+    double x0 = 0, x1 = 0, y0 = 0, y1 = 0;
+    for (size_t j = 0; j < hull.size(); ++j) {
+      const double x = Dot(hull[j], e), y = Cross(e, hull[j]);
+      if (j == 0 || x < x0) x0 = x;
+      if (j == 0 || x > x1) x1 = x;
+      if (j == 0 || y < y0) y0 = y;
+      if (j == 0 || y > y1) y1 = y;
+    }
+    const double area = (x1 - x0) * (y1 - y0);
+    if (area < best_area) {
+      best_area = area;
+      best = e;
+    }
+  }
+  return best;
+}
+
+FlatChart Flatten(const Mesh& mesh, const MeshInfo& info, const Chart& chart,
+                  std::vector<int>& point_of) {
+  FlatChart flat;
+  const Projection proj(chart.normal);
+  for (int f : chart.faces) {
+    Tri local;
+    for (int k = 0; k < 3; ++k) {
+      const int v = mesh.faces[f][k];
+      if (point_of[v] < 0) {
+        point_of[v] = int(flat.vertices.size());
+        flat.vertices.push_back(v);
+        flat.points.push_back(proj(info.positions[v]));
+      }
+      local[k] = point_of[v];
+    }
+    flat.faces.push_back(local);
+  }
+  for (int v : flat.vertices) point_of[v] = -1;
+
+  // Rotations only (determinant +1), so windings and the no-overlap property survive.
+  const D2 e = MinAreaRectDirection(ConvexHull(flat.points));
+  double x0 = std::numeric_limits<double>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
+  for (D2& p : flat.points) {
+    p = {Dot(p, e), Cross(e, p)};
+    x0 = std::min(x0, p.x);
+    x1 = std::max(x1, p.x);
+    y0 = std::min(y0, p.y);
+    y1 = std::max(y1, p.y);
+  }
+  const bool turn = (y1 - y0) > (x1 - x0);  // longest side horizontal suits shelf-like packing
+  for (D2& p : flat.points) p = turn ? D2{y1 - p.y, p.x - x0} : D2{p.x - x0, p.y - y0};
+  flat.width = turn ? y1 - y0 : x1 - x0;
+  flat.height = turn ? x1 - x0 : y1 - y0;
+  return flat;
+}
+
+struct Placement {
+  double x = 0, y = 0;  // lower-left corner of the padded rectangle
+  bool rotated = false;
+};
+
+// Skyline bottom-left packing of padded rectangles into the unit square: each rectangle (in
+// either orientation) goes where its top ends lowest, then leftmost.
+bool PackSkyline(const std::vector<D2>& sizes, const std::vector<int>& order,
+                 std::vector<Placement>* out) {
+  struct Node {
+    double x, y, w;
+  };
+  constexpr double kTol = 1e-12;
+  std::vector<Node> sky{{0, 0, 1}};
+  out->assign(sizes.size(), {});
+  for (int r : order) {
+    int best_node = -1;
+    double best_top = std::numeric_limits<double>::infinity(), best_x = 0, best_y = 0;
+    bool best_rot = false;
+    for (int rot = 0; rot < 2; ++rot) {
+      const double w = rot ? sizes[r].y : sizes[r].x, h = rot ? sizes[r].x : sizes[r].y;
+      for (size_t i = 0; i < sky.size(); ++i) {
+        const double x = sky[i].x;
+        if (x + w > 1 + kTol) break;
+        double y = 0;
+        for (size_t j = i; j < sky.size() && sky[j].x < x + w - kTol; ++j) y = std::max(y, sky[j].y);
+        if (y + h > 1 + kTol) continue;
+        if (y + h < best_top - kTol || (y + h <= best_top + kTol && x < best_x - kTol)) {
+          best_top = y + h;
+          best_node = int(i);
+          best_x = x;
+          best_y = y;
+          best_rot = rot == 1;
+        }
+      }
+    }
+    if (best_node < 0) return false;
+    (*out)[r] = {best_x, best_y, best_rot};
+    const double w = best_rot ? sizes[r].y : sizes[r].x;
+    // Replace the covered span of the skyline by one node at the new top.
+    const double end = best_x + w;
+    std::vector<Node> next;
+    next.reserve(sky.size() + 2);
+    for (size_t i = 0; i < size_t(best_node); ++i) next.push_back(sky[i]);
+    next.push_back({best_x, best_top, w});
+    for (size_t i = best_node; i < sky.size(); ++i) {
+      const double node_end = sky[i].x + sky[i].w;
+      if (node_end <= end + kTol) continue;
+      if (sky[i].x < end) next.push_back({end, sky[i].y, node_end - end});
+      else next.push_back(sky[i]);
+    }
+    sky.clear();
+    for (const Node& n : next) {
+      if (!sky.empty() && std::abs(sky.back().y - n.y) <= kTol) sky.back().w = n.x + n.w - sky.back().x;
+      else sky.push_back(n);
+    }
+  }
+  return true;
+}
+
+// Largest global scale (UV units per 3D unit) at which all charts, each padded by `pad` on
+// every side, pack into the unit square; binary search since packing is not monotone.
+double FindScale(const std::vector<FlatChart>& flats, double pad, std::vector<Placement>* out) {
+  std::vector<int> order(flats.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    if (flats[a].height != flats[b].height) return flats[a].height > flats[b].height;
+    return flats[a].width > flats[b].width;
+  });
+  double area = 0, longest = 0;
+  for (const FlatChart& f : flats) {
+    area += f.width * f.height;
+    longest = std::max(longest, f.width);
+  }
+  if (!(longest > 0)) {
+    // Nothing has extent; any scale works, only the padding matters.
+    std::vector<D2> sizes(flats.size(), D2{2 * pad, 2 * pad});
+    return PackSkyline(sizes, order, out) ? 1.0 : -1.0;
+  }
+  auto try_scale = [&](double s, std::vector<Placement>* placed) {
+    std::vector<D2> sizes;
+    sizes.reserve(flats.size());
+    for (const FlatChart& f : flats) sizes.push_back({f.width * s + 2 * pad, f.height * s + 2 * pad});
+    return PackSkyline(sizes, order, placed);
+  };
+  double hi = (1 - 2 * pad) / longest;
+  if (area > 0) hi = std::min(hi, 1 / std::sqrt(area));
+  if (!(hi > 0)) return -1;
+  std::vector<Placement> placed;
+  if (try_scale(hi, &placed)) {
+    *out = placed;
+    return hi;
+  }
+  double lo = hi * 1e-4;
+  if (!try_scale(lo, &placed)) return -1;
+  *out = placed;
+  for (int iter = 0; iter < 24; ++iter) {
+    const double mid = 0.5 * (lo + hi);
+    if (try_scale(mid, &placed)) {
+      lo = mid;
+      *out = placed;
+    } else {
+      hi = mid;
+    }
+  }
+  return lo;
+}
+
+double UvArea(const Vec2& a, const Vec2& b, const Vec2& c) {
+  return 0.5 * std::abs((double(b.x) - a.x) * (double(c.y) - a.y) -
+                        (double(b.y) - a.y) * (double(c.x) - a.x));
+}
+
+}  // namespace
+
+AtlasStats BuildUvAtlas(Mesh& mesh, const AtlasOptions& options) {
+  const MeshInfo info = AnalyzeMesh(mesh);
+  const int nf = mesh.num_faces();
+  ChartBuilder builder(mesh, info, options.max_chart_angle_deg);
+  std::vector<int> owner(nf, -1);
+  std::vector<Chart> charts = GrowCharts(info, builder, owner);
+  MergeSmallCharts(info, builder, charts, owner);
+
+  std::vector<int> point_of(mesh.positions.size(), -1);
+  std::vector<FlatChart> flats;
+  flats.reserve(charts.size());
+  for (const Chart& c : charts) flats.push_back(Flatten(mesh, info, c, point_of));
+
+  // The padding is halved until the charts fit at all (only for absurd chart counts).
+  const int resolution = std::max(options.resolution, 1);
+  double pad = std::max(options.gutter_texels, 0) / double(resolution);
+  std::vector<Placement> placed;
+  double scale = -1;
+  while (true) {
+    scale = flats.empty() ? 1 : FindScale(flats, pad, &placed);
+    if (scale > 0 || pad == 0) break;
+    pad = pad < 1e-9 ? 0 : pad / 2;
+  }
+
+  if (scale <= 0) {  // unreachable in practice: zero padding always packs at a tiny scale
+    scale = 0;
+    placed.assign(flats.size(), {});
+  }
+
+  mesh.uvs.clear();
+  mesh.face_uvs.assign(nf, Tri{0, 0, 0});
+  for (size_t c = 0; c < charts.size(); ++c) {
+    const FlatChart& flat = flats[c];
+    const Placement& p = placed[c];
+    const int base = int(mesh.uvs.size());
+    for (const D2& q : flat.points) {
+      const D2 s{q.x * scale, q.y * scale};
+      // A quarter turn keeps the chart a rotation; its extent stays inside the padded box.
+      const D2 local = p.rotated ? D2{flat.height * scale - s.y, s.x} : s;
+      mesh.uvs.push_back({float(p.x + pad + local.x), float(p.y + pad + local.y)});
+    }
+    for (size_t i = 0; i < charts[c].faces.size(); ++i) {
+      const Tri& t = flat.faces[i];
+      mesh.face_uvs[charts[c].faces[i]] = {base + t[0], base + t[1], base + t[2]};
+    }
+  }
+  // Faces with invalid indices or positions get a zero-area UV in the corner gutter.
+  bool parked = false;
+  for (int f = 0; f < nf; ++f)
+    if (owner[f] < 0) {
+      if (!parked) mesh.uvs.push_back({0, 0});
+      parked = true;
+      const int idx = int(mesh.uvs.size()) - 1;
+      mesh.face_uvs[f] = {idx, idx, idx};
+    }
+
+  AtlasStats stats;
+  stats.charts = int(charts.size());
+  double uv_total = 0, area_total = 0;
+  std::vector<double> ratio(nf, -1);
+  const double tiny = 1e-12 * info.mean_edge * info.mean_edge;
+  for (int f = 0; f < nf; ++f) {
+    const Tri& t = mesh.face_uvs[f];
+    const double uv = UvArea(mesh.uvs[t[0]], mesh.uvs[t[1]], mesh.uvs[t[2]]);
+    uv_total += uv;
+    if (!info.faces[f].valid || info.faces[f].area <= tiny) continue;
+    area_total += info.faces[f].area;
+    ratio[f] = uv / info.faces[f].area;
+  }
+  stats.utilization = float(uv_total);
+  // Stretch relative to the atlas-wide ratio: 1 means the face got its fair share of texels.
+  if (area_total > 0 && uv_total > 0) {
+    const double global = uv_total / area_total;
+    double lo = std::numeric_limits<double>::infinity(), hi = 0;
+    for (double r : ratio)
+      if (r >= 0) {
+        lo = std::min(lo, r / global);
+        hi = std::max(hi, r / global);
+      }
+    stats.min_stretch = float(lo);
+    stats.max_stretch = float(hi);
+  }
+  return stats;
+}
+
+bool UvTrianglesOverlap(const Mesh& mesh) {
+  if (!mesh.has_uvs()) return false;
+  const int n = std::min(mesh.num_faces(), int(mesh.face_uvs.size()));
+  const int nuv = int(mesh.uvs.size());
+  std::vector<Tri2> tris;
+  tris.reserve(n);
+  Box bounds{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+             -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+  double extent_sum = 0;
+  for (int f = 0; f < n; ++f) {
+    const Tri& t = mesh.face_uvs[f];
+    Tri2 tri;
+    bool ok = true;
+    for (int k = 0; k < 3 && ok; ++k) {
+      ok = t[k] >= 0 && t[k] < nuv && std::isfinite(mesh.uvs[t[k]].x) &&
+           std::isfinite(mesh.uvs[t[k]].y);
+      if (ok) tri[k] = {mesh.uvs[t[k]].x, mesh.uvs[t[k]].y};
+    }
+    if (!ok || SignedArea(tri) == 0) continue;
+    const Box b = BoundsOf(tri);
+    bounds = {std::min(bounds.x0, b.x0), std::min(bounds.y0, b.y0), std::max(bounds.x1, b.x1),
+              std::max(bounds.y1, b.y1)};
+    extent_sum += std::max(b.x1 - b.x0, b.y1 - b.y0);
+    tris.push_back(tri);
+  }
+  if (tris.size() < 2) return false;
+  const double span = std::max(bounds.x1 - bounds.x0, bounds.y1 - bounds.y0);
+  // Penetration below this is float noise of stored UVs, not an overlap.
+  const double eps = 1e-6 * span;
+  const double cell = std::max(extent_sum / double(tris.size()), span / 4096);
+  TriangleHash hash(cell, int(tris.size()));
+  for (int i = 0; i < int(tris.size()); ++i) {
+    const Box box = BoundsOf(tris[i]);
+    const bool hit = hash.AnyOf(box, [&](int j) {
+      return BoxesMeet(box, BoundsOf(tris[j])) && TrianglesOverlap(tris[i], tris[j], eps);
+    });
+    if (hit) return true;
+    hash.Insert(i, box);
+  }
+  return false;
+}
+
+}  // namespace pb

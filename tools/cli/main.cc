@@ -1,1 +1,40 @@
-int main() { return 0; }
+// paintbrush: one binary, one subcommand per process or job.
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "tools/cli/commands.h"
+
+namespace {
+
+struct Command {
+  const char* name;
+  int (*run)(int, char**);
+  const char* summary;
+};
+
+constexpr Command kCommands[] = {
+    {"edit", pb::cli::EditCommand, "run one local edit end to end in this process"},
+    {"preview", pb::cli::PreviewCommand, "turntable contact sheet of a mesh (or an edit's result.glb)"},
+};
+
+void PrintHelp() {
+  std::printf("usage: paintbrush <command> [flags]\n\n"
+              "Paints text-described local textures onto 3D meshes (3D Paintbrush, CVPR 2024).\n\ncommands:\n");
+  for (const Command& c : kCommands) std::printf("  %-12s %s\n", c.name, c.summary);
+  std::printf("\n`paintbrush <command> --help` lists a command's flags.\n");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
+    PrintHelp();
+    return argc < 2 ? 2 : 0;
+  }
+  for (const Command& c : kCommands)
+    if (argv[1] == std::string(c.name)) return c.run(argc, argv);
+  std::fprintf(stderr, "paintbrush: unknown command \"%s\"\n\n", argv[1]);
+  PrintHelp();
+  return 2;
+}

@@ -1,0 +1,370 @@
+#include "coordinator/edit_config.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "common/atomic_file.h"
+
+namespace pb {
+namespace {
+
+using Json = nlohmann::ordered_json;
+
+template <typename E>
+struct EnumName {
+  E value;
+  const char* name;
+};
+
+constexpr EnumName<OutputActivation> kActivations[] = {
+    {OutputActivation::kSigmoid, "sigmoid"}, {OutputActivation::kClamp, "clamp"}, {OutputActivation::kTanh, "tanh"}};
+constexpr EnumName<SamplingMode> kSampling[] = {{SamplingMode::kSurface, "surface"}, {SamplingMode::kTexel, "texel"}};
+constexpr EnumName<AtlasMode> kAtlas[] = {{AtlasMode::kAuto, "auto"}, {AtlasMode::kAlways, "always"}, {AtlasMode::kNever, "never"}};
+constexpr EnumName<StageSelection> kStages[] = {
+    {StageSelection::kCascade, "csd"}, {StageSelection::kStage1Only, "stage1"}, {StageSelection::kStage2Only, "stage2"}};
+constexpr EnumName<Composition> kCompositions[] = {{Composition::kSimultaneous, "simultaneous"},
+                                                   {Composition::kInSeries, "in_series"},
+                                                   {Composition::kIndependent, "independent"}};
+constexpr EnumName<TimestepWeighting> kWeightings[] = {{TimestepWeighting::kOneMinusAlphaBar, "1-alphas_cumprod"},
+                                                       {TimestepWeighting::kUniform, "uniform"}};
+
+template <typename E, size_t N>
+const char* NameOf(const EnumName<E> (&table)[N], E v) {
+  for (const auto& e : table)
+    if (e.value == v) return e.name;
+  return "?";
+}
+
+template <typename E, size_t N>
+absl::Status ParseEnum(const EnumName<E> (&table)[N], const std::string& key, const std::string& text, E& out) {
+  std::vector<std::string> names;
+  for (const auto& e : table) {
+    if (text == e.name) {
+      out = e.value;
+      return absl::OkStatus();
+    }
+    names.push_back(absl::StrCat("\"", e.name, "\""));
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat(key, ": unknown value \"", text, "\"; expected one of ", absl::StrJoin(names, ", ")));
+}
+
+Json FieldToJson(const FieldConfig& f) {
+  return Json{{"fourier_features", f.fourier_features}, {"sigma", f.sigma}, {"width", f.width},
+              {"depth", f.depth}, {"activation", NameOf(kActivations, f.activation)}};
+}
+
+Json ToJson(const EditConfig& c) {
+  Json lambdas = Json::array();
+  for (const LambdaRamp& l : c.lambdas) lambdas.push_back({l.start, l.end});
+  const ModelConfig& m = c.model;
+  return Json{
+      {"mesh", c.mesh},
+      {"object", c.prompt.object},
+      {"edit", c.prompt.edit},
+      {"style", c.prompt.style},
+      {"prefix", c.prompt.prefix},
+      {"prompts",
+       {{"localization", c.prompt.localization}, {"texture", c.prompt.texture}, {"background", c.prompt.background}}},
+      {"steps", c.steps},
+      {"seed", c.seed},
+      {"views", c.views},
+      {"checkpoint_every", c.checkpoint_every},
+      {"snapshots", c.snapshots},
+      {"export", {{"resolution", c.export_resolution}, {"threshold", c.export_options.threshold},
+                  {"dilate_texels", c.export_options.dilate_texels}, {"glb", c.export_options.write_glb}}},
+      {"fields",
+       {{"localization", FieldToJson(m.localization)}, {"texture", FieldToJson(m.texture)},
+        {"background", FieldToJson(m.background)}}},
+      {"render",
+       {{"sampling", NameOf(kSampling, m.sampling)}, {"texture_resolution", m.texture_resolution},
+        {"supersample", m.supersample}, {"shade_localization", m.shade_localization},
+        {"highlight", {m.highlight.x, m.highlight.y, m.highlight.z}}, {"gray", {m.gray.x, m.gray.y, m.gray.z}},
+        {"atlas", NameOf(kAtlas, m.atlas_mode)}, {"atlas_gutter_texels", m.atlas.gutter_texels},
+        {"normalize", m.normalize.enabled}, {"normalize_scale", m.normalize.scale},
+        {"normalize_offset", {m.normalize.offset.x, m.normalize.offset.y, m.normalize.offset.z}},
+        {"threads", m.threads}}},
+      {"cameras",
+       {{"radius", {c.cameras.radius_min, c.cameras.radius_max}},
+        {"elevation", {c.cameras.elevation_min, c.cameras.elevation_max}},
+        {"azimuth", {c.cameras.azimuth_min, c.cameras.azimuth_max}},
+        {"azimuth_offset", c.cameras.azimuth_offset},
+        {"fov_y", c.cameras.fov_y_deg}}},
+      {"optim", {{"learning_rate", m.learning_rate}}},
+      {"guidance",
+       {{"scorer", c.scorer}, {"stage_types", c.stage_types}, {"stage_resolutions", c.stage_resolutions},
+        {"schedule", c.schedule}, {"stages", NameOf(kStages, c.stages)}, {"lambdas", lambdas},
+        {"guidance_scale", c.guidance_scale},
+        {"t_range", {c.distillation.t_min, c.distillation.t_max}},
+        {"s_range", {c.distillation.s_min, c.distillation.s_max}},
+        {"weighting", NameOf(kWeightings, c.distillation.weighting)},
+        {"nan_to_num", c.distillation.nan_to_num}, {"grad_clip", c.distillation.grad_clip}}},
+      {"ablation",
+       {{"composition", NameOf(kCompositions, c.composition)}, {"background_branch", m.background_branch},
+        {"background_from_texture", m.background_from_texture}}},
+  };
+}
+
+// Reads back a JSON whose shape was already checked against ToJson's.
+absl::Status FromJson(const Json& j, EditConfig& c) {
+  ModelConfig& m = c.model;
+  c.mesh = j["mesh"];
+  c.prompt.object = j["object"];
+  c.prompt.edit = j["edit"];
+  c.prompt.style = j["style"];
+  c.prompt.prefix = j["prefix"];
+  c.prompt.localization = j["prompts"]["localization"];
+  c.prompt.texture = j["prompts"]["texture"];
+  c.prompt.background = j["prompts"]["background"];
+  c.steps = j["steps"];
+  c.seed = j["seed"];
+  c.views = j["views"];
+  c.checkpoint_every = j["checkpoint_every"];
+  c.snapshots = j["snapshots"];
+  c.export_resolution = j["export"]["resolution"];
+  c.export_options.threshold = j["export"]["threshold"];
+  c.export_options.dilate_texels = j["export"]["dilate_texels"];
+  c.export_options.write_glb = j["export"]["glb"];
+  const std::pair<const char*, FieldConfig*> fields[] = {
+      {"localization", &m.localization}, {"texture", &m.texture}, {"background", &m.background}};
+  for (const auto& [name, f] : fields) {
+    const Json& fj = j["fields"][name];
+    f->fourier_features = fj["fourier_features"];
+    f->sigma = fj["sigma"];
+    f->width = fj["width"];
+    f->depth = fj["depth"];
+    RETURN_IF_ERROR(ParseEnum(kActivations, absl::StrCat("fields.", name, ".activation"), fj["activation"], f->activation));
+  }
+  const Json& r = j["render"];
+  RETURN_IF_ERROR(ParseEnum(kSampling, "render.sampling", r["sampling"], m.sampling));
+  m.texture_resolution = r["texture_resolution"];
+  m.supersample = r["supersample"];
+  m.shade_localization = r["shade_localization"];
+  auto vec3 = [](const Json& a, const std::string& key, Vec3& out) -> absl::Status {
+    if (!a.is_array() || a.size() != 3) return absl::InvalidArgumentError(absl::StrCat(key, ": expected [x, y, z]"));
+    out = {a[0], a[1], a[2]};
+    return absl::OkStatus();
+  };
+  auto pair = [](const Json& a, const std::string& key, auto& lo, auto& hi) -> absl::Status {
+    if (!a.is_array() || a.size() != 2) return absl::InvalidArgumentError(absl::StrCat(key, ": expected [min, max]"));
+    a[0].get_to(lo);
+    a[1].get_to(hi);
+    return absl::OkStatus();
+  };
+  RETURN_IF_ERROR(vec3(r["highlight"], "render.highlight", m.highlight));
+  RETURN_IF_ERROR(vec3(r["gray"], "render.gray", m.gray));
+  RETURN_IF_ERROR(ParseEnum(kAtlas, "render.atlas", r["atlas"], m.atlas_mode));
+  m.atlas.gutter_texels = r["atlas_gutter_texels"];
+  m.normalize.enabled = r["normalize"];
+  m.normalize.scale = r["normalize_scale"];
+  RETURN_IF_ERROR(vec3(r["normalize_offset"], "render.normalize_offset", m.normalize.offset));
+  m.threads = r["threads"];
+  const Json& cam = j["cameras"];
+  RETURN_IF_ERROR(pair(cam["radius"], "cameras.radius", c.cameras.radius_min, c.cameras.radius_max));
+  RETURN_IF_ERROR(pair(cam["elevation"], "cameras.elevation", c.cameras.elevation_min, c.cameras.elevation_max));
+  RETURN_IF_ERROR(pair(cam["azimuth"], "cameras.azimuth", c.cameras.azimuth_min, c.cameras.azimuth_max));
+  c.cameras.azimuth_offset = cam["azimuth_offset"];
+  c.cameras.fov_y_deg = cam["fov_y"];
+  m.learning_rate = j["optim"]["learning_rate"];
+  const Json& g = j["guidance"];
+  c.scorer = g["scorer"];
+  c.stage_types = g["stage_types"].get<std::vector<std::string>>();
+  c.stage_resolutions = g["stage_resolutions"].get<std::vector<int>>();
+  c.schedule = g["schedule"];
+  RETURN_IF_ERROR(ParseEnum(kStages, "guidance.stages", g["stages"], c.stages));
+  c.lambdas.clear();
+  for (size_t i = 0; i < g["lambdas"].size(); ++i) {
+    LambdaRamp l;
+    RETURN_IF_ERROR(pair(g["lambdas"][i], absl::StrCat("guidance.lambdas[", i, "]"), l.start, l.end));
+    c.lambdas.push_back(l);
+  }
+  c.guidance_scale = g["guidance_scale"];
+  RETURN_IF_ERROR(pair(g["t_range"], "guidance.t_range", c.distillation.t_min, c.distillation.t_max));
+  RETURN_IF_ERROR(pair(g["s_range"], "guidance.s_range", c.distillation.s_min, c.distillation.s_max));
+  RETURN_IF_ERROR(ParseEnum(kWeightings, "guidance.weighting", g["weighting"], c.distillation.weighting));
+  c.distillation.nan_to_num = g["nan_to_num"];
+  c.distillation.grad_clip = g["grad_clip"];
+  const Json& a = j["ablation"];
+  RETURN_IF_ERROR(ParseEnum(kCompositions, "ablation.composition", a["composition"], c.composition));
+  m.background_branch = a["background_branch"];
+  m.background_from_texture = a["background_from_texture"];
+  return absl::OkStatus();
+}
+
+const char* TypeName(const Json& v) {
+  if (v.is_boolean()) return "a boolean";
+  if (v.is_number_integer()) return "an integer";
+  if (v.is_number()) return "a number";
+  if (v.is_string()) return "a string";
+  if (v.is_array()) return "a list";
+  if (v.is_object()) return "a mapping";
+  return "null";
+}
+
+// Whether `in` may replace `def`: same kind, integers where integers are expected.
+bool Compatible(const Json& def, const Json& in) {
+  if (def.is_number_integer()) return in.is_number_integer() && (def.is_number_unsigned() ? in >= 0 : true);
+  if (def.is_number()) return in.is_number();
+  if (def.is_array()) {
+    if (!in.is_array()) return false;
+    if (def.empty()) return true;
+    for (const Json& e : in)
+      if (!(Compatible(def[0], e) || (def[0].is_array() && e.is_array()))) return false;
+    return true;
+  }
+  return def.type() == in.type();
+}
+
+absl::Status StrictMerge(Json& def, const Json& in, const std::string& path) {
+  if (!in.is_object())
+    return absl::InvalidArgumentError(absl::StrCat(path.empty() ? "config" : path, ": expected a mapping"));
+  for (auto it = in.begin(); it != in.end(); ++it) {
+    const std::string key = path.empty() ? it.key() : absl::StrCat(path, ".", it.key());
+    if (!def.contains(it.key())) {
+      std::vector<std::string> known;
+      for (auto d = def.begin(); d != def.end(); ++d) known.push_back(d.key());
+      return absl::InvalidArgumentError(
+          absl::StrCat(key, ": unknown key; known keys here: ", absl::StrJoin(known, ", ")));
+    }
+    Json& slot = def[it.key()];
+    if (slot.is_object()) {
+      RETURN_IF_ERROR(StrictMerge(slot, it.value(), key));
+    } else if (!Compatible(slot, it.value())) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(key, ": expected ", TypeName(slot), ", got ", TypeName(it.value())));
+    } else {
+      slot = it.value();
+    }
+  }
+  return absl::OkStatus();
+}
+
+Json YamlToJson(const YAML::Node& node) {
+  switch (node.Type()) {
+    case YAML::NodeType::Map: {
+      Json j = Json::object();
+      for (const auto& kv : node) j[kv.first.as<std::string>()] = YamlToJson(kv.second);
+      return j;
+    }
+    case YAML::NodeType::Sequence: {
+      Json j = Json::array();
+      for (const auto& v : node) j.push_back(YamlToJson(v));
+      return j;
+    }
+    case YAML::NodeType::Scalar: {
+      const std::string s = node.Scalar();
+      if (node.Tag() == "!") return s;  // quoted
+      if (s == "true" || s == "True") return true;
+      if (s == "false" || s == "False") return false;
+      try {
+        size_t used = 0;
+        const long long i = std::stoll(s, &used);
+        if (used == s.size()) return i;
+        const double d = std::stod(s, &used);
+        if (used == s.size()) return d;
+      } catch (...) {
+      }
+      return s;
+    }
+    default:
+      return nullptr;
+  }
+}
+
+}  // namespace
+
+const char* StageSelectionName(StageSelection s) { return NameOf(kStages, s); }
+const char* CompositionName(Composition c) { return NameOf(kCompositions, c); }
+
+absl::Status ApplyPreset(const std::string& name, EditConfig& c) {
+  if (name == "paper") return absl::OkStatus();
+  if (name != "fast") return absl::InvalidArgumentError(absl::StrCat("unknown preset \"", name, "\"; expected paper or fast"));
+  // Narrow fields and small renders: seconds per step on two CPU cores instead of minutes.
+  for (FieldConfig* f : {&c.model.localization, &c.model.texture, &c.model.background}) {
+    f->width = 64;
+    f->fourier_features = 64;
+  }
+  c.stage_resolutions = {32, 128};
+  c.steps = 300;
+  c.checkpoint_every = 50;
+  c.export_resolution = 512;
+  c.model.texture_resolution = 256;
+  c.model.learning_rate = 1e-3;
+  c.lambdas = {{1.0, 1.0}, {0.0, 0.8}};
+  return absl::OkStatus();
+}
+
+std::string EditConfigToJson(const EditConfig& config, int indent) { return ToJson(config).dump(indent); }
+
+absl::Status MergeEditConfig(const std::string& text, const std::string& source, EditConfig& config) {
+  Json in;
+  try {
+    const size_t first = text.find_first_not_of(" \t\r\n");
+    if (first != std::string::npos && text[first] == '{') {
+      in = Json::parse(text);
+    } else {
+      in = YamlToJson(YAML::Load(text));
+      if (in.is_null()) in = Json::object();
+    }
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": not valid JSON or YAML: ", e.what()));
+  }
+  Json merged = ToJson(config);
+  absl::Status st = StrictMerge(merged, in, "");
+  if (!st.ok()) return absl::InvalidArgumentError(absl::StrCat(source, ": ", st.message()));
+  try {
+    st = FromJson(merged, config);
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": ", e.what()));
+  }
+  if (!st.ok()) return absl::InvalidArgumentError(absl::StrCat(source, ": ", st.message()));
+  return absl::OkStatus();
+}
+
+absl::Status LoadEditConfigFile(const std::string& path, EditConfig& config) {
+  ASSIGN_OR_RETURN(const std::string text, ReadFile(path));
+  return MergeEditConfig(text, path, config);
+}
+
+absl::Status ValidateEditConfig(const EditConfig& c) {
+  auto bad = [](auto... parts) { return absl::InvalidArgumentError(absl::StrCat(parts...)); };
+  if (c.mesh.empty()) return bad("mesh: must name a file or builtin:NAME");
+  if (c.steps <= 0) return bad("steps: must be > 0, got ", c.steps);
+  if (c.views < 1 || c.views > 64) return bad("views: must be in [1, 64], got ", c.views);
+  if (c.checkpoint_every < 0) return bad("checkpoint_every: must be >= 0 (0 = only at the end)");
+  if (c.snapshots < 0 || c.snapshots > 64) return bad("snapshots: must be in [0, 64]");
+  if (c.export_resolution < 8 || c.export_resolution > 8192) return bad("export.resolution: must be in [8, 8192]");
+  if (!(c.export_options.threshold >= 0 && c.export_options.threshold <= 1)) return bad("export.threshold: must be in [0, 1]");
+  if (c.stage_resolutions.empty() || c.stage_resolutions.size() > 4)
+    return bad("guidance.stage_resolutions: between 1 and 4 stages");
+  if (!c.stage_types.empty() && c.stage_types.size() != c.stage_resolutions.size())
+    return bad("guidance.stage_types: ", c.stage_types.size(), " types for ", c.stage_resolutions.size(), " stages");
+  if (c.lambdas.size() != c.stage_resolutions.size())
+    return bad("guidance.lambdas: ", c.lambdas.size(), " ramps for ", c.stage_resolutions.size(), " stages");
+  for (size_t i = 0; i < c.lambdas.size(); ++i)
+    for (double v : {c.lambdas[i].start, c.lambdas[i].end})
+      if (!std::isfinite(v) || v < 0) return bad("guidance.lambdas[", i, "]: must be finite and >= 0, got ", v);
+  if (c.stages == StageSelection::kStage2Only && c.stage_resolutions.size() < 2)
+    return bad("guidance.stages = stage2 needs at least two stages");
+  const auto& d = c.distillation;
+  if (d.t_min < 0 || d.t_max < d.t_min || d.t_max > 999) return bad("guidance.t_range: need 0 <= min <= max <= 999");
+  if (d.s_min < 0 || d.s_max < d.s_min || d.s_max > 999) return bad("guidance.s_range: need 0 <= min <= max <= 999");
+  if (!std::isfinite(d.grad_clip) || d.grad_clip < 0) return bad("guidance.grad_clip: must be >= 0 (0 = off)");
+  if (!std::isfinite(c.guidance_scale) || c.guidance_scale < 0) return bad("guidance.guidance_scale: must be >= 0");
+  const auto& cam = c.cameras;
+  if (!(cam.radius_min > 0 && cam.radius_max >= cam.radius_min)) return bad("cameras.radius: need 0 < min <= max");
+  if (!(cam.elevation_max >= cam.elevation_min)) return bad("cameras.elevation: need min <= max");
+  if (!(cam.fov_y_deg > 1 && cam.fov_y_deg < 179)) return bad("cameras.fov_y: must be in (1, 179) degrees");
+  if (c.composition == Composition::kInSeries && c.steps < 2) return bad("ablation.composition in_series needs >= 2 steps");
+  if (!c.model.background_branch && c.model.background_from_texture)
+    return bad("ablation.background_from_texture needs background_branch");
+  ASSIGN_OR_RETURN(BranchPrompts prompts, BuildPrompts(c.prompt));
+  (void)prompts;
+  return absl::OkStatus();
+}
+
+}  // namespace pb

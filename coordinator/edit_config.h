@@ -1,0 +1,65 @@
+/** @file edit_config.h
+ *  @brief Everything that defines one edit. One schema for flags, JSON and YAML files:
+ *  defaults live here, unknown keys are rejected, `--print-config` shows the full set. */
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/status.h"
+#include "coordinator/prompts.h"
+#include "coordinator/score_distillation.h"
+#include "renderer/camera.h"
+#include "renderer/edit_model.h"
+
+namespace pb {
+
+/// Which cascade stages supervise the edit (the paper's CSD ablation).
+enum class StageSelection { kCascade, kStage1Only, kStage2Only };
+/// How localization and texture are optimized (the paper's Fig. "simultaneous").
+enum class Composition { kSimultaneous, kInSeries, kIndependent };
+
+struct EditConfig {
+  std::string mesh = "builtin:creature";
+  PromptSpec prompt;
+  int steps = 5000;
+  uint64_t seed = 0;
+  int views = 4;
+  int checkpoint_every = 150;
+  int snapshots = 8;  // rows of progress.png
+  int export_resolution = 1024;
+  ExportOptions export_options;
+
+  ModelConfig model;  // stage_resolutions come from the scorer stages
+  CameraSampling cameras;
+
+  // Guidance.
+  std::string scorer = "mock";                 // "mock" or one backend type for every stage
+  std::vector<std::string> stage_types;        // per stage; empty = `scorer` for each
+  std::vector<int> stage_resolutions{64, 256};  // for in-process backends
+  std::string schedule = "cosine";
+  std::vector<LambdaRamp> lambdas{{1.0, 1.0}, {0.0, 0.8}};
+  double guidance_scale = 20;
+  DistillationSettings distillation;
+  StageSelection stages = StageSelection::kCascade;
+  Composition composition = Composition::kSimultaneous;
+};
+
+/// The authors' settings (the defaults above) or a CPU-friendly set: "paper" | "fast".
+absl::Status ApplyPreset(const std::string& name, EditConfig& config);
+
+/// Full config as JSON text (every key, every default).
+std::string EditConfigToJson(const EditConfig& config, int indent = 2);
+/// Merges a JSON or YAML document into `config`; unknown keys and wrong types are errors that
+/// name the key path (e.g. "fields.texture.width: expected an integer").
+absl::Status MergeEditConfig(const std::string& text, const std::string& source, EditConfig& config);
+absl::Status LoadEditConfigFile(const std::string& path, EditConfig& config);
+
+/// Range and consistency checks run once before an edit starts.
+absl::Status ValidateEditConfig(const EditConfig& config);
+
+const char* StageSelectionName(StageSelection s);
+const char* CompositionName(Composition c);
+
+}  // namespace pb

@@ -1,0 +1,82 @@
+/** @file edit_loop.h
+ *  @brief The score-distillation loop of one edit: cameras, renders, per-stage scoring,
+ *  lambda_i * w(t) weighting, Apply; checkpoints, resume, progress and the output folder. */
+#pragma once
+
+#include <array>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/status.h"
+#include "coordinator/edit_config.h"
+#include "renderer/edit_model.h"
+#include "scorer/cascade_stage.h"
+
+namespace pb {
+
+/// Seconds spent per part of the loop, summed over all steps (including resumed ones).
+struct EditTimings {
+  double render = 0;               // rasterize + field forward + compositing
+  std::vector<double> stage;       // scoring, per cascade stage
+  double apply = 0;                // backward + Adam
+  double checkpoint = 0, snapshot = 0, export_ = 0;
+};
+
+struct StepReport {
+  int step = 0;  // steps done
+  int total = 0;
+  /// losses[stage][branch] of this step (the authors' surrogate loss; 0 where not scored).
+  std::vector<std::array<double, kNumBranches>> losses;
+  double grad_norm = 0;
+};
+
+struct RunOptions {
+  std::string out_dir;
+  bool progress_bar = true;
+  /// Stop (after writing a checkpoint) once this many steps are done: an interrupted run, for tests.
+  int stop_after = -1;
+  std::function<void(const StepReport&)> on_step;
+};
+
+struct EditResult {
+  int steps_done = 0;
+  bool finished = false;  // false when stopped by RunOptions::stop_after
+  StepReport last;
+  EditTimings timings;
+};
+
+/// Creates the in-process stages the config names (mock backends, ...), one per stage.
+absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config);
+
+class EditLoop {
+ public:
+  /// Loads the mesh, builds prompts and the model; `stages` must match config.stage_resolutions.
+  static absl::StatusOr<std::unique_ptr<EditLoop>> Create(const EditConfig& config,
+                                                          std::vector<std::unique_ptr<CascadeStage>> stages);
+  /// Reads `<dir>/checkpoint`: the config it was started with and the state after its last step.
+  static absl::StatusOr<EditConfig> ReadCheckpointConfig(const std::string& dir);
+  absl::Status Resume(const std::string& dir);
+
+  /// Runs to config.steps (or options.stop_after), then exports into options.out_dir.
+  absl::StatusOr<EditResult> Run(const RunOptions& options);
+
+  /// One optimization step (public for benchmarks and the distributed coordinator's tests).
+  absl::StatusOr<StepReport> Step();
+  int step() const;
+  const EditTimings& timings() const;
+  EditModel& model();
+  ~EditLoop();
+
+ private:
+  struct State;
+  explicit EditLoop(std::unique_ptr<State> state);
+  std::unique_ptr<State> s_;
+};
+
+/// Convenience: MakeLocalStages + Create (+ Resume) + Run.
+absl::StatusOr<EditResult> RunLocalEdit(const EditConfig& config, const RunOptions& options,
+                                        const std::string& resume_dir = "");
+
+}  // namespace pb

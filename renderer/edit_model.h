@@ -1,0 +1,126 @@
+/** @file edit_model.h
+ *  @brief The renderer/optimizer of one edit: the mesh, its atlas and texel map, the three
+ *  neural fields (localization, texture, background), branch renders at every stage
+ *  resolution, and Apply (backprop of image gradients + Adam). Torch stays behind this header. */
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/image.h"
+#include "common/status.h"
+#include "renderer/camera.h"
+#include "renderer/mesh.h"
+#include "renderer/texture_export.h"
+#include "renderer/uv_atlas.h"
+
+namespace pb {
+
+enum class OutputActivation { kSigmoid, kClamp, kTanh };
+enum class SamplingMode {
+  kSurface,  // evaluate the fields at the visible pixels' surface points (default, fast)
+  kTexel,    // evaluate at texel points, bake maps, sample them bilinearly (the paper's way)
+};
+/// How the texture branch uses the localization (the paper's simultaneous-vs-independent ablation).
+enum class TextureMasking {
+  kMasked,          // p * tex + (1 - p) * gray, gradients reach both fields (simultaneous)
+  kMaskedDetached,  // same image, but no gradient from the texture branch into the localization
+  kUnmasked,        // tex over the whole object (independent: composed with p only at export)
+};
+enum class AtlasMode { kAuto, kAlways, kNever };  // kAuto: re-atlas when UVs are missing or overlap
+
+struct FieldConfig {
+  int fourier_features = 256;
+  float sigma = 12.f;
+  int width = 256;
+  int depth = 4;  // hidden 256x256 blocks after the first; 6 linear layers in all at depth 4
+  OutputActivation activation = OutputActivation::kSigmoid;
+};
+
+struct ModelConfig {
+  FieldConfig localization{256, 12.f};
+  FieldConfig texture{256, 24.f};
+  FieldConfig background{256, 24.f};
+  SamplingMode sampling = SamplingMode::kSurface;
+  /// Ascending stage resolutions; the highest is rendered, the others are area-downsampled
+  /// from it, so each must divide the highest.
+  std::vector<int> stage_resolutions{64, 256};
+  int supersample = 1;            // render at highest * supersample, then area-downsample
+  int texture_resolution = 1024;  // texel-mode map size
+  double learning_rate = 1e-4;
+  Vec3 highlight{0.8f, 1.0f, 0.0f};
+  Vec3 gray{0.71f, 0.71f, 0.71f};
+  bool shade_localization = true;  // the authors light only the localization branch
+  bool background_branch = true;
+  bool background_from_texture = false;  // background branch uses the texture field
+  TextureMasking texture_masking = TextureMasking::kMasked;
+  AtlasMode atlas_mode = AtlasMode::kAuto;
+  AtlasOptions atlas;
+  NormalizeOptions normalize;
+  uint64_t seed = 0;
+  int threads = 0;  // torch and rasterizer threads; 0 = all cores
+};
+
+enum Branch : int { kLocalizationBranch = 0, kTextureBranch = 1, kBackgroundBranch = 2 };
+constexpr int kNumBranches = 3;
+const char* BranchName(int branch);
+
+/// images[branch][stage]: [B,3,R_stage,R_stage] in [0,1]. A branch that is switched off has
+/// no stage entries.
+struct BranchImages {
+  std::array<std::vector<ImageBatch>, kNumBranches> images;
+};
+
+struct ApplyOptions {
+  bool update_localization = true;
+  bool update_texture = true;
+  bool update_background = true;
+};
+
+struct ApplyStats {
+  double grad_norm = 0;  // L2 norm of all parameter gradients before the Adam step
+  int step = 0;          // optimizer steps taken so far (after this one)
+};
+
+class EditModel {
+ public:
+  /// Normalizes the mesh, builds the atlas (if needed) and the fields from `config.seed`.
+  static absl::StatusOr<std::unique_ptr<EditModel>> Create(Mesh mesh, const ModelConfig& config);
+  ~EditModel();
+
+  /// Renders the three branches for `cameras` at every stage resolution and keeps the graph
+  /// for the next Apply().
+  absl::StatusOr<BranchImages> Render(const std::vector<Camera>& cameras);
+
+  /// Backpropagates d loss / d image (same layout as the last Render; an empty stage or branch
+  /// contributes nothing) and takes one Adam step on the fields selected by `options`.
+  absl::StatusOr<ApplyStats> Apply(const BranchImages& gradients, const ApplyOptions& options = {});
+
+  /// Fields, optimizer state and step counter.
+  absl::StatusOr<std::string> SaveCheckpoint() const;
+  absl::Status LoadCheckpoint(const std::string& bytes);
+
+  /// Queries the fields at every texel of a `resolution` atlas (super-resolution export).
+  absl::StatusOr<TextureMaps> BakeMaps(int resolution);
+
+  /// The per-view surface-point count of the last Render (coverage of the object).
+  const std::vector<int>& last_coverage() const;
+  /// The normalized, atlased mesh the fields live on; `source_mesh` keeps the original UVs.
+  const Mesh& mesh() const;
+  const Mesh& source_mesh() const;
+  const Similarity& normalization() const;
+  const AtlasStats& atlas_stats() const;
+  const ModelConfig& config() const;
+  int step() const;
+  int64_t num_parameters() const;
+
+ private:
+  struct Impl;
+  explicit EditModel(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace pb

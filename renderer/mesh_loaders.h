@@ -1,0 +1,43 @@
+/** @file mesh_loaders.h
+ *  @brief Format-specific loaders behind LoadMesh, and helpers they share (internal header).
+ *
+ *  Error codes used by every loader: NotFound for a missing file, ResourceExhausted for input
+ *  over a LoadOptions limit, InvalidArgument for everything malformed. */
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "common/image.h"
+#include "common/status.h"
+#include "renderer/mesh.h"
+
+namespace pb {
+
+/// Wavefront OBJ with its MTL (Kd, map_Kd), groups/objects as face labels.
+absl::StatusOr<Mesh> LoadObj(const std::string& path, const LoadOptions& options);
+
+/// glTF 2.0 (.gltf, or binary .glb): every triangle primitive of the default scene, baked
+/// through its node transforms, positions welded.
+absl::StatusOr<Mesh> LoadGltf(const std::string& path, const LoadOptions& options);
+
+/// Builds "builtin:sphere", "builtin:cube" or "builtin:creature" (with "?key=value&..." params).
+absl::StatusOr<Mesh> MakeBuiltinMesh(const std::string& spec, const LoadOptions& options);
+
+/// Names accepted after "builtin:".
+std::vector<std::string> BuiltinMeshNames();
+
+/// Part names of builtin:creature, in label order.
+const std::vector<std::string>& CreaturePartNames();
+
+/// Reads a whole file, refusing it (before reading) when larger than `max_bytes`.
+absl::StatusOr<std::string> ReadMeshFile(const std::string& path, int64_t max_bytes);
+
+/// Drops degenerate faces (a repeated position index or numerically zero area) with their
+/// face_uvs / face_normals / face_labels entries; adds the number to mesh.degenerate_skipped.
+void RemoveDegenerateFaces(Mesh& mesh);
+
+/// Expands grey / grey+alpha images to RGB / RGBA so `Mesh::base_color` is always RGB(A).
+Image ToRgbOrRgba(Image image);
+
+}  // namespace pb

@@ -1,0 +1,186 @@
+#include "tests/geometry/mesh_test_util.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <utility>
+
+#include "absl/strings/escaping.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+
+namespace pb::mesh_test {
+namespace {
+
+namespace fs = std::filesystem;
+
+template <typename T>
+std::string Bytes(const std::vector<T>& values) {
+  std::string out(values.size() * sizeof(T), '\0');
+  if (!values.empty()) std::memcpy(out.data(), values.data(), out.size());
+  return out;
+}
+
+void AppendU32(std::string* out, uint32_t v) {
+  for (int i = 0; i < 4; ++i) out->push_back(char((v >> (8 * i)) & 0xFF));
+}
+
+std::string Array(const char* key, const std::vector<std::string>& items) {
+  return items.empty() ? "" : absl::StrCat(",\"", key, "\":[", absl::StrJoin(items, ","), "]");
+}
+
+}  // namespace
+
+ScratchDir::ScratchDir() {
+  static std::atomic<int> counter{0};
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  const std::string name =
+      info ? absl::StrCat(info->test_suite_name(), "_", info->name()) : std::string("mesh");
+  path_ =
+      (fs::path(::testing::TempDir()) / absl::StrCat("pb_", name, "_", ::getpid(), "_", counter++))
+          .string();
+  fs::remove_all(path_);
+  fs::create_directories(path_);
+}
+
+ScratchDir::~ScratchDir() {
+  std::error_code ec;
+  fs::remove_all(path_, ec);
+}
+
+std::string ScratchDir::Write(const std::string& name, const std::string& contents) const {
+  const fs::path file = fs::path(path_) / name;
+  fs::create_directories(file.parent_path());
+  std::ofstream(file, std::ios::binary) << contents;
+  return file.string();
+}
+
+int GltfWriter::AddView(const std::string& bytes) {
+  while (bin_.size() % 4 != 0) bin_.push_back('\0');
+  buffer_views.push_back(absl::StrCat(R"({"buffer":0,"byteOffset":)", bin_.size(),
+                                      R"(,"byteLength":)", bytes.size(), "}"));
+  bin_ += bytes;
+  return int(buffer_views.size()) - 1;
+}
+
+int GltfWriter::AddBytes(const std::string& bytes) { return AddView(bytes); }
+
+int GltfWriter::AddVec3(const std::vector<Vec3>& values) {
+  std::vector<float> flat;
+  for (const Vec3& v : values) flat.insert(flat.end(), {v.x, v.y, v.z});
+  const int view = AddView(Bytes(flat));
+  accessors.push_back(absl::StrCat(R"({"bufferView":)", view, R"(,"componentType":5126,"count":)",
+                                   values.size(), R"(,"type":"VEC3"})"));
+  return int(accessors.size()) - 1;
+}
+
+int GltfWriter::AddVec2(const std::vector<Vec2>& values) {
+  std::vector<float> flat;
+  for (const Vec2& v : values) flat.insert(flat.end(), {v.x, v.y});
+  const int view = AddView(Bytes(flat));
+  accessors.push_back(absl::StrCat(R"({"bufferView":)", view, R"(,"componentType":5126,"count":)",
+                                   values.size(), R"(,"type":"VEC2"})"));
+  return int(accessors.size()) - 1;
+}
+
+int GltfWriter::AddIndices(const std::vector<uint32_t>& indices) {
+  const int view = AddView(Bytes(indices));
+  accessors.push_back(absl::StrCat(R"({"bufferView":)", view, R"(,"componentType":5125,"count":)",
+                                   indices.size(), R"(,"type":"SCALAR"})"));
+  return int(accessors.size()) - 1;
+}
+
+std::string GltfWriter::Document(const std::string& buffer_json) const {
+  std::string doc = R"({"asset":{"version":"2.0"})";
+  if (scene >= 0) absl::StrAppend(&doc, ",\"scene\":", scene);
+  absl::StrAppend(&doc, Array("scenes", scenes), Array("nodes", nodes), Array("meshes", meshes),
+                  Array("materials", materials), Array("textures", textures),
+                  Array("images", images), Array("accessors", accessors),
+                  Array("bufferViews", buffer_views), ",\"buffers\":[", buffer_json, "]}");
+  return doc;
+}
+
+std::string GltfWriter::Json() const {
+  return Document(absl::StrCat(R"({"byteLength":)", bin_.size(),
+                               R"(,"uri":"data:application/octet-stream;base64,)",
+                               absl::Base64Escape(bin_), "\"}"));
+}
+
+std::string GltfWriter::Glb() const {
+  std::string json = Document(absl::StrCat(R"({"byteLength":)", bin_.size(), "}"));
+  while (json.size() % 4 != 0) json.push_back(' ');
+  std::string bin = bin_;
+  while (bin.size() % 4 != 0) bin.push_back('\0');
+  std::string out = "glTF";
+  AppendU32(&out, 2);
+  AppendU32(&out, uint32_t(12 + 8 + json.size() + 8 + bin.size()));
+  AppendU32(&out, uint32_t(json.size()));
+  AppendU32(&out, 0x4E4F534A);  // "JSON"
+  out += json;
+  AppendU32(&out, uint32_t(bin.size()));
+  AppendU32(&out, 0x004E4942);  // "BIN\0"
+  out += bin;
+  return out;
+}
+
+EdgeReport AnalyzeEdges(const Mesh& mesh) {
+  struct Use {
+    int count = 0, forward = 0;
+    int label = -1;
+    bool mixed = false;
+  };
+  std::map<std::pair<int, int>, Use> uses;
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    const int label = mesh.face_labels.empty() ? 0 : mesh.face_labels[f];
+    for (int k = 0; k < 3; ++k) {
+      const int a = mesh.faces[f][k], b = mesh.faces[f][(k + 1) % 3];
+      Use& use = uses[std::minmax(a, b)];
+      ++use.count;
+      if (a < b) ++use.forward;
+      if (use.label >= 0 && use.label != label) use.mixed = true;
+      use.label = label;
+    }
+  }
+  EdgeReport report;
+  report.edges = int(uses.size());
+  for (const auto& [edge, use] : uses) {
+    report.not_two_faces += use.count != 2;
+    report.mixed_labels += use.mixed;
+    report.same_direction += use.count == 2 && use.forward != 1;
+  }
+  return report;
+}
+
+double SignedVolume(const Mesh& mesh, int label) {
+  double volume = 0;
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    if (label >= 0 && mesh.face_labels[f] != label) continue;
+    const Vec3 a = mesh.positions[mesh.faces[f][0]], b = mesh.positions[mesh.faces[f][1]],
+               c = mesh.positions[mesh.faces[f][2]];
+    volume += Dot(a, Cross(b, c)) / 6.0;
+  }
+  return volume;
+}
+
+void LabelBounds(const Mesh& mesh, int label, Vec3* lo, Vec3* hi) {
+  const float inf = std::numeric_limits<float>::infinity();
+  *lo = {inf, inf, inf};
+  *hi = {-inf, -inf, -inf};
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    if (label >= 0 && mesh.face_labels[f] != label) continue;
+    for (int i : mesh.faces[f]) {
+      const Vec3 p = mesh.positions[i];
+      *lo = {std::min(lo->x, p.x), std::min(lo->y, p.y), std::min(lo->z, p.z)};
+      *hi = {std::max(hi->x, p.x), std::max(hi->y, p.y), std::max(hi->z, p.z)};
+    }
+  }
+}
+
+}  // namespace pb::mesh_test

@@ -1,0 +1,10 @@
+/** @file commands.h
+ *  @brief The `paintbrush` subcommands; each returns the process exit code. */
+#pragma once
+
+namespace pb::cli {
+
+int EditCommand(int argc, char** argv);
+int PreviewCommand(int argc, char** argv);
+
+}  // namespace pb::cli
