@@ -135,23 +135,33 @@ Mesh Cube(int n) {
 
 // One creature part: a unit icosphere stretched along `axis` (half-length `half_length`,
 // cross radii `r1`, `r2`) and tapered so the cross-section scales by 1 + taper * s, s in [-1, 1]
-// running along the axis.
+// running along the axis. `bluntness` n reshapes the profile from the circle (n = 2, an
+// ellipsoid) towards a rounded box |s|^n + r^n = 1, so legs end in flat feet, not points.
 struct Part {
   Vec3 center, axis;
   float half_length, r1, r2, taper;
+  float bluntness;
   int subdiv;
 };
+
+// Radial factor taking the sphere's cross-section radius sqrt(1 - s^2) to (1 - |s|^n)^(1/n).
+float ProfileScale(float s, float n) {
+  const float r2 = 1 - s * s;
+  if (r2 < 1e-12f) return 1;
+  return std::pow(std::max(0.f, 1 - std::pow(std::fabs(s), n)), 1 / n) / std::sqrt(r2);
+}
 
 void AddPart(const Part& part, int label, Mesh& mesh) {
   const Mesh unit = Icosphere(part.subdiv);
   const Vec3 d = Normalize(part.axis);
   const Vec3 helper = std::fabs(d.y) > 0.9f ? Vec3{0, 0, 1} : Vec3{0, 1, 0};
-  // (e1, e2, d) is right-handed, so the map keeps the sphere's outward winding.
+  // (e1, e2, d) is right-handed and every factor is positive, so the map keeps the sphere's
+  // outward winding (and, being injective, its closedness).
   const Vec3 e1 = Normalize(Cross(helper, d));
   const Vec3 e2 = Cross(d, e1);
   const int base = int(mesh.positions.size());
   for (const Vec3& p : unit.positions) {
-    const float s = 1 + part.taper * p.z;
+    const float s = (1 + part.taper * p.z) * ProfileScale(p.z, part.bluntness);
     mesh.positions.push_back(part.center + d * (p.z * part.half_length) + e1 * (p.x * part.r1 * s) +
                              e2 * (p.y * part.r2 * s));
   }
@@ -168,7 +178,7 @@ Mesh Creature(uint64_t seed) {
   const float body_length = float(rng.Uniform(1.6, 2.4));
   const float body_width = float(rng.Uniform(0.6, 1.0));
   const float body_height = float(rng.Uniform(0.6, 1.0));
-  const float head_size = float(rng.Uniform(0.3, 0.55));
+  const float head_size = float(rng.Uniform(0.25, 0.42));
   const float head_lift = float(rng.Uniform(0.0, 0.6));
   const float leg_length = float(rng.Uniform(0.5, 1.2));
   const float leg_thickness = float(rng.Uniform(0.1, 0.2));
@@ -179,9 +189,9 @@ Mesh Creature(uint64_t seed) {
   // Legs reach into the lower part of the body, so parts overlap instead of leaving gaps.
   const float body_y = leg_length + 0.6f * half_h;
   Mesh mesh;
-  AddPart({{0, body_y, 0}, {0, 0, 1}, half_l, half_w, half_h, 0, 3}, 0, mesh);
+  AddPart({{0, body_y, 0}, {0, 0, 1}, half_l, half_w, half_h, 0, 2.3f, 3}, 0, mesh);
   const Vec3 head{0, body_y + half_h * (0.4f + head_lift), half_l * 0.85f + head_size * 0.6f};
-  AddPart({head, {0, 0, 1}, head_size * 1.2f, head_size * 0.9f, head_size, -0.15f, 3}, 1, mesh);
+  AddPart({head, {0, 0, 1}, head_size * 1.2f, head_size * 0.9f, head_size, -0.15f, 2, 3}, 1, mesh);
   const float leg_half = body_y / 2;
   const float leg_x = half_w * 0.6f, leg_z = half_l * 0.65f;
   const Vec3 leg_at[4] = {{leg_x, leg_half, leg_z},     // front left
@@ -189,12 +199,13 @@ Mesh Creature(uint64_t seed) {
                           {leg_x, leg_half, -leg_z},    // back left
                           {-leg_x, leg_half, -leg_z}};  // back right
   for (int i = 0; i < 4; ++i)
-    AddPart({leg_at[i], {0, 1, 0}, leg_half, leg_thickness, leg_thickness, 0.2f, 2}, 2 + i, mesh);
+    AddPart({leg_at[i], {0, 1, 0}, leg_half, leg_thickness, leg_thickness, 0.2f, 4, 2}, 2 + i,
+            mesh);
   const Vec3 tail_dir{0, std::sin(tail_angle), -std::cos(tail_angle)};
   const Vec3 tail_root{0, body_y + 0.3f * half_h, -0.85f * half_l};
   const float tail_thickness = 0.35f * leg_thickness + 0.03f;
   AddPart({tail_root + tail_dir * (tail_length / 2), tail_dir, tail_length / 2, tail_thickness,
-           tail_thickness, -0.5f, 2},
+           tail_thickness, -0.5f, 3, 2},
           6, mesh);
   mesh.label_names = CreaturePartNames();
   return mesh;

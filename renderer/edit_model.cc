@@ -118,6 +118,20 @@ struct EditModel::Impl {
   std::unique_ptr<TexelMap> texel_map;  // texel mode only
   torch::Tensor texel_points;           // [M,3]
 
+  absl::Status Backprop(const BranchImages& gradients);
+
+  // Names and shapes of every parameter and buffer: torch's archive loader would silently
+  // adopt tensors of another shape, so checkpoints carry this and loading compares it.
+  std::string Signature() const {
+    std::ostringstream sig;
+    const std::pair<const char*, const NeuralField*> fields[] = {{"loc", &loc}, {"tex", &tex}, {"bg", &bg}};
+    for (const auto& [name, f] : fields) {
+      for (const auto& p : (*f)->named_parameters()) sig << name << "." << p.key() << p.value().sizes() << ";";
+      for (const auto& b : (*f)->named_buffers()) sig << name << "." << b.key() << b.value().sizes() << ";";
+    }
+    return sig.str();
+  }
+
   std::vector<torch::Tensor> Parameters() const {
     std::vector<torch::Tensor> all;
     for (const NeuralField* f : {&loc, &tex, &bg})
@@ -312,36 +326,41 @@ absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& camera
   return out;
 }
 
-absl::StatusOr<ApplyStats> EditModel::Apply(const BranchImages& gradients, const ApplyOptions& options) {
-  Impl& m = *impl_;
-  if (!m.has_pending) return absl::FailedPreconditionError("Apply: no Render to backpropagate through");
+// Runs backward for `gradients` against the pending render; parameter .grad() holds the result.
+absl::Status EditModel::Impl::Backprop(const BranchImages& gradients) {
+  if (!has_pending) return absl::FailedPreconditionError("no Render to backpropagate through");
   std::vector<torch::Tensor> outputs, grads;
   for (int br = 0; br < kNumBranches; ++br) {
     const auto& g = gradients.images[br];
     if (g.empty()) continue;
-    if (g.size() != m.pending[br].size())
-      return absl::InvalidArgumentError(absl::StrCat("Apply: ", BranchName(br), " has ", g.size(),
-                                                     " stages of gradients, the render has ", m.pending[br].size()));
+    if (g.size() != pending[br].size())
+      return absl::InvalidArgumentError(absl::StrCat("gradient ", BranchName(br), " has ", g.size(),
+                                                     " stages, the render has ", pending[br].size()));
     for (size_t s = 0; s < g.size(); ++s) {
       if (g[s].data.empty()) continue;
-      const torch::Tensor& out = m.pending[br][s];
+      const torch::Tensor& out = pending[br][s];
       if (g[s].batch != out.size(0) || g[s].channels != 3 || g[s].height != out.size(2) || g[s].width != out.size(3))
         return absl::InvalidArgumentError(absl::StrCat(
-            "Apply: gradient ", BranchName(br), "[stage ", s + 1, "]: expected [", out.size(0), ",3,", out.size(2),
-            ",", out.size(3), "], got [", g[s].batch, ",", g[s].channels, ",", g[s].height, ",", g[s].width, "]"));
+            "gradient ", BranchName(br), "[stage ", s + 1, "]: expected [", out.size(0), ",3,", out.size(2), ",",
+            out.size(3), "], got [", g[s].batch, ",", g[s].channels, ",", g[s].height, ",", g[s].width, "]"));
       if (g[s].data.size() != size_t(out.numel()))
-        return absl::InvalidArgumentError(absl::StrCat("Apply: gradient ", BranchName(br), " stage ", s + 1,
-                                                       ": data size does not match its shape"));
+        return absl::InvalidArgumentError(
+            absl::StrCat("gradient ", BranchName(br), "[stage ", s + 1, "]: data size does not match its shape"));
       torch::Tensor gt = torch::from_blob(const_cast<float*>(g[s].data.data()), out.sizes(), torch::kFloat32);
       outputs.push_back(out);
       grads.push_back(torch::nan_to_num(gt, 0.0, 0.0, 0.0).clone());
     }
   }
-  for (torch::optim::Adam* o : {m.opt_loc.get(), m.opt_tex.get(), m.opt_bg.get()}) o->zero_grad();
+  for (torch::optim::Adam* o : {opt_loc.get(), opt_tex.get(), opt_bg.get()}) o->zero_grad();
   if (!outputs.empty()) torch::autograd::backward(outputs, grads);
-  for (auto& p : m.pending) p.clear();
-  m.has_pending = false;
+  for (auto& p : pending) p.clear();
+  has_pending = false;
+  return absl::OkStatus();
+}
 
+absl::StatusOr<ApplyStats> EditModel::Apply(const BranchImages& gradients, const ApplyOptions& options) {
+  Impl& m = *impl_;
+  RETURN_IF_ERROR(m.Backprop(gradients));
   ApplyStats stats;
   double sq = 0;
   for (const auto& p : m.Parameters())
@@ -353,6 +372,43 @@ absl::StatusOr<ApplyStats> EditModel::Apply(const BranchImages& gradients, const
     m.opt_bg->step();
   stats.step = ++m.step;
   return stats;
+}
+
+absl::StatusOr<std::vector<float>> EditModel::Backward(const BranchImages& gradients) {
+  Impl& m = *impl_;
+  RETURN_IF_ERROR(m.Backprop(gradients));
+  std::vector<float> flat;
+  for (const auto& p : m.Parameters()) {
+    const torch::Tensor g = p.grad().defined() ? p.grad().contiguous() : torch::zeros_like(p);
+    flat.insert(flat.end(), g.data_ptr<float>(), g.data_ptr<float>() + g.numel());
+  }
+  for (torch::optim::Adam* o : {m.opt_loc.get(), m.opt_tex.get(), m.opt_bg.get()}) o->zero_grad();
+  return flat;
+}
+
+std::vector<float> EditModel::FlatParameters() const {
+  std::vector<float> flat;
+  for (const auto& p : impl_->Parameters()) {
+    const torch::Tensor c = p.detach().contiguous();
+    flat.insert(flat.end(), c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+  }
+  return flat;
+}
+
+absl::Status EditModel::SetFlatParameters(const std::vector<float>& values) {
+  const auto params = impl_->Parameters();
+  size_t n = 0;
+  for (const auto& p : params) n += p.numel();
+  if (values.size() != n)
+    return absl::InvalidArgumentError(absl::StrCat("SetFlatParameters: ", values.size(), " values for ", n, " parameters"));
+  torch::NoGradGuard no_grad;
+  size_t offset = 0;
+  for (const auto& p : params) {
+    p.copy_(torch::from_blob(const_cast<float*>(values.data() + offset), p.sizes(), torch::kFloat32));
+    offset += p.numel();
+  }
+  impl_->has_pending = false;
+  return absl::OkStatus();
 }
 
 absl::StatusOr<std::string> EditModel::SaveCheckpoint() const {
@@ -374,6 +430,7 @@ absl::StatusOr<std::string> EditModel::SaveCheckpoint() const {
       archive.write(name, a);
     }
     archive.write("step", torch::tensor(int64_t(m.step)));
+    archive.write("signature", c10::IValue(m.Signature()));
     std::ostringstream os;
     archive.save_to(os);
     return os.str();
@@ -388,6 +445,12 @@ absl::Status EditModel::LoadCheckpoint(const std::string& bytes) {
     torch::serialize::InputArchive archive;
     std::istringstream is(bytes);
     archive.load_from(is);
+    c10::IValue signature;
+    if (!archive.try_read("signature", signature) || !signature.isString())
+      return absl::InvalidArgumentError("checkpoint has no model signature: not a paintbrush checkpoint");
+    if (signature.toStringRef() != m.Signature())
+      return absl::InvalidArgumentError(
+          "checkpoint was saved from a model with other field sizes (width, depth or Fourier features differ)");
     const std::pair<const char*, NeuralField*> fields[] = {{"localization", &m.loc}, {"texture", &m.tex},
                                                            {"background", &m.bg}};
     for (const auto& [name, field] : fields) {

@@ -99,6 +99,13 @@ class EditModel {
   /// contributes nothing) and takes one Adam step on the fields selected by `options`.
   absl::StatusOr<ApplyStats> Apply(const BranchImages& gradients, const ApplyOptions& options = {});
 
+  /// Like Apply, but only fills and returns d loss / d parameters (flattened in the order of
+  /// FlatParameters); no optimizer step. For gradient checks and diagnostics.
+  absl::StatusOr<std::vector<float>> Backward(const BranchImages& gradients);
+  /// All field parameters, localization then texture then background.
+  std::vector<float> FlatParameters() const;
+  absl::Status SetFlatParameters(const std::vector<float>& values);
+
   /// Fields, optimizer state and step counter.
   absl::StatusOr<std::string> SaveCheckpoint() const;
   absl::Status LoadCheckpoint(const std::string& bytes);

@@ -9,11 +9,14 @@
 #include <exception>
 #include <filesystem>
 #include <limits>
+#include <string>
 #include <unordered_map>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "common/image_io.h"
+#include "common/rng.h"
 #include "renderer/mesh.h"
 #include "renderer/mesh_loaders.h"
 
@@ -57,12 +60,7 @@ struct Vec3Key {
 };
 struct Vec3KeyHash {
   size_t operator()(const Vec3Key& k) const {
-    return size_t(SplitMix(k.bits[0]) ^ SplitMix(k.bits[1] + 0x9E37u) ^
-                  SplitMix(k.bits[2] + 0x7F4Au));
-  }
-  static uint64_t SplitMix(uint64_t x) {
-    x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-    return x ^ (x >> 27);
+    return size_t(HashCombine(HashCombine(k.bits[0], k.bits[1]), k.bits[2]));
   }
 };
 
@@ -152,6 +150,21 @@ struct AccessorView {
   bool normalized = false;
 };
 
+const char* TypeName(int type) {
+  switch (type) {
+    case TINYGLTF_TYPE_SCALAR:
+      return "SCALAR";
+    case TINYGLTF_TYPE_VEC2:
+      return "VEC2";
+    case TINYGLTF_TYPE_VEC3:
+      return "VEC3";
+    case TINYGLTF_TYPE_VEC4:
+      return "VEC4";
+    default:
+      return "a matrix or unknown type";
+  }
+}
+
 float ReadComponent(const unsigned char* p, int type, bool normalized) {
   // Normalised integers as the glTF spec maps them to [-1, 1] / [0, 1].
   switch (type) {
@@ -203,8 +216,8 @@ class GltfReader {
     RETURN_IF_ERROR(CheckExtensions());
     RETURN_IF_ERROR(VisitScene());
     if (mesh_.faces.empty())
-      return absl::InvalidArgumentError(
-          absl::StrCat(path_, ": no triangles in the scene (meshes: ", model_.meshes.size(), ")"));
+      return absl::InvalidArgumentError(absl::StrCat(path_, ": no triangles in the scene (",
+                                                     model_.meshes.size(), " meshes in the file)"));
     FinishAttributes();
     RemoveDegenerateFaces(mesh_);
     if (mesh_.faces.empty())
@@ -239,8 +252,8 @@ class GltfReader {
     const std::string name = absl::StrCat("accessors[", index, "]");
     if (acc.sparse.isSparse) return Error(name + ".sparse", "sparse accessors are not supported");
     if (acc.type != type)
-      return Error(name + ".type",
-                   absl::StrCat("is ", acc.type, ", expected ", type, " for ", field));
+      return Error(name + ".type", absl::StrCat("is ", TypeName(acc.type), ", but ", field,
+                                                " needs ", TypeName(type)));
     const int component_size = tinygltf::GetComponentSizeInBytes(uint32_t(acc.componentType));
     if (component_size <= 0 || acc.componentType == TINYGLTF_COMPONENT_TYPE_DOUBLE ||
         acc.componentType == TINYGLTF_COMPONENT_TYPE_INT)
@@ -255,7 +268,7 @@ class GltfReader {
       return Error(bv_name + ".buffer", absl::StrCat("buffer ", bv.buffer, " is out of range"));
     const size_t buffer_size = model_.buffers[bv.buffer].data.size();
     if (bv.byteLength > buffer_size || bv.byteOffset > buffer_size - bv.byteLength)
-      return Error(bv_name + ".byteLength",
+      return Error(bv_name,
                    absl::StrCat("offset ", bv.byteOffset, " + length ", bv.byteLength,
                                 " exceeds buffers[", bv.buffer, "] (", buffer_size, " bytes)"));
     const int stride = acc.ByteStride(bv);

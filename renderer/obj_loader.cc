@@ -6,7 +6,9 @@
 #include <filesystem>
 #include <limits>
 #include <map>
+#include <string>
 #include <system_error>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
@@ -26,8 +28,9 @@ struct Material {
   int line = 0;
   bool has_kd = false;
   Vec3 kd{1, 1, 1};
-  std::string map_kd;       // as written
-  std::string map_kd_path;  // resolved against the MTL's folder
+  std::string map_kd;         // as written
+  std::string map_kd_path;    // resolved against the MTL's folder
+  std::string map_kd_beside;  // just the file name, in the MTL's folder
 };
 
 // Grey for a material whose texture could not be loaded and that gives no Kd.
@@ -159,6 +162,7 @@ void ReadMtl(const std::string& path, const LoadOptions& options,
       current->map_kd = TextureFileName(t);
       const fs::path tex(current->map_kd);
       current->map_kd_path = (tex.is_absolute() ? tex : dir / tex).string();
+      current->map_kd_beside = (dir / tex.filename()).string();
       current->line = line;
     }
     // Every other keyword (Ka, Ks, Ns, illum, nvdiffrec's "bsdf", ...) does not apply here.
@@ -321,19 +325,20 @@ class ObjParser {
   }
 
   absl::Status CheckIndices() {
-    const auto check = [this](const std::vector<Tri>& tris, size_t count, const char* what) {
+    const auto check = [this](const std::vector<Tri>& tris, size_t count, const char* what,
+                              const char* plural) {
       for (size_t f = 0; f < tris.size(); ++f)
         for (int i : tris[f])
           if (i >= int(count)) {
             line_ = face_lines_[f];
             return Error(absl::StrCat(what, " index ", i + 1, " is out of range (", count, " ",
-                                      what, "s in the file)"));
+                                      plural, " in the file)"));
           }
       return absl::OkStatus();
     };
-    RETURN_IF_ERROR(check(mesh_.faces, mesh_.positions.size(), "vertex"));
-    RETURN_IF_ERROR(check(uv_faces_, mesh_.uvs.size(), "texcoord"));
-    RETURN_IF_ERROR(check(normal_faces_, mesh_.normals.size(), "normal"));
+    RETURN_IF_ERROR(check(mesh_.faces, mesh_.positions.size(), "vertex", "vertices"));
+    RETURN_IF_ERROR(check(uv_faces_, mesh_.uvs.size(), "texcoord", "texcoords"));
+    RETURN_IF_ERROR(check(normal_faces_, mesh_.normals.size(), "normal", "normals"));
     return absl::OkStatus();
   }
 
@@ -433,13 +438,17 @@ class ObjParser {
 
   absl::StatusOr<Image> ReadTexture(const Material& mat) const {
     std::error_code ec;
-    if (!fs::is_regular_file(mat.map_kd_path, ec))
+    // Exporters often write paths from another machine; the bare name beside the MTL is the
+    // usual place such textures end up.
+    std::string path = mat.map_kd_path;
+    if (!fs::is_regular_file(path, ec)) path = mat.map_kd_beside;
+    if (!fs::is_regular_file(path, ec))
       return absl::NotFoundError(absl::StrCat("file ", mat.map_kd_path, " not found"));
-    const uintmax_t size = fs::file_size(mat.map_kd_path, ec);
+    const uintmax_t size = fs::file_size(path, ec);
     if (ec || size > uintmax_t(options_.max_file_bytes))
       return absl::ResourceExhaustedError(
-          absl::StrCat("file ", mat.map_kd_path, " is over LoadOptions.max_file_bytes"));
-    return ReadImage(mat.map_kd_path);
+          absl::StrCat("file ", path, " is over LoadOptions.max_file_bytes"));
+    return ReadImage(path);
   }
 
   const std::string path_;

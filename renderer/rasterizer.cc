@@ -18,6 +18,7 @@ constexpr int kTile = 32;
 // Below these sizes a parallel pass costs more in thread start-up than it saves.
 constexpr int kVertexGrain = 16384;
 constexpr int kFaceGrain = 8192;
+constexpr size_t kMaxScratchBytes = size_t(64) << 20;
 
 // A mesh vertex after the view and projection transforms.
 struct ProjectedVertex {
@@ -44,6 +45,33 @@ struct ClipVertex {
   float bary[3];
 };
 
+// Working memory kept between calls on one thread: faulting in fresh pages costs about as much
+// as rasterizing a small view.
+struct Scratch {
+  std::vector<ProjectedVertex> projected;
+  std::vector<ScreenTri> tris;  // sorted by face
+  std::vector<Basis> bases;
+  std::vector<uint32_t> bin_start;  // tile t owns bins[bin_start[t], bin_start[t + 1])
+  std::vector<uint32_t> bin_fill;
+  std::vector<uint32_t> bins;
+
+  void Clear() {
+    projected.clear();
+    tris.clear();
+    bases.clear();
+    bin_start.clear();
+    bin_fill.clear();
+    bins.clear();
+  }
+  // Drops the memory after an unusually large mesh instead of holding it for good.
+  void Trim() {
+    const size_t bytes = projected.capacity() * sizeof(ProjectedVertex) +
+                         tris.capacity() * sizeof(ScreenTri) + bases.capacity() * sizeof(Basis) +
+                         (bin_start.capacity() + bin_fill.capacity() + bins.capacity()) * 4;
+    if (bytes > kMaxScratchBytes) *this = Scratch();
+  }
+};
+
 // Runs fn(chunk) for chunk in [0, chunks) on up to `threads` threads, the caller included.
 template <typename Fn>
 void ParallelFor(int threads, int chunks, const Fn& fn) {
@@ -66,20 +94,67 @@ void ParallelFor(int threads, int chunks, const Fn& fn) {
 class Rasterizer {
  public:
   Rasterizer(const Mesh& mesh, const Camera& camera, int width, int height, int threads,
-             bool cull_backfaces)
+             bool cull_backfaces, Scratch& scratch)
       : mesh_(mesh),
         view_(camera.View()),
         proj_(camera.Projection(kNear, kFar)),
         width_(width),
         height_(height),
         threads_(threads),
-        cull_backfaces_(cull_backfaces) {}
+        cull_backfaces_(cull_backfaces),
+        projected_(scratch.projected),
+        tris_(scratch.tris),
+        bases_(scratch.bases),
+        bin_start_(scratch.bin_start),
+        bin_fill_(scratch.bin_fill),
+        bins_(scratch.bins) {}
 
   RasterBuffers Run() {
-    ProjectVertices();
-    SetupTriangles();
-    BinTriangles();
-    return RasterizeTiles();
+    RasterBuffers out;
+    out.width = width_;
+    out.height = height_;
+    const size_t pixels = size_t(width_) * height_;
+    // Clearing the outputs touches fresh pages, as slow as setting up a small mesh: split it
+    // over the threads, and for small meshes let it overlap the (then serial) setup.
+    const auto clear = [&](int buffer) {
+      switch (buffer) {
+        case 0:
+          out.face.assign(pixels, -1);
+          break;
+        case 1:
+          out.bary.assign(pixels * 3, 0.f);
+          break;
+        case 2:
+          out.depth.assign(pixels, std::numeric_limits<float>::infinity());
+          break;
+        case 3:
+          out.point.assign(pixels, Vec3{});
+          break;
+        default:
+          out.normal.assign(pixels, Vec3{});
+          break;
+      }
+    };
+    const auto setup = [&] {
+      ProjectVertices();
+      SetupTriangles();
+      BinTriangles();
+    };
+    constexpr int kBuffers = 5;
+    if (mesh_.num_faces() < kFaceGrain && int(mesh_.positions.size()) < kVertexGrain) {
+      ParallelFor(threads_, kBuffers + 1, [&](int task) {
+        if (task == 0) {
+          setup();
+        } else {
+          clear(task - 1);
+        }
+      });
+    } else {
+      setup();
+      ParallelFor(threads_, kBuffers, clear);
+    }
+    RasterizeTiles(out);
+    return out;
   }
 
  private:
@@ -216,6 +291,10 @@ class Rasterizer {
   void SetupTriangles() {
     const int n = mesh_.num_faces();
     const int chunks = std::max(1, n / kFaceGrain);
+    if (chunks == 1) {
+      for (int f = 0; f < n; ++f) SetupFace(f, tris_, bases_);
+      return;
+    }
     std::vector<std::vector<ScreenTri>> tris(chunks);
     std::vector<std::vector<Basis>> bases(chunks);
     ParallelFor(threads_, chunks, [&](int c) {
@@ -249,26 +328,16 @@ class Rasterizer {
     for (const ScreenTri& t : tris_) for_each_tile(t, [&](size_t tile) { ++bin_start_[tile + 1]; });
     for (size_t i = 1; i < bin_start_.size(); ++i) bin_start_[i] += bin_start_[i - 1];
     bins_.resize(bin_start_.back());
-    std::vector<uint32_t> fill(bin_start_.begin(), bin_start_.end() - 1);
+    bin_fill_.assign(bin_start_.begin(), bin_start_.end() - 1);
     for (uint32_t i = 0; i < tris_.size(); ++i)
-      for_each_tile(tris_[i], [&](size_t tile) { bins_[fill[tile]++] = i; });
+      for_each_tile(tris_[i], [&](size_t tile) { bins_[bin_fill_[tile]++] = i; });
   }
 
-  RasterBuffers RasterizeTiles() {
-    RasterBuffers out;
-    out.width = width_;
-    out.height = height_;
-    const size_t pixels = size_t(width_) * height_;
-    out.face.assign(pixels, -1);
-    out.bary.assign(pixels * 3, 0.f);
-    out.depth.assign(pixels, std::numeric_limits<float>::infinity());
-    out.point.assign(pixels, Vec3{});
-    out.normal.assign(pixels, Vec3{});
+  void RasterizeTiles(RasterBuffers& out) const {
     const int tiles = tiles_x_ * tiles_y_;
     std::vector<int> covered(tiles, 0);
     ParallelFor(threads_, tiles, [&](int tile) { covered[tile] = RasterizeTile(tile, out); });
     for (int c : covered) out.covered += c;
-    return out;
   }
 
   // Scan-converts one tile's triangles into tile-local buffers, then writes the winners'
@@ -404,12 +473,13 @@ class Rasterizer {
   const int width_, height_, threads_;
   const bool cull_backfaces_;
 
-  std::vector<ProjectedVertex> projected_;
-  std::vector<ScreenTri> tris_;  // sorted by face
-  std::vector<Basis> bases_;
+  std::vector<ProjectedVertex>& projected_;
+  std::vector<ScreenTri>& tris_;
+  std::vector<Basis>& bases_;
+  std::vector<uint32_t>& bin_start_;
+  std::vector<uint32_t>& bin_fill_;
+  std::vector<uint32_t>& bins_;
   int tiles_x_ = 0, tiles_y_ = 0;
-  std::vector<uint32_t> bin_start_;  // tile t owns bins_[bin_start_[t], bin_start_[t + 1])
-  std::vector<uint32_t> bins_;
 };
 
 }  // namespace
@@ -419,7 +489,12 @@ RasterBuffers Rasterize(const Mesh& mesh, const Camera& camera, int width, int h
   if (width <= 0 || height <= 0) return RasterBuffers{};
   int threads = options.threads > 0 ? options.threads : int(std::thread::hardware_concurrency());
   threads = std::max(threads, 1);
-  return Rasterizer(mesh, camera, width, height, threads, options.cull_backfaces).Run();
+  thread_local Scratch scratch;
+  scratch.Clear();
+  RasterBuffers out =
+      Rasterizer(mesh, camera, width, height, threads, options.cull_backfaces, scratch).Run();
+  scratch.Trim();
+  return out;
 }
 
 }  // namespace pb

@@ -133,28 +133,38 @@ struct Claim {
   bool mapped = false;  // some triangle has the centre inside or within the gutter
 };
 
+// Claims one triangle's offers for rows [row_begin, row_end). The gutter pass skips texels
+// some triangle already holds, which are most of them.
+void ClaimTriangle(const TexelTriangle& t, int tri, int resolution, int gutter, int row_begin,
+                   int row_end, std::vector<Claim>* claims) {
+  const double reach = kSqrt2 * gutter + 1e-9;
+  const int r0 = std::max(row_begin, int(std::ceil(t.y0 - reach)));
+  const int r1 = std::min(row_end - 1, int(std::floor(t.y1 + reach)));
+  const int c0 = std::max(0, int(std::ceil(t.x0 - reach)));
+  const int c1 = std::min(resolution - 1, int(std::floor(t.x1 + reach)));
+  Offer offer;
+  for (int r = r0; r <= r1; ++r)
+    for (int c = c0; c <= c1; ++c) {
+      Claim& claim = (*claims)[size_t(r) * resolution + c];
+      if (gutter > 0 && claim.key >= -kInsideEps) continue;
+      if (!Evaluate(t, c, r, gutter, &offer)) continue;
+      claim.mapped = claim.mapped || offer.in_gutter;
+      const float key = float(offer.key);
+      if (key > claim.key || (key == claim.key && tri < claim.tri)) {
+        claim.key = key;
+        claim.tri = tri;
+      }
+    }
+}
+
+// Inside texels first, then gutter offers where no triangle holds the centre.
 void ClaimRows(const std::vector<TexelTriangle>& tris, int resolution, int gutter, int row_begin,
                int row_end, std::vector<Claim>* claims) {
-  const double reach = kSqrt2 * std::max(gutter, 0) + 1e-9;
-  Offer offer;
-  for (int i = 0; i < int(tris.size()); ++i) {
-    const TexelTriangle& t = tris[i];
-    const int r0 = std::max(row_begin, int(std::ceil(t.y0 - reach)));
-    const int r1 = std::min(row_end - 1, int(std::floor(t.y1 + reach)));
-    const int c0 = std::max(0, int(std::ceil(t.x0 - reach)));
-    const int c1 = std::min(resolution - 1, int(std::floor(t.x1 + reach)));
-    for (int r = r0; r <= r1; ++r)
-      for (int c = c0; c <= c1; ++c) {
-        if (!Evaluate(t, c, r, gutter, &offer)) continue;
-        Claim& claim = (*claims)[size_t(r) * resolution + c];
-        claim.mapped = claim.mapped || offer.in_gutter;
-        const float key = float(offer.key);
-        if (key > claim.key || (key == claim.key && i < claim.tri)) {
-          claim.key = key;
-          claim.tri = i;
-        }
-      }
-  }
+  for (int i = 0; i < int(tris.size()); ++i)
+    ClaimTriangle(tris[i], i, resolution, 0, row_begin, row_end, claims);
+  if (gutter <= 0) return;
+  for (int i = 0; i < int(tris.size()); ++i)
+    ClaimTriangle(tris[i], i, resolution, gutter, row_begin, row_end, claims);
 }
 
 // Rows are split into bands, one per thread; each band's claims are written by one thread only.

@@ -245,7 +245,8 @@ std::pair<D3, D3> PlaneBasis(D3 n) {
 }
 
 struct Projection {
-  D3 normal, u, v;
+  D3 normal{0, 0, 1}, u{1, 0, 0}, v{0, 1, 0};
+  Projection() = default;
   explicit Projection(D3 n) : normal(n) { std::tie(u, v) = PlaneBasis(n); }
   D2 operator()(const D3& p) const { return {Dot(p, u), Dot(p, v)}; }
 };
@@ -291,15 +292,17 @@ class ChartBuilder {
     return chart;
   }
 
-  // True when all `faces` fit one chart projected along `normal`: cone, winding and overlap.
-  bool Fits(const std::vector<int>& faces, D3 normal) {
-    const Projection proj(normal);
+  // Starts a chart from `faces` projected along `normal`; true when they all fit one chart
+  // (cone, winding, no overlap). TryAdd then extends it face by face.
+  bool Load(const std::vector<int>& faces, D3 normal) {
+    proj_ = Projection(normal);
     hash_.Clear();
     ++round_;
     for (int f : faces)
-      if (!Accept(f, proj)) return false;
+      if (!Accept(f, proj_)) return false;
     return true;
   }
+  bool TryAdd(int f) { return Accept(f, proj_); }
 
   // Area-weighted mean normal of `faces` (unit), or `fallback` when it vanishes.
   D3 MeanNormal(const std::vector<int>& faces, D3 fallback) const {
@@ -340,6 +343,7 @@ class ChartBuilder {
   const MeshInfo& info_;
   double min_cos_;
   double eps_;
+  Projection proj_;
   TriangleHash hash_;
   std::vector<int> seen_;
   int round_ = 0;
@@ -410,6 +414,56 @@ std::vector<Chart> GrowCharts(const MeshInfo& info, ChartBuilder& builder,
   return charts;
 }
 
+// Drops emptied charts and renumbers `owner` to match.
+void CompactCharts(std::vector<Chart>& charts, std::vector<int>& owner) {
+  std::vector<Chart> kept;
+  for (Chart& c : charts)
+    if (!c.faces.empty()) kept.push_back(std::move(c));
+  charts = std::move(kept);
+  for (size_t c = 0; c < charts.size(); ++c)
+    for (int f : charts[c].faces) owner[f] = int(c);
+}
+
+// Moves faces that stick into a neighbouring chart (two or more edge neighbours there, at most
+// one in their own chart, so their own chart stays connected) into it when it can take them.
+// This straightens the sawtooth borders greedy growth leaves, and empties one-face charts.
+void SmoothBorders(const MeshInfo& info, ChartBuilder& builder, std::vector<Chart>& charts,
+                   std::vector<int>& owner) {
+  auto count_in = [&](int f, int chart) {
+    int n = 0;
+    for (int g : info.neighbours[f]) n += owner[g] == chart;
+    return n;
+  };
+  for (int pass = 0; pass < 3; ++pass) {
+    bool moved = false;
+    for (int c = 0; c < int(charts.size()); ++c) {
+      std::vector<int> candidates;
+      for (int f : charts[c].faces)
+        for (int g : info.neighbours[f])
+          if (owner[g] != c && owner[g] >= 0) candidates.push_back(g);
+      std::sort(candidates.begin(), candidates.end());
+      candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+      auto sticks_in = [&](int g) { return count_in(g, c) >= 2 && count_in(g, owner[g]) <= 1; };
+      candidates.erase(std::remove_if(candidates.begin(), candidates.end(),
+                                      [&](int g) { return !sticks_in(g); }),
+                       candidates.end());
+      if (candidates.empty() || !builder.Load(charts[c].faces, charts[c].normal)) continue;
+      for (int g : candidates) {
+        if (!sticks_in(g) || !builder.TryAdd(g)) continue;
+        Chart& from = charts[owner[g]];
+        from.faces.erase(std::find(from.faces.begin(), from.faces.end(), g));
+        from.area -= info.faces[g].area;
+        charts[c].faces.push_back(g);
+        charts[c].area += info.faces[g].area;
+        owner[g] = c;
+        moved = true;
+      }
+    }
+    if (!moved) break;
+  }
+  CompactCharts(charts, owner);
+}
+
 // Folds small charts into a neighbour when the union still satisfies every chart rule,
 // projected along the union's mean normal; each chart saved is one gutter less.
 void MergeSmallCharts(const MeshInfo& info, ChartBuilder& builder, std::vector<Chart>& charts,
@@ -441,10 +495,10 @@ void MergeSmallCharts(const MeshInfo& info, ChartBuilder& builder, std::vector<C
       std::vector<int> merged = big.faces;
       merged.insert(merged.end(), small.faces.begin(), small.faces.end());
       D3 normal = big.normal;
-      bool fits = builder.Fits(merged, normal);
+      bool fits = builder.Load(merged, normal);
       if (!fits) {
         normal = builder.MeanNormal(merged, big.normal);
-        fits = builder.Fits(merged, normal);
+        fits = builder.Load(merged, normal);
       }
       if (!fits) continue;
       for (int f : small.faces) owner[f] = d;
@@ -456,12 +510,7 @@ void MergeSmallCharts(const MeshInfo& info, ChartBuilder& builder, std::vector<C
       break;
     }
   }
-  std::vector<Chart> kept;
-  for (Chart& c : charts)
-    if (!c.faces.empty()) kept.push_back(std::move(c));
-  charts = std::move(kept);
-  for (size_t c = 0; c < charts.size(); ++c)
-    for (int f : charts[c].faces) owner[f] = int(c);
+  CompactCharts(charts, owner);
 }
 
 // A chart flattened into its own frame: points rotated so that its minimum-area bounding
@@ -555,91 +604,142 @@ FlatChart Flatten(const Mesh& mesh, const MeshInfo& info, const Chart& chart,
   return flat;
 }
 
-struct Placement {
-  double x = 0, y = 0;  // lower-left corner of the padded rectangle
-  bool rotated = false;
-};
-
-// Skyline bottom-left packing of padded rectangles into the unit square: each rectangle (in
-// either orientation) goes where its top ends lowest, then leftmost.
-bool PackSkyline(const std::vector<D2>& sizes, const std::vector<int>& order,
-                 std::vector<Placement>* out) {
-  struct Node {
-    double x, y, w;
-  };
-  constexpr double kTol = 1e-12;
-  std::vector<Node> sky{{0, 0, 1}};
-  out->assign(sizes.size(), {});
-  for (int r : order) {
-    int best_node = -1;
-    double best_top = std::numeric_limits<double>::infinity(), best_x = 0, best_y = 0;
-    bool best_rot = false;
-    for (int rot = 0; rot < 2; ++rot) {
-      const double w = rot ? sizes[r].y : sizes[r].x, h = rot ? sizes[r].x : sizes[r].y;
-      for (size_t i = 0; i < sky.size(); ++i) {
-        const double x = sky[i].x;
-        if (x + w > 1 + kTol) break;
-        double y = 0;
-        for (size_t j = i; j < sky.size() && sky[j].x < x + w - kTol; ++j) y = std::max(y, sky[j].y);
-        if (y + h > 1 + kTol) continue;
-        if (y + h < best_top - kTol || (y + h <= best_top + kTol && x < best_x - kTol)) {
-          best_top = y + h;
-          best_node = int(i);
-          best_x = x;
-          best_y = y;
-          best_rot = rot == 1;
-        }
-      }
-    }
-    if (best_node < 0) return false;
-    (*out)[r] = {best_x, best_y, best_rot};
-    const double w = best_rot ? sizes[r].y : sizes[r].x;
-    // Replace the covered span of the skyline by one node at the new top.
-    const double end = best_x + w;
-    std::vector<Node> next;
-    next.reserve(sky.size() + 2);
-    for (size_t i = 0; i < size_t(best_node); ++i) next.push_back(sky[i]);
-    next.push_back({best_x, best_top, w});
-    for (size_t i = best_node; i < sky.size(); ++i) {
-      const double node_end = sky[i].x + sky[i].w;
-      if (node_end <= end + kTol) continue;
-      if (sky[i].x < end) next.push_back({end, sky[i].y, node_end - end});
-      else next.push_back(sky[i]);
-    }
-    sky.clear();
-    for (const Node& n : next) {
-      if (!sky.empty() && std::abs(sky.back().y - n.y) <= kTol) sky.back().w = n.x + n.w - sky.back().x;
-      else sky.push_back(n);
-    }
+// True when triangle t meets the closed box b (separating axes: the box's two, t's three).
+bool TriangleMeetsBox(const Tri2& t, const Box& b) {
+  if (!BoxesMeet(BoundsOf(t), b)) return false;
+  const double area = SignedArea(t);
+  for (int e = 0; e < 3; ++e) {
+    const D2 a = t[e], d = Sub(t[(e + 1) % 3], t[e]);
+    // Outward normal of edge e; the box is separated when even its nearest corner is beyond.
+    const D2 n = area >= 0 ? D2{d.y, -d.x} : D2{-d.y, d.x};
+    const double nearest = std::min(n.x * (b.x0 - a.x), n.x * (b.x1 - a.x)) +
+                           std::min(n.y * (b.y0 - a.y), n.y * (b.y1 - a.y));
+    if (nearest > 0) return false;
   }
   return true;
 }
 
-// Largest global scale (UV units per 3D unit) at which all charts, each padded by `pad` on
-// every side, pack into the unit square; binary search since packing is not monotone.
-double FindScale(const std::vector<FlatChart>& flats, double pad, std::vector<Placement>* out) {
-  std::vector<int> order(flats.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
-    if (flats[a].height != flats[b].height) return flats[a].height > flats[b].height;
-    return flats[a].width > flats[b].width;
-  });
+// One chart rasterized onto the packing grid at some scale: the cells its triangles, grown by
+// the padding, touch; as per-column lowest/highest occupied row in each of the four
+// quarter-turn orientations (the skyline packer needs nothing else).
+struct Footprint {
+  struct Profile {
+    int width = 0, height = 0;
+    std::vector<int> bottom, top;  // per column; bottom > top for an empty column
+  };
+  std::array<Profile, 4> turns;
+};
+
+Footprint Rasterize(const FlatChart& flat, double scale, double pad, double cell) {
+  const int w = std::max(1, int(std::ceil((flat.width * scale + 2 * pad) / cell - 1e-9)));
+  const int h = std::max(1, int(std::ceil((flat.height * scale + 2 * pad) / cell - 1e-9)));
+  std::vector<int> col_lo(w, h), col_hi(w, -1), row_lo(h, w), row_hi(h, -1);
+  for (const Tri& f : flat.faces) {
+    Tri2 t;
+    for (int k = 0; k < 3; ++k)
+      t[k] = {flat.points[f[k]].x * scale + pad, flat.points[f[k]].y * scale + pad};
+    const Box box = BoundsOf(t);
+    const int i0 = std::max(0, int(std::floor((box.x0 - pad) / cell)));
+    const int i1 = std::min(w - 1, int(std::floor((box.x1 + pad) / cell)));
+    const int j0 = std::max(0, int(std::floor((box.y0 - pad) / cell)));
+    const int j1 = std::min(h - 1, int(std::floor((box.y1 + pad) / cell)));
+    for (int j = j0; j <= j1; ++j)
+      for (int i = i0; i <= i1; ++i) {
+        if (j >= col_lo[i] && j <= col_hi[i] && i >= row_lo[j] && i <= row_hi[j]) continue;
+        const Box c{i * cell - pad, j * cell - pad, (i + 1) * cell + pad, (j + 1) * cell + pad};
+        if (!TriangleMeetsBox(t, c)) continue;
+        col_lo[i] = std::min(col_lo[i], j);
+        col_hi[i] = std::max(col_hi[i], j);
+        row_lo[j] = std::min(row_lo[j], i);
+        row_hi[j] = std::max(row_hi[j], i);
+      }
+  }
+  // Quarter turn k maps cell (i, j) to: k=1 (h-1-j, i), k=2 (w-1-i, h-1-j), k=3 (j, w-1-i).
+  Footprint fp;
+  for (int k = 0; k < 4; ++k) {
+    Footprint::Profile& p = fp.turns[k];
+    p.width = k % 2 ? h : w;
+    p.height = k % 2 ? w : h;
+    p.bottom.resize(p.width);
+    p.top.resize(p.width);
+    for (int c = 0; c < p.width; ++c) {
+      switch (k) {
+        case 0: p.bottom[c] = col_lo[c]; p.top[c] = col_hi[c]; break;
+        case 1: p.bottom[c] = row_lo[h - 1 - c]; p.top[c] = row_hi[h - 1 - c]; break;
+        case 2: p.bottom[c] = h - 1 - col_hi[w - 1 - c]; p.top[c] = h - 1 - col_lo[w - 1 - c]; break;
+        default: p.bottom[c] = w - 1 - row_hi[c]; p.top[c] = w - 1 - row_lo[c]; break;
+      }
+    }
+  }
+  return fp;
+}
+
+struct Placement {
+  int x = 0, y = 0;  // grid cell of the footprint's lower-left corner
+  int turn = 0;      // quarter turns counter-clockwise
+};
+
+// Skyline packing on a grid x grid board with chart-shaped bottoms and tops: each column
+// remembers its lowest free row, so a chart can sink into the ragged top of those below it.
+// Each chart goes, in whichever orientation, where its top ends lowest, then where it leaves
+// the fewest cells unusable beneath it.
+bool PackFootprints(const std::vector<Footprint>& fps, const std::vector<int>& order, int grid,
+                    std::vector<Placement>* out) {
+  std::vector<int> sky(grid, 0);
+  out->assign(fps.size(), {});
+  for (int r : order) {
+    int64_t best_waste = std::numeric_limits<int64_t>::max(), best_top = 0;
+    Placement best{-1, -1, 0};
+    for (int k = 0; k < 4; ++k) {
+      const Footprint::Profile& p = fps[r].turns[k];
+      for (int x = 0; x + p.width <= grid; ++x) {
+        int y = 0;
+        for (int c = 0; c < p.width; ++c)
+          if (p.bottom[c] <= p.top[c]) y = std::max(y, sky[x + c] - p.bottom[c]);
+        if (y + p.height > grid) continue;
+        int64_t waste = 0;
+        for (int c = 0; c < p.width && waste <= best_waste; ++c)
+          if (p.bottom[c] <= p.top[c]) waste += y + p.bottom[c] - sky[x + c];
+        if (waste < best_waste || (waste == best_waste && y + p.height < best_top)) {
+          best_top = y + p.height;
+          best_waste = waste;
+          best = {x, y, k};
+        }
+      }
+    }
+    if (best.x < 0) return false;
+    const Footprint::Profile& p = fps[r].turns[best.turn];
+    for (int c = 0; c < p.width; ++c)
+      if (p.bottom[c] <= p.top[c]) sky[best.x + c] = best.y + p.top[c] + 1;
+    (*out)[r] = best;
+  }
+  return true;
+}
+
+// Largest global scale (UV units per 3D unit) at which all charts pack into the unit square
+// with `pad` around each, by bisection (packing success is not quite monotone in the scale,
+// so this finds a good feasible scale rather than the supremum).
+double FindScale(const std::vector<FlatChart>& flats, double pad, int grid,
+                 std::vector<Placement>* out) {
+  const double cell = 1.0 / grid;
   double area = 0, longest = 0;
   for (const FlatChart& f : flats) {
-    area += f.width * f.height;
+    for (const Tri& t : f.faces)
+      area += SignedArea({f.points[t[0]], f.points[t[1]], f.points[t[2]]});
     longest = std::max(longest, f.width);
   }
-  if (!(longest > 0)) {
-    // Nothing has extent; any scale works, only the padding matters.
-    std::vector<D2> sizes(flats.size(), D2{2 * pad, 2 * pad});
-    return PackSkyline(sizes, order, out) ? 1.0 : -1.0;
-  }
+  std::vector<Footprint> fps(flats.size());
+  std::vector<int> order(flats.size());
   auto try_scale = [&](double s, std::vector<Placement>* placed) {
-    std::vector<D2> sizes;
-    sizes.reserve(flats.size());
-    for (const FlatChart& f : flats) sizes.push_back({f.width * s + 2 * pad, f.height * s + 2 * pad});
-    return PackSkyline(sizes, order, placed);
+    for (size_t c = 0; c < flats.size(); ++c) fps[c] = Rasterize(flats[c], s, pad, cell);
+    // Tallest footprints first (their long side is horizontal), small charts fill the rest.
+    std::iota(order.begin(), order.end(), 0);
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+      return fps[a].turns[0].height > fps[b].turns[0].height;
+    });
+    return PackFootprints(fps, order, grid, placed);
   };
+  if (!(longest > 0)) return try_scale(1, out) ? 1 : -1;  // nothing has extent
   double hi = (1 - 2 * pad) / longest;
   if (area > 0) hi = std::min(hi, 1 / std::sqrt(area));
   if (!(hi > 0)) return -1;
@@ -648,10 +748,15 @@ double FindScale(const std::vector<FlatChart>& flats, double pad, std::vector<Pl
     *out = placed;
     return hi;
   }
-  double lo = hi * 1e-4;
-  if (!try_scale(lo, &placed)) return -1;
+  double lo = hi;
+  for (int halvings = 0;; ++halvings) {
+    if (halvings == 20) return -1;
+    hi = lo;
+    lo /= 2;
+    if (try_scale(lo, &placed)) break;
+  }
   *out = placed;
-  for (int iter = 0; iter < 24; ++iter) {
+  for (int iter = 0; iter < 10; ++iter) {
     const double mid = 0.5 * (lo + hi);
     if (try_scale(mid, &placed)) {
       lo = mid;
@@ -676,6 +781,7 @@ AtlasStats BuildUvAtlas(Mesh& mesh, const AtlasOptions& options) {
   ChartBuilder builder(mesh, info, options.max_chart_angle_deg);
   std::vector<int> owner(nf, -1);
   std::vector<Chart> charts = GrowCharts(info, builder, owner);
+  SmoothBorders(info, builder, charts, owner);
   MergeSmallCharts(info, builder, charts, owner);
 
   std::vector<int> point_of(mesh.positions.size(), -1);
@@ -685,15 +791,16 @@ AtlasStats BuildUvAtlas(Mesh& mesh, const AtlasOptions& options) {
 
   // The padding is halved until the charts fit at all (only for absurd chart counts).
   const int resolution = std::max(options.resolution, 1);
+  const int grid = std::clamp(resolution / 2, 64, 512);
+  const double cell = 1.0 / grid;
   double pad = std::max(options.gutter_texels, 0) / double(resolution);
   std::vector<Placement> placed;
   double scale = -1;
   while (true) {
-    scale = flats.empty() ? 1 : FindScale(flats, pad, &placed);
+    scale = flats.empty() ? 1 : FindScale(flats, pad, grid, &placed);
     if (scale > 0 || pad == 0) break;
     pad = pad < 1e-9 ? 0 : pad / 2;
   }
-
   if (scale <= 0) {  // unreachable in practice: zero padding always packs at a tiny scale
     scale = 0;
     placed.assign(flats.size(), {});
@@ -704,12 +811,18 @@ AtlasStats BuildUvAtlas(Mesh& mesh, const AtlasOptions& options) {
   for (size_t c = 0; c < charts.size(); ++c) {
     const FlatChart& flat = flats[c];
     const Placement& p = placed[c];
+    // Footprint size in orientation 0, as Rasterize computed it.
+    const double w = std::max(1.0, std::ceil((flat.width * scale + 2 * pad) / cell - 1e-9)) * cell;
+    const double h = std::max(1.0, std::ceil((flat.height * scale + 2 * pad) / cell - 1e-9)) * cell;
     const int base = int(mesh.uvs.size());
     for (const D2& q : flat.points) {
-      const D2 s{q.x * scale, q.y * scale};
-      // A quarter turn keeps the chart a rotation; its extent stays inside the padded box.
-      const D2 local = p.rotated ? D2{flat.height * scale - s.y, s.x} : s;
-      mesh.uvs.push_back({float(p.x + pad + local.x), float(p.y + pad + local.y)});
+      const D2 a{q.x * scale + pad, q.y * scale + pad};
+      // Quarter turns only: the chart stays a rotation of its projection.
+      D2 b = a;
+      if (p.turn == 1) b = {h - a.y, a.x};
+      if (p.turn == 2) b = {w - a.x, h - a.y};
+      if (p.turn == 3) b = {a.y, w - a.x};
+      mesh.uvs.push_back({float(p.x * cell + b.x), float(p.y * cell + b.y)});
     }
     for (size_t i = 0; i < charts[c].faces.size(); ++i) {
       const Tri& t = flat.faces[i];

@@ -1,0 +1,330 @@
+// The renderer/optimizer core: branch renders, gradients (finite differences), Apply, checkpoints, bake.
+#include "renderer/edit_model.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numeric>
+
+#include "common/rng.h"
+#include "renderer/rasterizer.h"
+#include "renderer/texel_map.h"
+
+namespace pb {
+namespace {
+
+ModelConfig TinyConfig(SamplingMode sampling = SamplingMode::kSurface) {
+  ModelConfig c;
+  for (FieldConfig* f : {&c.localization, &c.texture, &c.background}) {
+    f->fourier_features = 8;
+    f->width = 16;
+    f->depth = 1;
+  }
+  c.localization.sigma = 2;
+  c.texture.sigma = c.background.sigma = 3;
+  c.stage_resolutions = {8, 16};
+  c.texture_resolution = 64;
+  c.sampling = sampling;
+  c.threads = 1;
+  return c;
+}
+
+std::unique_ptr<EditModel> MakeModel(const ModelConfig& config, const std::string& mesh = "builtin:sphere") {
+  auto m = LoadMesh(mesh);
+  EXPECT_TRUE(m.ok()) << m.status();
+  auto model = EditModel::Create(*std::move(m), config);
+  EXPECT_TRUE(model.ok()) << model.status();
+  return std::move(model).value();
+}
+
+std::vector<Camera> Views() { return {OrbitCamera(1.2f, 20, 30), OrbitCamera(1.4f, 60, 200)}; }
+
+// Fixed random weights g for a linear functional L = sum_b,s g . image over every branch and stage.
+BranchImages RandomWeights(const BranchImages& like, uint64_t seed) {
+  BranchImages g;
+  for (int br = 0; br < kNumBranches; ++br)
+    for (size_t s = 0; s < like.images[br].size(); ++s) {
+      const ImageBatch& img = like.images[br][s];
+      ImageBatch w(img.batch, img.channels, img.height, img.width);
+      FillNormal(seed, br * 16 + s, w.data.data(), w.data.size());
+      g.images[br].push_back(std::move(w));
+    }
+  return g;
+}
+
+double Functional(const BranchImages& img, const BranchImages& w) {
+  double sum = 0;
+  for (int br = 0; br < kNumBranches; ++br)
+    for (size_t s = 0; s < img.images[br].size(); ++s)
+      for (size_t i = 0; i < img.images[br][s].data.size(); ++i)
+        sum += double(img.images[br][s].data[i]) * w.images[br][s].data[i];
+  return sum;
+}
+
+void CheckGradientByFiniteDifferences(SamplingMode sampling) {
+  auto model = MakeModel(TinyConfig(sampling));
+  auto render = model->Render(Views());
+  ASSERT_TRUE(render.ok()) << render.status();
+  const BranchImages w = RandomWeights(*render, 42);
+  auto grad = model->Backward(w);
+  ASSERT_TRUE(grad.ok()) << grad.status();
+  const std::vector<float> theta = model->FlatParameters();
+  ASSERT_EQ(grad->size(), theta.size());
+
+  // Probe the parameters with the largest gradients in each third of the vector (each field).
+  std::vector<size_t> probes;
+  const size_t third = theta.size() / 3;
+  for (int part = 0; part < 3; ++part) {
+    std::vector<size_t> idx(third);
+    std::iota(idx.begin(), idx.end(), part * third);
+    std::partial_sort(idx.begin(), idx.begin() + 3, idx.end(),
+                      [&](size_t a, size_t b) { return std::abs((*grad)[a]) > std::abs((*grad)[b]); });
+    probes.insert(probes.end(), idx.begin(), idx.begin() + 3);
+  }
+  for (size_t i : probes) {
+    // ReLU and clamp kinks make large steps inexact; 1e-4 is well inside float precision here.
+    const float h = 1e-4f * std::max(1.f, std::abs(theta[i]));
+    std::vector<float> plus = theta, minus = theta;
+    plus[i] += h;
+    minus[i] -= h;
+    ASSERT_TRUE(model->SetFlatParameters(plus).ok());
+    const double lp = Functional(*model->Render(Views()), w);
+    ASSERT_TRUE(model->SetFlatParameters(minus).ok());
+    const double lm = Functional(*model->Render(Views()), w);
+    const double fd = (lp - lm) / (double(plus[i]) - double(minus[i]));
+    EXPECT_NEAR(fd, (*grad)[i], 0.01 * std::abs((*grad)[i]) + 2e-2) << "parameter " << i;
+  }
+}
+
+TEST(EditModelGradient, SurfaceModeMatchesFiniteDifferences) { CheckGradientByFiniteDifferences(SamplingMode::kSurface); }
+TEST(EditModelGradient, TexelModeMatchesFiniteDifferences) { CheckGradientByFiniteDifferences(SamplingMode::kTexel); }
+
+TEST(EditModelRender, BackgroundIsWhiteAndLowerStagesAreAreaDownsampled) {
+  auto model = MakeModel(TinyConfig());
+  const std::vector<Camera> cams = Views();
+  auto r = model->Render(cams);
+  ASSERT_TRUE(r.ok());
+  const RasterBuffers rb = Rasterize(model->mesh(), cams[0], 16, 16);
+  for (int br = 0; br < kNumBranches; ++br) {
+    ASSERT_EQ(r->images[br].size(), 2u);
+    const ImageBatch& hi = r->images[br][1];
+    const ImageBatch& lo = r->images[br][0];
+    ASSERT_EQ(hi.height, 16);
+    ASSERT_EQ(lo.height, 8);
+    for (int y = 0; y < 16; ++y)
+      for (int x = 0; x < 16; ++x)
+        if (!rb.mask(x, y))
+          for (int c = 0; c < 3; ++c) EXPECT_EQ(hi.image(0)[(c * 16 + y) * 16 + x], 1.f);
+    for (int c = 0; c < 3; ++c)
+      for (int y = 0; y < 8; ++y)
+        for (int x = 0; x < 8; ++x) {
+          double mean = 0;
+          for (int dy = 0; dy < 2; ++dy)
+            for (int dx = 0; dx < 2; ++dx) mean += hi.image(0)[(c * 16 + 2 * y + dy) * 16 + 2 * x + dx] / 4.0;
+          EXPECT_NEAR(lo.image(0)[(c * 8 + y) * 8 + x], mean, 1e-6);
+        }
+  }
+  EXPECT_EQ(model->last_coverage()[0], rb.covered);
+}
+
+TEST(EditModelRender, BranchCompositesFollowTheLocalization) {
+  ModelConfig config = TinyConfig();
+  config.shade_localization = false;
+  auto model = MakeModel(config);
+  auto r = model->Render(Views());
+  ASSERT_TRUE(r.ok());
+  const ImageBatch& loc = r->images[kLocalizationBranch][1];
+  const ImageBatch& tex = r->images[kTextureBranch][1];
+  const Vec3 y = config.highlight, g = config.gray;
+  // Unlit localization pixels lie on the segment gray -> yellow: p is recoverable from the blue
+  // channel (yellow has none) and must then explain red and green too.
+  const size_t plane = 16 * 16;
+  for (size_t i = 0; i < plane; ++i) {
+    const float b = loc.image(0)[2 * plane + i];
+    if (b == 1.f) continue;  // background
+    const float p = 1.f - b / g.z;
+    EXPECT_GE(p, -1e-5f);
+    EXPECT_LE(p, 1 + 1e-5f);
+    EXPECT_NEAR(loc.image(0)[i], p * y.x + (1 - p) * g.x, 1e-5);
+    EXPECT_NEAR(loc.image(0)[plane + i], p * y.y + (1 - p) * g.y, 1e-5);
+    // Texture branch: p * tex + (1 - p) * gray stays within [ (1-p) gray, p + (1-p) gray ].
+    for (int c = 0; c < 3; ++c) {
+      const float v = tex.image(0)[c * plane + i];
+      EXPECT_GE(v, (1 - p) * g.x - 1e-5f);
+      EXPECT_LE(v, p + (1 - p) * g.x + 1e-5f);
+    }
+  }
+}
+
+TEST(EditModelRender, ShadingDarkensTheLocalizationBranchOnly) {
+  ModelConfig lit = TinyConfig(), unlit = TinyConfig();
+  unlit.shade_localization = false;
+  auto a = MakeModel(lit), b = MakeModel(unlit);
+  auto ra = a->Render(Views()), rb = b->Render(Views());
+  ASSERT_TRUE(ra.ok() && rb.ok());
+  EXPECT_NE(ra->images[kLocalizationBranch][1].data, rb->images[kLocalizationBranch][1].data);
+  EXPECT_EQ(ra->images[kTextureBranch][1].data, rb->images[kTextureBranch][1].data);
+}
+
+TEST(EditModelRender, SupersamplingKeepsStageShapes) {
+  ModelConfig config = TinyConfig();
+  config.supersample = 2;
+  auto model = MakeModel(config);
+  auto r = model->Render(Views());
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->images[kTextureBranch][1].height, 16);
+  EXPECT_EQ(model->last_coverage().size(), 2u);
+}
+
+TEST(EditModelRender, AblationSwitchesChangeTheBranches) {
+  ModelConfig none = TinyConfig();
+  none.background_branch = false;
+  auto r = MakeModel(none)->Render(Views());
+  ASSERT_TRUE(r.ok());
+  EXPECT_TRUE(r->images[kBackgroundBranch].empty());
+
+  ModelConfig unmasked = TinyConfig();
+  unmasked.texture_masking = TextureMasking::kUnmasked;
+  ModelConfig masked = TinyConfig();
+  auto ru = MakeModel(unmasked)->Render(Views());
+  auto rm = MakeModel(masked)->Render(Views());
+  EXPECT_NE(ru->images[kTextureBranch][1].data, rm->images[kTextureBranch][1].data);
+}
+
+TEST(EditModelApply, DescendsALinearLoss) {
+  ModelConfig config = TinyConfig();
+  config.learning_rate = 1e-2;
+  auto model = MakeModel(config);
+  auto r = model->Render(Views());
+  const BranchImages w = RandomWeights(*r, 7);
+  const double before = Functional(*r, w);
+  for (int i = 0; i < 10; ++i) {
+    ASSERT_TRUE(model->Apply(w).ok());
+    r = model->Render(Views());
+  }
+  EXPECT_LT(Functional(*r, w), before);
+  EXPECT_EQ(model->step(), 10);
+}
+
+TEST(EditModelApply, FrozenFieldsDoNotMove) {
+  auto model = MakeModel(TinyConfig());
+  const std::vector<float> before = model->FlatParameters();
+  auto r = model->Render(Views());
+  ApplyOptions only_texture;
+  only_texture.update_localization = only_texture.update_background = false;
+  ASSERT_TRUE(model->Apply(RandomWeights(*r, 3), only_texture).ok());
+  const std::vector<float> after = model->FlatParameters();
+  const size_t third = before.size() / 3;  // the three tiny fields have equal sizes but for the head
+  size_t loc_changed = 0, tex_changed = 0;
+  for (size_t i = 0; i < third - 64; ++i) loc_changed += before[i] != after[i];
+  for (size_t i = third + 64; i < 2 * third - 64; ++i) tex_changed += before[i] != after[i];
+  EXPECT_EQ(loc_changed, 0u);
+  EXPECT_GT(tex_changed, 0u);
+}
+
+TEST(EditModelApply, RejectsMismatchedGradients) {
+  auto model = MakeModel(TinyConfig());
+  BranchImages bad;
+  EXPECT_EQ(model->Apply(bad).status().code(), absl::StatusCode::kFailedPrecondition);  // no render yet
+  ASSERT_TRUE(model->Render(Views()).ok());
+  bad.images[kTextureBranch].resize(2);
+  bad.images[kTextureBranch][1] = ImageBatch(2, 3, 8, 8);
+  auto st = model->Apply(bad);
+  EXPECT_EQ(st.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.status().message().find("expected [2,3,16,16]"), std::string::npos) << st.status();
+}
+
+TEST(EditModelCheckpoint, RestoresFieldsOptimizerAndStep) {
+  auto model = MakeModel(TinyConfig());
+  auto r = model->Render(Views());
+  const BranchImages w = RandomWeights(*r, 5);
+  ASSERT_TRUE(model->Apply(w).ok());
+  auto saved = model->SaveCheckpoint();
+  ASSERT_TRUE(saved.ok());
+  // Two more steps from the checkpoint, twice: identical, because Adam's moments came back too.
+  std::vector<std::vector<float>> results;
+  for (int run = 0; run < 2; ++run) {
+    ASSERT_TRUE(model->LoadCheckpoint(*saved).ok());
+    EXPECT_EQ(model->step(), 1);
+    for (int i = 0; i < 2; ++i) {
+      ASSERT_TRUE(model->Render(Views()).ok());
+      ASSERT_TRUE(model->Apply(w).ok());
+    }
+    results.push_back(model->FlatParameters());
+  }
+  EXPECT_EQ(results[0], results[1]);
+
+  ModelConfig wider = TinyConfig();
+  wider.texture.width = 32;
+  auto other = MakeModel(wider);
+  const absl::Status st = other->LoadCheckpoint(*saved);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << st;
+  EXPECT_EQ(other->LoadCheckpoint("not a checkpoint").code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(EditModelCreate, SameSeedSameFieldsDifferentSeedDifferent) {
+  ModelConfig a = TinyConfig(), b = TinyConfig();
+  b.seed = 1;
+  EXPECT_EQ(MakeModel(a)->FlatParameters(), MakeModel(a)->FlatParameters());
+  EXPECT_NE(MakeModel(a)->FlatParameters(), MakeModel(b)->FlatParameters());
+}
+
+TEST(EditModelCreate, RejectsBadConfigsNamingTheField) {
+  auto mesh = LoadMesh("builtin:sphere");
+  ASSERT_TRUE(mesh.ok());
+  ModelConfig c = TinyConfig();
+  c.stage_resolutions = {12, 16};
+  auto st = EditModel::Create(*mesh, c).status();
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("stage_resolutions"), std::string::npos) << st;
+  c = TinyConfig();
+  c.texture.sigma = std::nanf("");
+  EXPECT_NE(EditModel::Create(*mesh, c).status().message().find("texture.sigma"), std::string::npos);
+  c = TinyConfig();
+  c.atlas_mode = AtlasMode::kNever;
+  EXPECT_FALSE(EditModel::Create(*mesh, c).ok());  // builtin:sphere has no UVs
+}
+
+TEST(EditModelBake, MapsMatchTheTexelMapAndStayInRange) {
+  auto model = MakeModel(TinyConfig(), "builtin:creature?seed=3");
+  for (int res : {32, 96}) {  // any export size: the fields are queried at that size's texels
+    auto maps = model->BakeMaps(res);
+    ASSERT_TRUE(maps.ok()) << maps.status();
+    const TexelMap tm = BuildTexelMap(model->mesh(), res);
+    int inside = 0;
+    for (float c : maps->coverage.data) inside += c == 1.f;
+    EXPECT_EQ(inside, tm.num_inside);
+    for (int i = 0; i < tm.size(); ++i) {
+      const float p = maps->localization.data[tm.texel[i]];
+      EXPECT_GE(p, 0.f);
+      EXPECT_LE(p, 1.f);
+    }
+    // No own texture: the base is gray.
+    EXPECT_FLOAT_EQ(maps->base.data[tm.texel[0] * 3], TinyConfig().gray.x);
+  }
+  EXPECT_GT(model->atlas_stats().charts, 0);
+}
+
+TEST(EditModelBake, CarriesTheMeshsOwnTextureIntoTheAtlas) {
+  auto mesh = LoadMesh(std::string(PB_SHARED_DIR) + "/meshes/fox/Fox.glb");
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  ASSERT_TRUE(mesh->base_color.has_value());
+  auto model = EditModel::Create(*mesh, TinyConfig());
+  ASSERT_TRUE(model.ok()) << model.status();
+  auto maps = (*model)->BakeMaps(64);
+  ASSERT_TRUE(maps.ok());
+  // The fox is orange and white, not the uniform gray an untextured mesh gets.
+  double red = 0, blue = 0;
+  int n = 0;
+  for (int i = 0; i < 64 * 64; ++i)
+    if (maps->coverage.data[i] == 1.f) {
+      red += maps->base.data[i * 3];
+      blue += maps->base.data[i * 3 + 2];
+      ++n;
+    }
+  ASSERT_GT(n, 0);
+  EXPECT_GT(red / n, blue / n + 0.1);
+}
+
+}  // namespace
+}  // namespace pb
