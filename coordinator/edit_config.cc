@@ -3,8 +3,11 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <nlohmann/json.hpp>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "common/atomic_file.h"
@@ -205,42 +208,71 @@ const char* TypeName(const Json& v) {
   return "null";
 }
 
-// Whether `in` may replace `def`: same kind, integers where integers are expected.
-bool Compatible(const Json& def, const Json& in) {
-  if (def.is_number_integer()) return in.is_number_integer() && (def.is_number_unsigned() ? in >= 0 : true);
-  if (def.is_number()) return in.is_number();
-  if (def.is_array()) {
-    if (!in.is_array()) return false;
-    if (def.empty()) return true;
-    for (const Json& e : in)
-      if (!(Compatible(def[0], e) || (def[0].is_array() && e.is_array()))) return false;
-    return true;
+// Checks that `in` may replace a value shaped like `shape` (same kind, integers where integers
+// are expected); list elements are checked one by one against the shape's first element.
+absl::Status CheckShape(const Json& shape, const Json& in, const std::string& key) {
+  auto mismatch = [&](const char* expected) {
+    return absl::InvalidArgumentError(absl::StrCat(key, ": expected ", expected, ", got ", TypeName(in)));
+  };
+  if (shape.is_number_unsigned()) {
+    if (in.is_number_unsigned()) return absl::OkStatus();
+    if (!in.is_number_integer()) return mismatch("a non-negative integer");
+    if (in.get<int64_t>() < 0)
+      return absl::InvalidArgumentError(absl::StrCat(key, ": expected a non-negative integer, got ", in.dump()));
+    return absl::OkStatus();
   }
-  return def.type() == in.type();
+  if (shape.is_number_integer()) {
+    if (!in.is_number_integer()) return mismatch("an integer");
+    // Every signed integer of EditConfig is an int.
+    const bool fits = in.is_number_unsigned() ? in.get<uint64_t>() <= uint64_t(std::numeric_limits<int>::max())
+                                              : in.get<int64_t>() >= std::numeric_limits<int>::min() &&
+                                                    in.get<int64_t>() <= std::numeric_limits<int>::max();
+    if (!fits) return absl::InvalidArgumentError(absl::StrCat(key, ": ", in.dump(), " is out of the integer range"));
+    return absl::OkStatus();
+  }
+  if (shape.is_number()) return in.is_number() ? absl::OkStatus() : mismatch("a number");
+  if (shape.is_array()) {
+    if (!in.is_array()) return mismatch("a list");
+    for (size_t i = 0; i < in.size() && !shape.empty(); ++i)
+      RETURN_IF_ERROR(CheckShape(shape[0], in[i], absl::StrCat(key, "[", i, "]")));
+    return absl::OkStatus();
+  }
+  return shape.type() == in.type() ? absl::OkStatus() : mismatch(TypeName(shape));
 }
 
-absl::Status StrictMerge(Json& def, const Json& in, const std::string& path) {
+// Merges `in` into `def`, key by key; `shape` has the same keys as `def` and a non-empty
+// example of every list, so the element types of lists that are empty in `def` are known.
+absl::Status StrictMerge(Json& def, const Json& in, const Json& shape, const std::string& path) {
   if (!in.is_object())
     return absl::InvalidArgumentError(absl::StrCat(path.empty() ? "config" : path, ": expected a mapping"));
   for (auto it = in.begin(); it != in.end(); ++it) {
     const std::string key = path.empty() ? it.key() : absl::StrCat(path, ".", it.key());
-    if (!def.contains(it.key())) {
+    if (!shape.contains(it.key())) {
       std::vector<std::string> known;
-      for (auto d = def.begin(); d != def.end(); ++d) known.push_back(d.key());
+      for (auto d = shape.begin(); d != shape.end(); ++d) known.push_back(d.key());
       return absl::InvalidArgumentError(
           absl::StrCat(key, ": unknown key; known keys here: ", absl::StrJoin(known, ", ")));
     }
-    Json& slot = def[it.key()];
-    if (slot.is_object()) {
-      RETURN_IF_ERROR(StrictMerge(slot, it.value(), key));
-    } else if (!Compatible(slot, it.value())) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(key, ": expected ", TypeName(slot), ", got ", TypeName(it.value())));
+    const Json& slot_shape = shape[it.key()];
+    if (slot_shape.is_object()) {
+      RETURN_IF_ERROR(StrictMerge(def[it.key()], it.value(), slot_shape, key));
     } else {
-      slot = it.value();
+      RETURN_IF_ERROR(CheckShape(slot_shape, it.value(), key));
+      def[it.key()] = it.value();
     }
   }
   return absl::OkStatus();
+}
+
+// The schema MergeEditConfig checks against: the defaults, with an example for each list that
+// is empty by default.
+const Json& ConfigShape() {
+  static const Json* shape = [] {
+    EditConfig example;
+    example.stage_types = {"mock"};
+    return new Json(ToJson(example));
+  }();
+  return *shape;
 }
 
 Json YamlToJson(const YAML::Node& node) {
@@ -260,14 +292,10 @@ Json YamlToJson(const YAML::Node& node) {
       if (node.Tag() == "!") return s;  // quoted
       if (s == "true" || s == "True") return true;
       if (s == "false" || s == "False") return false;
-      try {
-        size_t used = 0;
-        const long long i = std::stoll(s, &used);
-        if (used == s.size()) return i;
-        const double d = std::stod(s, &used);
-        if (used == s.size()) return d;
-      } catch (...) {
-      }
+      if (int64_t i = 0; absl::SimpleAtoi(s, &i)) return i;
+      if (uint64_t u = 0; absl::SimpleAtoi(s, &u)) return u;
+      // Digits required: YAML spells infinity and NaN .inf and .nan, a plain "nan" is text.
+      if (double d = 0; s.find_first_of("0123456789") != std::string::npos && absl::SimpleAtod(s, &d)) return d;
       return s;
     }
     default:
@@ -314,14 +342,17 @@ absl::Status MergeEditConfig(const std::string& text, const std::string& source,
     return absl::InvalidArgumentError(absl::StrCat(source, ": not valid JSON or YAML: ", e.what()));
   }
   Json merged = ToJson(config);
-  absl::Status st = StrictMerge(merged, in, "");
+  absl::Status st = StrictMerge(merged, in, ConfigShape(), "");
   if (!st.ok()) return absl::InvalidArgumentError(absl::StrCat(source, ": ", st.message()));
+  // Into a copy, so a failed merge leaves `config` as it was.
+  EditConfig result = config;
   try {
-    st = FromJson(merged, config);
+    st = FromJson(merged, result);
   } catch (const std::exception& e) {
     return absl::InvalidArgumentError(absl::StrCat(source, ": ", e.what()));
   }
   if (!st.ok()) return absl::InvalidArgumentError(absl::StrCat(source, ": ", st.message()));
+  config = std::move(result);
   return absl::OkStatus();
 }
 
