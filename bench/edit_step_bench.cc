@@ -1,0 +1,91 @@
+// Time per edit step, split into render (rasterize + field forward + compositing), scoring per
+// stage and apply (backward + Adam), at the authors' settings and at the fast CPU preset; and
+// one field forward+backward in each sampling mode.
+//   build/bench/edit_step_bench --benchmark_counters_tabular=true
+#include <benchmark/benchmark.h>
+
+#include "coordinator/edit_loop.h"
+
+namespace pb {
+namespace {
+
+const std::string kSpot = std::string(PB_SHARED_DIR) + "/meshes/spot/spot_triangulated.obj";
+
+EditConfig Config(const std::string& preset, SamplingMode sampling) {
+  EditConfig c;
+  (void)ApplyPreset(preset, c);
+  c.mesh = kSpot;
+  c.prompt = {"cow", "necklace", "gold chain", "a"};
+  c.model.sampling = sampling;
+  c.steps = 1000;
+  c.lambdas = {{1, 1}, {0.8, 0.8}};  // score both stages every step
+  return c;
+}
+
+void RunSteps(benchmark::State& state, const EditConfig& c) {
+  auto stages = MakeLocalStages(c);
+  auto loop = EditLoop::Create(c, std::move(stages).value());
+  if (!loop.ok()) {
+    state.SkipWithError(std::string(loop.status().message()).c_str());
+    return;
+  }
+  (void)(*loop)->Step();  // warm-up
+  const EditTimings before = (*loop)->timings();
+  int steps = 0;
+  for (auto _ : state) {
+    auto r = (*loop)->Step();
+    if (!r.ok()) state.SkipWithError(std::string(r.status().message()).c_str());
+    ++steps;
+  }
+  const EditTimings& t = (*loop)->timings();
+  state.counters["render_s"] = (t.render - before.render) / steps;
+  state.counters["stage1_s"] = (t.stage[0] - before.stage[0]) / steps;
+  state.counters["stage2_s"] = (t.stage[1] - before.stage[1]) / steps;
+  state.counters["apply_s"] = (t.apply - before.apply) / steps;
+  state.counters["params"] = double((*loop)->model().num_parameters());
+}
+
+void BM_EditStep_Paper_Surface(benchmark::State& s) { RunSteps(s, Config("paper", SamplingMode::kSurface)); }
+void BM_EditStep_Paper_Texel(benchmark::State& s) { RunSteps(s, Config("paper", SamplingMode::kTexel)); }
+void BM_EditStep_Fast_Surface(benchmark::State& s) { RunSteps(s, Config("fast", SamplingMode::kSurface)); }
+void BM_EditStep_Fast_Texel(benchmark::State& s) { RunSteps(s, Config("fast", SamplingMode::kTexel)); }
+
+// One Render + Backward of the three fields (no scoring) at a given width, per sampling mode.
+void FieldStep(benchmark::State& state, SamplingMode sampling) {
+  EditConfig c = Config("paper", sampling);
+  for (FieldConfig* f : {&c.model.localization, &c.model.texture, &c.model.background})
+    f->width = int(state.range(0));
+  c.model.texture_resolution = 512;
+  auto mesh = LoadMesh(kSpot);
+  ModelConfig mc = c.model;
+  mc.stage_resolutions = {64, 256};
+  auto model = EditModel::Create(*mesh, mc);
+  if (!model.ok()) {
+    state.SkipWithError(std::string(model.status().message()).c_str());
+    return;
+  }
+  const std::vector<Camera> cams = SampleCameras(c.cameras, 1, 4);
+  int64_t points = 0;
+  for (auto _ : state) {
+    auto r = (*model)->Render(cams);
+    BranchImages g = *r;
+    benchmark::DoNotOptimize((*model)->Backward(g));
+    points = 0;
+    for (int v : (*model)->last_coverage()) points += v;
+  }
+  state.counters["visible_px"] = double(points);
+}
+void BM_FieldFwdBwd_Surface(benchmark::State& s) { FieldStep(s, SamplingMode::kSurface); }
+void BM_FieldFwdBwd_Texel(benchmark::State& s) { FieldStep(s, SamplingMode::kTexel); }
+
+BENCHMARK(BM_EditStep_Paper_Surface)->Unit(benchmark::kSecond)->Iterations(2);
+BENCHMARK(BM_EditStep_Paper_Texel)->Unit(benchmark::kSecond)->Iterations(2);
+BENCHMARK(BM_EditStep_Fast_Surface)->Unit(benchmark::kMillisecond)->Iterations(10);
+BENCHMARK(BM_EditStep_Fast_Texel)->Unit(benchmark::kMillisecond)->Iterations(10);
+BENCHMARK(BM_FieldFwdBwd_Surface)->Arg(256)->Arg(32)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_FieldFwdBwd_Texel)->Arg(256)->Arg(32)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+}  // namespace
+}  // namespace pb
+
+BENCHMARK_MAIN();
