@@ -98,6 +98,20 @@ void BM_RenderShadedSpot(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
 }
 
+// The floor under Rasterize: allocating and clearing the five output buffers of one view.
+void BM_AllocateBuffers(benchmark::State& state) {
+  const size_t pixels = size_t(state.range(0)) * size_t(state.range(0));
+  for (auto _ : state) {
+    RasterBuffers buffers;
+    buffers.face.assign(pixels, -1);
+    buffers.bary.assign(pixels * 3, 0.f);
+    buffers.depth.assign(pixels, 1e30f);
+    buffers.point.assign(pixels, Vec3{});
+    buffers.normal.assign(pixels, Vec3{});
+    benchmark::DoNotOptimize(buffers.face.data());
+  }
+}
+
 void RasterArgs(benchmark::internal::Benchmark* b) {
   b->ArgNames({"size", "threads"});
   for (int size : {256, 1024})
@@ -107,6 +121,7 @@ void RasterArgs(benchmark::internal::Benchmark* b) {
 
 BENCHMARK(BM_RasterizeSpot)->Apply(RasterArgs);
 BENCHMARK(BM_RasterizeSphere)->Apply(RasterArgs);
+BENCHMARK(BM_AllocateBuffers)->Arg(256)->Arg(1024)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_RenderShadedSpot)->Arg(256)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace

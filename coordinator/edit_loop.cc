@@ -348,6 +348,7 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
     scorers.push_back(s.stages[i]->info().model_id);
   }
   const Mesh& mesh = s.model->mesh();
+  const ModelTimings& mt = s.model->timings();
   const Json edit{
       {"config", Json::parse(EditConfigToJson(c))},
       {"seed", c.seed},
@@ -363,7 +364,10 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
       {"final_grad_norm", s.last.grad_norm},
       {"timings_seconds",
        {{"render", s.timings.render}, {"scoring", stage_timings}, {"apply", s.timings.apply},
-        {"checkpoint", s.timings.checkpoint}, {"snapshot", s.timings.snapshot}, {"export", s.timings.export_}}},
+        {"checkpoint", s.timings.checkpoint}, {"snapshot", s.timings.snapshot}, {"export", s.timings.export_},
+        // Finer split of render/apply, for the steps run by this process (a resume restarts it).
+        {"this_process", {{"rasterize", mt.rasterize}, {"fields_forward", mt.forward},
+                          {"backward", mt.backward}, {"adam", mt.adam}}}}},
   };
   RETURN_IF_ERROR(WriteFileAtomic((fs::path(options.out_dir) / "edit.json").string(), edit.dump(2)));
   result.finished = true;

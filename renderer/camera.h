@@ -23,7 +23,8 @@ struct Camera {
   Mat4 Projection(float z_near = 0.01f, float z_far = 100.f) const;
 };
 
-/// eye = target_origin + r (cos e cos a, sin e, cos e sin a), looking at `target`.
+/// eye = r (cos e cos a, sin e, cos e sin a) on a sphere around the world origin (as the
+/// authors), looking at `target`.
 Camera OrbitCamera(float radius, float elevation_deg, float azimuth_deg, Vec3 target = {0, 0.25f, 0},
                    float fov_y_deg = 60.f);
 

@@ -3,6 +3,7 @@
 #include <ATen/Parallel.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <mutex>
 #include <sstream>
@@ -21,6 +22,10 @@ namespace {
 constexpr float kShC0 = 0.28209479f;
 constexpr float kShC1 = 0.48860251f;
 constexpr int64_t kBakeChunk = 1 << 16;
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
 
 // torch's global RNG seeds the fields; serialize model creation so concurrent edits stay exact.
 std::mutex& CreationMutex() {
@@ -110,6 +115,7 @@ struct EditModel::Impl {
   NeuralField loc{nullptr}, tex{nullptr}, bg{nullptr};
   std::unique_ptr<torch::optim::Adam> opt_loc, opt_tex, opt_bg;
   int step = 0;
+  ModelTimings timings;
 
   std::array<std::vector<torch::Tensor>, kNumBranches> pending;  // graph of the last Render
   bool has_pending = false;
@@ -236,6 +242,7 @@ absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& camera
   std::vector<int64_t> corner;    // texel mode: 4 mapped-texel indices per pixel
   std::vector<float> weight;      // texel mode: 4 bilinear weights per pixel
   m.coverage.assign(B, 0);
+  const auto t_raster = std::chrono::steady_clock::now();
   RasterOptions ro;
   ro.threads = m.config.threads;
   for (int b = 0; b < B; ++b) {
@@ -278,6 +285,8 @@ absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& camera
       }
     }
   }
+  m.timings.rasterize += SecondsSince(t_raster);
+  const auto t_forward = std::chrono::steady_clock::now();
   const int64_t N = int64_t(pixel.size());
   if (N == 0) return absl::FailedPreconditionError("Render: the object is not visible from any camera");
 
@@ -323,6 +332,7 @@ absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& camera
     }
   }
   m.has_pending = true;
+  m.timings.forward += SecondsSince(t_forward);
   return out;
 }
 
@@ -351,8 +361,10 @@ absl::Status EditModel::Impl::Backprop(const BranchImages& gradients) {
       grads.push_back(torch::nan_to_num(gt, 0.0, 0.0, 0.0).clone());
     }
   }
+  const auto t0 = std::chrono::steady_clock::now();
   for (torch::optim::Adam* o : {opt_loc.get(), opt_tex.get(), opt_bg.get()}) o->zero_grad();
   if (!outputs.empty()) torch::autograd::backward(outputs, grads);
+  timings.backward += SecondsSince(t0);
   for (auto& p : pending) p.clear();
   has_pending = false;
   return absl::OkStatus();
@@ -366,10 +378,12 @@ absl::StatusOr<ApplyStats> EditModel::Apply(const BranchImages& gradients, const
   for (const auto& p : m.Parameters())
     if (p.grad().defined()) sq += p.grad().pow(2).sum().item<double>();
   stats.grad_norm = std::sqrt(sq);
+  const auto t0 = std::chrono::steady_clock::now();
   if (options.update_localization) m.opt_loc->step();
   if (options.update_texture) m.opt_tex->step();
   if (options.update_background && m.config.background_branch && !m.config.background_from_texture)
     m.opt_bg->step();
+  m.timings.adam += SecondsSince(t0);
   stats.step = ++m.step;
   return stats;
 }
@@ -535,6 +549,7 @@ const Mesh& EditModel::source_mesh() const { return impl_->source; }
 const Similarity& EditModel::normalization() const { return impl_->normalization; }
 const AtlasStats& EditModel::atlas_stats() const { return impl_->atlas_stats; }
 const ModelConfig& EditModel::config() const { return impl_->config; }
+const ModelTimings& EditModel::timings() const { return impl_->timings; }
 int EditModel::step() const { return impl_->step; }
 int64_t EditModel::num_parameters() const {
   int64_t n = 0;

@@ -85,6 +85,14 @@ struct ApplyStats {
   int step = 0;          // optimizer steps taken so far (after this one)
 };
 
+/// Seconds spent inside the model since creation (not saved in checkpoints).
+struct ModelTimings {
+  double rasterize = 0;  // G-buffers of every view
+  double forward = 0;    // field evaluation and compositing
+  double backward = 0;   // autograd through the renders
+  double adam = 0;       // optimizer steps
+};
+
 class EditModel {
  public:
   /// Normalizes the mesh, builds the atlas (if needed) and the fields from `config.seed`.
@@ -121,6 +129,7 @@ class EditModel {
   const Similarity& normalization() const;
   const AtlasStats& atlas_stats() const;
   const ModelConfig& config() const;
+  const ModelTimings& timings() const;
   int step() const;
   int64_t num_parameters() const;
 

@@ -16,6 +16,9 @@ constexpr float kHeadlight = 0.65f;
 constexpr int kSheetGap = 4;
 constexpr int kSheetColumns = 4;
 constexpr int kPreviewSupersample = 2;
+constexpr int kMaxSupersample = 8;
+constexpr int kMaxViews = 64;
+constexpr int kMaxTile = 4096;
 
 // RGB of one texel; 1- and 2-channel images are gray (plus alpha, ignored).
 Vec3 Texel(const Image& image, int x, int y) {
@@ -27,7 +30,8 @@ Vec3 Texel(const Image& image, int x, int y) {
 // Bilinear lookup with OBJ UVs (v = 0 at the bottom row), clamped to the border like the
 // authors' texture_mapping.
 Vec3 SampleBilinear(const Image& image, Vec2 uv) {
-  const float u = std::clamp(uv.x, 0.f, 1.f), v = std::clamp(uv.y, 0.f, 1.f);
+  const auto unit = [](float t) { return std::isfinite(t) ? std::clamp(t, 0.f, 1.f) : 0.f; };
+  const float u = unit(uv.x), v = unit(uv.y);
   const float fx = u * float(image.width) - 0.5f, fy = (1.f - v) * float(image.height) - 0.5f;
   const int x0 = int(std::floor(fx)), y0 = int(std::floor(fy));
   const float ax = fx - float(x0), ay = fy - float(y0);
@@ -79,7 +83,7 @@ float SheetValue(const Image& tile, int x, int y, int c, int channels) {
 Image RenderShaded(const Mesh& mesh, const Camera& camera, int resolution, const Image* texture,
                    int supersample) {
   if (resolution <= 0) return Image();
-  const int factor = std::max(supersample, 1);
+  const int factor = std::clamp(supersample, 1, kMaxSupersample);
   const int size = resolution * factor;
   const RasterBuffers raster = Rasterize(mesh, camera, size, size);
   const Image* albedo = texture != nullptr && !texture->empty() ? texture : nullptr;
@@ -128,19 +132,22 @@ Image ContactSheet(const std::vector<Image>& tiles, int columns, float gap_value
     const int ox = (n % columns) * (cell_w + kSheetGap), oy = (n / columns) * (cell_h + kSheetGap);
     for (int y = 0; y < tile.height; ++y)
       for (int x = 0; x < tile.width; ++x)
-        for (int c = 0; c < channels; ++c) {
+        for (int c = 0; c < channels; ++c)
           sheet.at(ox + x, oy + y, c) = SheetValue(tile, x, y, c, channels);
-        }
   }
   return sheet;
 }
 
 absl::Status WriteTurntablePreview(const Mesh& mesh, const std::string& png_path, int views,
                                    int tile, float elevation) {
-  if (views <= 0)
-    return absl::InvalidArgumentError(absl::StrCat("preview views must be > 0, got ", views));
-  if (tile <= 0)
-    return absl::InvalidArgumentError(absl::StrCat("preview tile must be > 0, got ", tile));
+  if (views <= 0 || views > kMaxViews) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("preview views must be in [1, ", kMaxViews, "], got ", views));
+  }
+  if (tile <= 0 || tile > kMaxTile) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("preview tile must be in [1, ", kMaxTile, "] pixels, got ", tile));
+  }
   if (mesh.faces.empty()) {
     return absl::InvalidArgumentError(
         absl::StrCat("cannot preview ", mesh.source.empty() ? "mesh" : mesh.source, ": no faces"));

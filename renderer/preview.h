@@ -15,7 +15,8 @@ namespace pb {
 /// Renders `mesh` as an RGB image with a white background and a headlight
 /// (0.35 + 0.65 |n . view|). The albedo is `texture` if given, else mesh.base_color, else gray
 /// 0.71, sampled bilinearly at the pixel's UV (clamped to [0, 1]) and times base_color_factor;
-/// a mesh without UVs is gray. `supersample` > 1 renders that many times larger and box-filters.
+/// a mesh without UVs is gray. `supersample` (1 to 8) renders that many times larger and
+/// box-filters.
 Image RenderShaded(const Mesh& mesh, const Camera& camera, int resolution,
                    const Image* texture = nullptr, int supersample = 1);
 

@@ -15,6 +15,7 @@ namespace {
 constexpr float kNear = 0.01f;
 constexpr float kFar = 100.f;
 constexpr int kTile = 32;
+constexpr int kNarrowWidth = 8;
 // Below these sizes a parallel pass costs more in thread start-up than it saves.
 constexpr int kVertexGrain = 16384;
 constexpr int kFaceGrain = 8192;
@@ -365,10 +366,25 @@ class Rasterizer {
   struct Edge {
     double cx, cy;       // canonical start vertex
     double dx, sign_dy;  // canonical direction; dy carries the sign
+    double inv_sign_dy;
     double sign;
     bool top_left;  // owns pixels exactly on the edge
     double Row(double py) const { return sign * (dx * (py - cy)); }
     double At(double row, double px) const { return row - sign_dy * (px - cx); }
+    bool Inside(double value) const { return value > 0 || (value == 0 && top_left); }
+    // Narrows [lo, hi] to the pixel columns of this row that may be inside the edge, with a
+    // column of slack for rounding; the exact test still decides each of them.
+    // Both bounds stay >= 0, so the caller's truncation to int rounds them outwards.
+    bool Narrow(double row, double& lo, double& hi) const {
+      if (sign_dy == 0) return Inside(row);
+      const double crossing = cx + row * inv_sign_dy - 0.5;  // column centred on the edge
+      if (sign_dy > 0) {
+        hi = std::min(hi, crossing + 1);
+      } else {
+        lo = std::max(lo, crossing - 1);
+      }
+      return lo <= hi;
+    }
   };
 
   static Edge MakeEdge(double ax, double ay, double bx, double by, double orientation) {
@@ -380,15 +396,12 @@ class Rasterizer {
     const double dy = swap ? ay - by : by - ay;
     e.sign = swap ? -orientation : orientation;
     e.sign_dy = e.sign * dy;
+    e.inv_sign_dy = e.sign_dy != 0 ? 1 / e.sign_dy : 0;
     // Direction of travel with the interior on the positive side; in y-down pixel space
     // the top-left rule owns horizontal top edges (going +x) and left edges (going -y).
     const double ddx = orientation * (bx - ax), ddy = orientation * (by - ay);
     e.top_left = ddy < 0 || (ddy == 0 && ddx > 0);
     return e;
-  }
-
-  static bool Inside(const Edge& e, double value) {
-    return value > 0 || (value == 0 && e.top_left);
   }
 
   void ScanTriangle(const ScreenTri& t, int index, int x0, int y0, int x1, int y1, int tx0, int ty0,
@@ -404,14 +417,21 @@ class Rasterizer {
     }
     const double abs_area = std::fabs(area);
     const double iw0 = t.inv_w[0], iw1 = t.inv_w[1], iw2 = t.inv_w[2];
+    // Narrowing each row pays off only when rows are long.
+    const bool narrow = x1 - x0 >= kNarrowWidth;
     for (int y = y0; y <= y1; ++y) {
       const double py = y + 0.5;
       const double r0 = edges[0].Row(py), r1 = edges[1].Row(py), r2 = edges[2].Row(py);
+      double lo = x0, hi = x1;
+      if (narrow && (!edges[0].Narrow(r0, lo, hi) || !edges[1].Narrow(r1, lo, hi) ||
+                     !edges[2].Narrow(r2, lo, hi))) {
+        continue;
+      }
       const int row = (y - ty0) * kTile - tx0;
-      for (int x = x0; x <= x1; ++x) {
+      for (int x = int(lo); x <= int(hi); ++x) {
         const double px = x + 0.5;
         const double e0 = edges[0].At(r0, px), e1 = edges[1].At(r1, px), e2 = edges[2].At(r2, px);
-        if (!Inside(edges[0], e0) || !Inside(edges[1], e1) || !Inside(edges[2], e2)) continue;
+        if (!edges[0].Inside(e0) || !edges[1].Inside(e1) || !edges[2].Inside(e2)) continue;
         // Perspective-correct: 1/w is affine in screen space, so weight by it and renormalise.
         const double q0 = e0 * iw0, q1 = e1 * iw1, q2 = e2 * iw2;
         const double q = q0 + q1 + q2;

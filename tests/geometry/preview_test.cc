@@ -187,6 +187,8 @@ TEST(TurntablePreviewTest, RejectsBadArguments) {
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(WriteTurntablePreview(Octahedron(), path, 4, -1).code(),
             absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(WriteTurntablePreview(Octahedron(), path, 4, 1 << 20).code(),
+            absl::StatusCode::kInvalidArgument);
   EXPECT_FALSE(WriteTurntablePreview(Mesh{}, path).ok());
   EXPECT_FALSE(WriteTurntablePreview(Octahedron(), "/nonexistent-dir/x/preview.png", 1, 8).ok());
   EXPECT_FALSE(std::filesystem::exists(path));

@@ -1,4 +1,6 @@
 // paintbrush: one binary, one subcommand per process or job.
+#include <malloc.h>
+
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -25,9 +27,17 @@ void PrintHelp() {
   std::printf("\n`paintbrush <command> --help` lists a command's flags.\n");
 }
 
+// Render buffers and tensors are large and reallocated every step; glibc would return them to
+// the OS and page-fault them back in (measured 5-8x slower rasterization). Keep them mapped.
+void KeepLargeAllocations() {
+  mallopt(M_MMAP_THRESHOLD, 512 << 20);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  KeepLargeAllocations();
   if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
     PrintHelp();
     return argc < 2 ? 2 : 0;
