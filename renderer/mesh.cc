@@ -32,7 +32,7 @@ bool FaceIndicesOk(const Mesh& mesh, int f) {
 
 // Twice the triangle area, in double: float inputs make the edge differences exact, so a
 // collinear triangle really gives ~0 here.
-double DoubleArea2(Vec3 a, Vec3 b, Vec3 c) {
+double TwiceArea(Vec3 a, Vec3 b, Vec3 c) {
   const double ux = double(b.x) - a.x, uy = double(b.y) - a.y, uz = double(b.z) - a.z;
   const double vx = double(c.x) - a.x, vy = double(c.y) - a.y, vz = double(c.z) - a.z;
   const double cx = uy * vz - uz * vy, cy = uz * vx - ux * vz, cz = ux * vy - uy * vx;
@@ -50,7 +50,7 @@ bool IsDegenerate(const Mesh& mesh, const Tri& t) {
   const double longest2 =
       std::max({SquaredDistance(a, b), SquaredDistance(b, c), SquaredDistance(c, a)});
   // Height below 1e-7 of the longest edge: the float coordinates cannot resolve it.
-  const double area2 = DoubleArea2(a, b, c);
+  const double area2 = TwiceArea(a, b, c);
   return longest2 == 0 || area2 <= 1e-7 * longest2;
 }
 
@@ -172,7 +172,7 @@ Vec3 FaceNormal(const Mesh& mesh, int f) {
 
 float FaceArea(const Mesh& mesh, int f) {
   if (!FaceIndicesOk(mesh, f)) return 0;
-  return float(0.5 * DoubleArea2(Corner(mesh, f, 0), Corner(mesh, f, 1), Corner(mesh, f, 2)));
+  return float(0.5 * TwiceArea(Corner(mesh, f, 0), Corner(mesh, f, 1), Corner(mesh, f, 2)));
 }
 
 absl::Status ValidateMesh(const Mesh& mesh) {

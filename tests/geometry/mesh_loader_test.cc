@@ -29,7 +29,6 @@ const std::string kMeshes = std::string(PB_SHARED_DIR) + "/meshes/";
 void ExpectLoadError(const std::string& spec, absl::StatusCode code,
                      const std::vector<std::string>& pieces, const LoadOptions& options = {}) {
   const absl::StatusOr<Mesh> mesh = LoadMesh(spec, options);
-  if (getenv("PB_PRINT_ERRORS")) printf("%s\n", mesh.status().ToString().c_str());
   ASSERT_FALSE(mesh.ok()) << spec << " loaded";
   EXPECT_EQ(mesh.status().code(), code) << mesh.status();
   for (const std::string& piece : pieces)
@@ -174,6 +173,22 @@ TEST_F(ObjTest, MtlTextureIsRelativeToTheMtlFile) {
   const Image expected = Checker();
   for (size_t i = 0; i < img.data.size(); ++i)
     EXPECT_NEAR(img.data[i], expected.data[i], 1 / 255.f);
+}
+
+TEST_F(ObjTest, ForeignAbsoluteTexturePathFallsBackToTheMtlFolder) {
+  dir_.Write("checker.png", PngBytes(Checker()));
+  dir_.Write("m.mtl", "newmtl paint\nmap_Kd C:\\Users\\artist\\checker.png\n");
+  const std::string obj = "mtllib m.mtl\nusemtl paint\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  const absl::StatusOr<Mesh> mesh = Load(obj);
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  ASSERT_TRUE(mesh->base_color.has_value());
+  EXPECT_EQ(mesh->base_color->width, 4);
+
+  LoadOptions no_textures;
+  no_textures.load_textures = false;
+  const absl::StatusOr<Mesh> bare = Load(obj, no_textures);
+  ASSERT_TRUE(bare.ok()) << bare.status();
+  EXPECT_FALSE(bare->base_color.has_value());
 }
 
 TEST_F(ObjTest, KdWithoutTextureSetsTheFactor) {
@@ -644,8 +659,10 @@ TEST(RealMeshTest, FoxGlb) {
   EXPECT_EQ(edges.not_two_faces, 0);
   EXPECT_EQ(int(mesh->positions.size()) - edges.edges + mesh->num_faces(), 2);
   ASSERT_TRUE(mesh->has_uvs());
-  for (const Vec2& uv : mesh->uvs) {
+  for (const Vec2& uv : mesh->uvs) {  // README: inside [0.02, 0.98], so also after v -> 1 - v
     EXPECT_GE(uv.x, 0.f);
+    EXPECT_LE(uv.x, 1.f);
+    EXPECT_GE(uv.y, 0.f);
     EXPECT_LE(uv.y, 1.f);
   }
   ASSERT_TRUE(mesh->base_color.has_value());

@@ -41,8 +41,9 @@ std::string Array(const char* key, const std::vector<std::string>& items) {
 ScratchDir::ScratchDir() {
   static std::atomic<int> counter{0};
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const std::string name =
+  std::string name =
       info ? absl::StrCat(info->test_suite_name(), "_", info->name()) : std::string("mesh");
+  std::replace(name.begin(), name.end(), '/', '_');  // parameterized names contain '/'
   path_ =
       (fs::path(::testing::TempDir()) / absl::StrCat("pb_", name, "_", ::getpid(), "_", counter++))
           .string();
