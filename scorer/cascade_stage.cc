@@ -1,6 +1,7 @@
 #include "scorer/cascade_stage.h"
 
 #include <cmath>
+#include <map>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -91,7 +92,21 @@ absl::Status CheckConfig(const StageConfig& config) {
   return absl::OkStatus();
 }
 
+std::map<std::string, StageFactory>& Registry() {
+  static auto* registry = new std::map<std::string, StageFactory>();
+  return *registry;
+}
+
 }  // namespace
+
+void RegisterStageBackend(const std::string& type, StageFactory factory) { Registry()[type] = std::move(factory); }
+
+std::vector<absl::StatusOr<ImageBatch>> CascadeStage::ScoreMany(const std::vector<const ScoreRequest*>& requests) {
+  std::vector<absl::StatusOr<ImageBatch>> out;
+  out.reserve(requests.size());
+  for (const ScoreRequest* r : requests) out.push_back(Score(*r));
+  return out;
+}
 
 absl::StatusOr<std::unique_ptr<CascadeStage>> MakeStage(const StageConfig& config) {
   RETURN_IF_ERROR(CheckConfig(config));
@@ -106,8 +121,11 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeStage(const StageConfig& confi
   if (config.type == "region" || config.type == "mock") {
     return MakeRegionStage(std::move(info), config.params);
   }
-  return absl::InvalidArgumentError(absl::StrCat("type: unknown stage backend '", config.type,
-                                                 "' (valid: zero, gaussian, region, mock)"));
+  if (const auto it = Registry().find(config.type); it != Registry().end()) return it->second(config);
+  std::string valid = "zero, gaussian, region, mock";
+  for (const auto& [name, factory] : Registry()) absl::StrAppend(&valid, ", ", name);
+  return absl::InvalidArgumentError(
+      absl::StrCat("type: unknown stage backend '", config.type, "' (valid: ", valid, ")"));
 }
 
 // Stage-1 requests must not carry lower_images or s: a base stage has no lower stage, and a

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -44,6 +45,10 @@ class CascadeStage {
   virtual const StageInfo& info() const = 0;
   /// Residuals eps_pred - eps, [B,3,R,R], for x = 2 * image - 1 noised at t with the view's seed.
   virtual absl::StatusOr<ImageBatch> Score(const ScoreRequest& request) = 0;
+  /// Several requests in one pass (dynamic batching). The default scores them one by one;
+  /// backends with a batched forward pass override it. Results must equal Score()'s, request
+  /// by request, up to floating-point reassociation.
+  virtual std::vector<absl::StatusOr<ImageBatch>> ScoreMany(const std::vector<const ScoreRequest*>& requests);
 };
 
 /// Selects a backend by type string ("zero", "gaussian", "region", ...). `params` holds
@@ -57,6 +62,11 @@ struct StageConfig {
   std::map<std::string, std::string> params;
 };
 absl::StatusOr<std::unique_ptr<CascadeStage>> MakeStage(const StageConfig& config);
+
+/// Backends outside pb_scorer (e.g. the LibTorch `torchscript` one) register a factory for
+/// their type string; MakeStage consults the registry after the built-in mocks.
+using StageFactory = std::function<absl::StatusOr<std::unique_ptr<CascadeStage>>(const StageConfig&)>;
+void RegisterStageBackend(const std::string& type, StageFactory factory);
 
 /// Checks shapes, value ranges (finite pixels, t and s in range), seeds and prompt against `info`.
 /// The message names the offending field and the expected shape.
