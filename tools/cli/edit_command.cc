@@ -131,6 +131,13 @@ int EditCommand(int argc, char** argv) {
   EditConfig config;
   const std::string resume = args.Get("resume");
   if (!resume.empty()) {
+    // The run continues exactly as it was configured; only where it writes and how it shows may change.
+    for (const char* f : {"mesh", "object", "edit", "style", "prefix", "config", "preset", "steps", "seed", "views",
+                          "texture-res", "export-res", "sampling", "scorer", "stages", "lambda1", "lambda2",
+                          "composition", "no-background", "background-from-texture", "checkpoint-every", "threads"})
+      if (args.Has(f))
+        return Fail(absl::InvalidArgumentError(absl::StrCat("--", f, " cannot be combined with --resume: a resumed "
+                                                            "run keeps the config stored in its checkpoint")), 2);
     auto stored = EditLoop::ReadCheckpointConfig(resume);
     if (!stored.ok()) return Fail(stored.status());
     config = *stored;
@@ -148,7 +155,6 @@ int EditCommand(int argc, char** argv) {
   std::string out = args.Get("out");
   if (out.empty()) out = resume;
   if (out.empty()) return Fail(absl::InvalidArgumentError("--out DIR is required"), 2);
-  if (absl::Status st = EnsureWritableDir(out); !st.ok()) return Fail(st);
 
   const bool mock = config.scorer == "mock" || config.scorer == "region" || config.scorer == "gaussian" ||
                     config.scorer == "zero";
