@@ -17,6 +17,8 @@ constexpr int kMaxResolution = 16384;
 // centre on a shared edge is claimed by at least one of the two triangles.
 constexpr double kInsideEps = 1e-6;
 constexpr double kSqrt2 = 1.4142135623730951;
+// Triangles with a corner farther out than this (in texels) are ignored.
+constexpr double kFarTexels = 1e7;
 // Fewer rows than this per thread are not worth a thread.
 constexpr int kMinRowsPerThread = 128;
 
@@ -49,10 +51,11 @@ bool MakeTexelTriangle(const Mesh& mesh, int f, int resolution, TexelTriangle* o
   t.face = f;
   for (int k = 0; k < 3; ++k) {
     const Vec2 uv = mesh.uvs[tu[k]];
-    if (!std::isfinite(uv.x) || !std::isfinite(uv.y)) return false;
     // Inverse of TexelCenterUv: centre of (row, col) lands on (col, row).
     t.x[k] = double(uv.x) * resolution - 0.5;
     t.y[k] = (1 - double(uv.y)) * resolution - 0.5;
+    // Also refuses NaN; UVs this far out cannot be meant for this texture.
+    if (!(std::abs(t.x[k]) < kFarTexels && std::abs(t.y[k]) < kFarTexels)) return false;
   }
   const double twice_area =
       (t.x[1] - t.x[0]) * (t.y[2] - t.y[0]) - (t.y[1] - t.y[0]) * (t.x[2] - t.x[0]);
@@ -138,10 +141,11 @@ struct Claim {
 void ClaimTriangle(const TexelTriangle& t, int tri, int resolution, int gutter, int row_begin,
                    int row_end, std::vector<Claim>* claims) {
   const double reach = kSqrt2 * gutter + 1e-9;
-  const int r0 = std::max(row_begin, int(std::ceil(t.y0 - reach)));
-  const int r1 = std::min(row_end - 1, int(std::floor(t.y1 + reach)));
-  const int c0 = std::max(0, int(std::ceil(t.x0 - reach)));
-  const int c1 = std::min(resolution - 1, int(std::floor(t.x1 + reach)));
+  auto clamp = [](double v, int lo, int hi) { return int(std::clamp(v, double(lo), double(hi))); };
+  const int r0 = clamp(std::ceil(t.y0 - reach), row_begin, row_end);
+  const int r1 = clamp(std::floor(t.y1 + reach), row_begin - 1, row_end - 1);
+  const int c0 = clamp(std::ceil(t.x0 - reach), 0, resolution);
+  const int c1 = clamp(std::floor(t.x1 + reach), -1, resolution - 1);
   Offer offer;
   for (int r = r0; r <= r1; ++r)
     for (int c = c0; c <= c1; ++c) {
@@ -199,6 +203,7 @@ TexelMap BuildTexelMap(const Mesh& mesh, int resolution, int gutter) {
   const size_t texels = size_t(resolution) * resolution;
   map.lookup.assign(texels, -1);
   if (!mesh.has_uvs()) return map;
+  gutter = std::clamp(gutter, 0, resolution);  // bounds the work per triangle
 
   std::vector<TexelTriangle> tris;
   const int n = std::min(mesh.num_faces(), int(mesh.face_uvs.size()));
@@ -211,6 +216,13 @@ TexelMap BuildTexelMap(const Mesh& mesh, int resolution, int gutter) {
   ClaimAll(tris, resolution, gutter, &claims);
 
   // Row-major compaction; the winning offer is recomputed, which is cheaper than storing it.
+  size_t mapped = 0;
+  for (const Claim& claim : claims) mapped += claim.mapped;
+  map.texel.reserve(mapped);
+  map.face.reserve(mapped);
+  map.bary.reserve(3 * mapped);
+  map.point.reserve(mapped);
+  map.inside.reserve(mapped);
   Offer offer;
   for (size_t idx = 0; idx < texels; ++idx) {
     const Claim& claim = claims[idx];

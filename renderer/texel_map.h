@@ -9,7 +9,8 @@
 namespace pb {
 
 /// For a resolution R texture (row 0 = top = v near 1), every texel whose centre lies in a UV
-/// triangle ("inside") or within `gutter` texels of one ("gutter") maps to a surface point.
+/// triangle ("inside") or within `gutter` texels (Chebyshev distance) of one ("gutter") maps
+/// to a surface point. A bad resolution (<= 0 or > 16384) gives an empty map.
 /// Gutter texels map to the nearest chart point, so bilinear lookups at any UV inside a chart
 /// only ever read mapped texels.
 struct TexelMap {

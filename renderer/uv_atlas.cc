@@ -1,12 +1,14 @@
 #include "renderer/uv_atlas.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <deque>
 #include <limits>
 #include <numeric>
 #include <queue>
+#include <tuple>
 #include <unordered_map>
 #include <utility>
 #include <vector>
@@ -33,7 +35,9 @@ D3 Sub(D3 a, D3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
 D3 Add(D3 a, D3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
 D3 Scale(D3 a, double s) { return {a.x * s, a.y * s, a.z * s}; }
 double Dot(D3 a, D3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-D3 Cross(D3 a, D3 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
+D3 Cross(D3 a, D3 b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
 double Length(D3 a) { return std::sqrt(Dot(a, a)); }
 D3 Normalized(D3 a) {
   const double n = Length(a);
@@ -169,10 +173,31 @@ struct FaceInfo {
 
 struct MeshInfo {
   std::vector<D3> positions;
+  // Lowest index of a vertex at exactly the same position. Welded vertices are one vertex for
+  // adjacency and UVs, so triangle soups (as glTF often stores meshes) grow connected charts.
+  std::vector<int> weld;
   std::vector<FaceInfo> faces;
-  std::vector<std::vector<int>> neighbours;  // faces sharing an edge (by position index)
+  std::vector<std::vector<int>> neighbours;  // faces sharing an edge (welded positions)
   double mean_edge = 1;
 };
+
+std::vector<int> WeldPositions(const std::vector<Vec3>& positions) {
+  std::vector<int> order, weld(positions.size());
+  std::iota(weld.begin(), weld.end(), 0);
+  for (int v = 0; v < int(positions.size()); ++v)
+    if (IsFinite(positions[v])) order.push_back(v);
+  // + 0.f turns -0 into +0, so the two compare (and weld) as equal.
+  auto key = [&](int v) {
+    const Vec3& p = positions[v];
+    return std::make_tuple(p.x + 0.f, p.y + 0.f, p.z + 0.f, v);
+  };
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return key(a) < key(b); });
+  for (size_t i = 1; i < order.size(); ++i) {
+    const Vec3 &a = positions[order[i - 1]], &b = positions[order[i]];
+    if (a.x == b.x && a.y == b.y && a.z == b.z) weld[order[i]] = weld[order[i - 1]];
+  }
+  return weld;
+}
 
 MeshInfo AnalyzeMesh(const Mesh& mesh) {
   MeshInfo info;
@@ -180,6 +205,7 @@ MeshInfo AnalyzeMesh(const Mesh& mesh) {
   const int nv = int(mesh.positions.size());
   info.positions.reserve(nv);
   for (const Vec3& p : mesh.positions) info.positions.push_back(ToD3(p));
+  info.weld = WeldPositions(mesh.positions);
   info.faces.resize(nf);
 
   double edge_sum = 0;
@@ -213,7 +239,7 @@ MeshInfo AnalyzeMesh(const Mesh& mesh) {
     if (!info.faces[f].valid) continue;
     const Tri& t = mesh.faces[f];
     for (int e = 0; e < 3; ++e) {
-      const uint32_t a = uint32_t(t[e]), b = uint32_t(t[(e + 1) % 3]);
+      const uint32_t a = uint32_t(info.weld[t[e]]), b = uint32_t(info.weld[t[(e + 1) % 3]]);
       if (a == b) continue;
       edges.push_back({(uint64_t(std::min(a, b)) << 32) | std::max(a, b), f});
     }
@@ -317,8 +343,7 @@ class ChartBuilder {
  private:
   Tri2 Project(int f, const Projection& proj) const {
     const Tri& t = mesh_.faces[f];
-    return {proj(info_.positions[t[0]]), proj(info_.positions[t[1]]),
-            proj(info_.positions[t[2]])};
+    return {proj(info_.positions[t[0]]), proj(info_.positions[t[1]]), proj(info_.positions[t[2]])};
   }
 
   // Adds face f to the current chart if it is inside the cone, keeps its winding and
@@ -575,7 +600,7 @@ FlatChart Flatten(const Mesh& mesh, const MeshInfo& info, const Chart& chart,
   for (int f : chart.faces) {
     Tri local;
     for (int k = 0; k < 3; ++k) {
-      const int v = mesh.faces[f][k];
+      const int v = info.weld[mesh.faces[f][k]];
       if (point_of[v] < 0) {
         point_of[v] = int(flat.vertices.size());
         flat.vertices.push_back(v);
@@ -597,7 +622,7 @@ FlatChart Flatten(const Mesh& mesh, const MeshInfo& info, const Chart& chart,
     y0 = std::min(y0, p.y);
     y1 = std::max(y1, p.y);
   }
-  const bool turn = (y1 - y0) > (x1 - x0);  // longest side horizontal suits shelf-like packing
+  const bool turn = (y1 - y0) > (x1 - x0);  // long side horizontal: the packer sorts by height
   for (D2& p : flat.points) p = turn ? D2{y1 - p.y, p.x - x0} : D2{p.x - x0, p.y - y0};
   flat.width = turn ? y1 - y0 : x1 - x0;
   flat.height = turn ? x1 - x0 : y1 - y0;
@@ -621,7 +646,7 @@ bool TriangleMeetsBox(const Tri2& t, const Box& b) {
 
 // One chart rasterized onto the packing grid at some scale: the cells its triangles, grown by
 // the padding, touch; as per-column lowest/highest occupied row in each of the four
-// quarter-turn orientations (the skyline packer needs nothing else).
+// quarter-turn orientations (the packer needs nothing else).
 struct Footprint {
   struct Profile {
     int width = 0, height = 0;
@@ -630,9 +655,14 @@ struct Footprint {
   std::array<Profile, 4> turns;
 };
 
+// Cells a chart extent (in 3D units) needs on the board, padding included.
+int CellsFor(double extent, double scale, double pad, double cell) {
+  return std::max(1, int(std::ceil((extent * scale + 2 * pad) / cell - 1e-9)));
+}
+
 Footprint Rasterize(const FlatChart& flat, double scale, double pad, double cell) {
-  const int w = std::max(1, int(std::ceil((flat.width * scale + 2 * pad) / cell - 1e-9)));
-  const int h = std::max(1, int(std::ceil((flat.height * scale + 2 * pad) / cell - 1e-9)));
+  const int w = CellsFor(flat.width, scale, pad, cell);
+  const int h = CellsFor(flat.height, scale, pad, cell);
   std::vector<int> col_lo(w, h), col_hi(w, -1), row_lo(h, w), row_hi(h, -1);
   for (const Tri& f : flat.faces) {
     Tri2 t;
@@ -664,10 +694,22 @@ Footprint Rasterize(const FlatChart& flat, double scale, double pad, double cell
     p.top.resize(p.width);
     for (int c = 0; c < p.width; ++c) {
       switch (k) {
-        case 0: p.bottom[c] = col_lo[c]; p.top[c] = col_hi[c]; break;
-        case 1: p.bottom[c] = row_lo[h - 1 - c]; p.top[c] = row_hi[h - 1 - c]; break;
-        case 2: p.bottom[c] = h - 1 - col_hi[w - 1 - c]; p.top[c] = h - 1 - col_lo[w - 1 - c]; break;
-        default: p.bottom[c] = w - 1 - row_hi[c]; p.top[c] = w - 1 - row_lo[c]; break;
+        case 0:
+          p.bottom[c] = col_lo[c];
+          p.top[c] = col_hi[c];
+          break;
+        case 1:
+          p.bottom[c] = row_lo[h - 1 - c];
+          p.top[c] = row_hi[h - 1 - c];
+          break;
+        case 2:
+          p.bottom[c] = h - 1 - col_hi[w - 1 - c];
+          p.top[c] = h - 1 - col_lo[w - 1 - c];
+          break;
+        default:
+          p.bottom[c] = w - 1 - row_hi[c];
+          p.top[c] = w - 1 - row_lo[c];
+          break;
       }
     }
   }
@@ -679,38 +721,82 @@ struct Placement {
   int turn = 0;      // quarter turns counter-clockwise
 };
 
-// Skyline packing on a grid x grid board with chart-shaped bottoms and tops: each column
-// remembers its lowest free row, so a chart can sink into the ragged top of those below it.
-// Each chart goes, in whichever orientation, where its top ends lowest, then where it leaves
-// the fewest cells unusable beneath it.
+// Free rows of each column of the packing board, as sorted disjoint [begin, end) runs. A
+// footprint's columns are solid between their lowest and highest cell, so a column keeps few
+// runs, and charts can still drop into holes and under overhangs of those placed before.
+class PackingBoard {
+ public:
+  static constexpr int kNone = std::numeric_limits<int>::max();
+
+  explicit PackingBoard(int size) : free_(size, {{0, size}}) {}
+
+  // Lowest y at which profile p fits with its left column at x, below `limit` (kNone if not).
+  int LowestFit(const Footprint::Profile& p, int x, int limit) const {
+    int y = 0;
+    // Raise y until every column fits at the same y; each raise is to a free run's start.
+    for (bool settled = false; !settled;) {
+      if (y == kNone || y + p.height >= limit) return kNone;
+      settled = true;
+      for (int c = 0; c < p.width && settled; ++c) {
+        if (p.bottom[c] > p.top[c]) continue;
+        const int fit = FitInColumn(x + c, p.bottom[c], p.top[c], y);
+        settled = fit == y;
+        y = fit;
+      }
+    }
+    return y;
+  }
+
+  void Occupy(const Footprint::Profile& p, int x, int y) {
+    for (int c = 0; c < p.width; ++c) {
+      if (p.bottom[c] > p.top[c]) continue;
+      const int b = y + p.bottom[c], t = y + p.top[c] + 1;
+      std::vector<std::pair<int, int>> runs;
+      for (const auto& [begin, end] : free_[x + c]) {
+        if (end <= b || begin >= t) {
+          runs.push_back({begin, end});
+          continue;
+        }
+        if (begin < b) runs.push_back({begin, b});
+        if (t < end) runs.push_back({t, end});
+      }
+      free_[x + c] = std::move(runs);
+    }
+  }
+
+ private:
+  // Lowest y' >= y such that rows [y' + bottom, y' + top] of column col are free.
+  int FitInColumn(int col, int bottom, int top, int y) const {
+    for (const auto& [begin, end] : free_[col]) {
+      const int start = std::max(y, begin - bottom);
+      if (start + top < end) return start;
+    }
+    return kNone;
+  }
+
+  std::vector<std::vector<std::pair<int, int>>> free_;
+};
+
+// Bottom-left packing of chart footprints: each chart goes, in whichever orientation, where
+// its top ends lowest (then leftmost).
 bool PackFootprints(const std::vector<Footprint>& fps, const std::vector<int>& order, int grid,
                     std::vector<Placement>* out) {
-  std::vector<int> sky(grid, 0);
+  PackingBoard board(grid);
   out->assign(fps.size(), {});
   for (int r : order) {
-    int64_t best_waste = std::numeric_limits<int64_t>::max(), best_top = 0;
+    int best_top = PackingBoard::kNone;
     Placement best{-1, -1, 0};
     for (int k = 0; k < 4; ++k) {
       const Footprint::Profile& p = fps[r].turns[k];
       for (int x = 0; x + p.width <= grid; ++x) {
-        int y = 0;
-        for (int c = 0; c < p.width; ++c)
-          if (p.bottom[c] <= p.top[c]) y = std::max(y, sky[x + c] - p.bottom[c]);
-        if (y + p.height > grid) continue;
-        int64_t waste = 0;
-        for (int c = 0; c < p.width && waste <= best_waste; ++c)
-          if (p.bottom[c] <= p.top[c]) waste += y + p.bottom[c] - sky[x + c];
-        if (waste < best_waste || (waste == best_waste && y + p.height < best_top)) {
-          best_top = y + p.height;
-          best_waste = waste;
-          best = {x, y, k};
-        }
+        const int y = board.LowestFit(p, x, std::min(best_top, grid + 1));
+        if (y == PackingBoard::kNone) continue;
+        best_top = y + p.height;
+        best = {x, y, k};
       }
     }
     if (best.x < 0) return false;
-    const Footprint::Profile& p = fps[r].turns[best.turn];
-    for (int c = 0; c < p.width; ++c)
-      if (p.bottom[c] <= p.top[c]) sky[best.x + c] = best.y + p.top[c] + 1;
+    board.Occupy(fps[r].turns[best.turn], best.x, best.y);
     (*out)[r] = best;
   }
   return true;
@@ -734,9 +820,8 @@ double FindScale(const std::vector<FlatChart>& flats, double pad, int grid,
     for (size_t c = 0; c < flats.size(); ++c) fps[c] = Rasterize(flats[c], s, pad, cell);
     // Tallest footprints first (their long side is horizontal), small charts fill the rest.
     std::iota(order.begin(), order.end(), 0);
-    std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
-      return fps[a].turns[0].height > fps[b].turns[0].height;
-    });
+    std::stable_sort(order.begin(), order.end(),
+                     [&](int a, int b) { return fps[a].turns[0].height > fps[b].turns[0].height; });
     return PackFootprints(fps, order, grid, placed);
   };
   if (!(longest > 0)) return try_scale(1, out) ? 1 : -1;  // nothing has extent
@@ -756,7 +841,7 @@ double FindScale(const std::vector<FlatChart>& flats, double pad, int grid,
     if (try_scale(lo, &placed)) break;
   }
   *out = placed;
-  for (int iter = 0; iter < 10; ++iter) {
+  for (int iter = 0; iter < 8; ++iter) {  // to within 0.4% of the best scale
     const double mid = 0.5 * (lo + hi);
     if (try_scale(mid, &placed)) {
       lo = mid;
@@ -812,8 +897,8 @@ AtlasStats BuildUvAtlas(Mesh& mesh, const AtlasOptions& options) {
     const FlatChart& flat = flats[c];
     const Placement& p = placed[c];
     // Footprint size in orientation 0, as Rasterize computed it.
-    const double w = std::max(1.0, std::ceil((flat.width * scale + 2 * pad) / cell - 1e-9)) * cell;
-    const double h = std::max(1.0, std::ceil((flat.height * scale + 2 * pad) / cell - 1e-9)) * cell;
+    const double w = CellsFor(flat.width, scale, pad, cell) * cell;
+    const double h = CellsFor(flat.height, scale, pad, cell) * cell;
     const int base = int(mesh.uvs.size());
     for (const D2& q : flat.points) {
       const D2 a{q.x * scale + pad, q.y * scale + pad};

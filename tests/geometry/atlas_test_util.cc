@@ -2,11 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <limits>
 #include <map>
 #include <numeric>
-#include <sstream>
+#include <string>
 #include <tuple>
 
 namespace pb::fixtures {
@@ -198,39 +197,6 @@ Mesh MultiPart() {
   Mesh small = Icosphere(2);
   for (Vec3& p : small.positions) p = p * 0.2f;
   AppendPart(small, {1.2f, 0, 0.9f}, 3, &mesh);
-  return mesh;
-}
-
-absl::StatusOr<Mesh> ReadObjPositionsOnly(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return absl::NotFoundError(path + ": cannot open");
-  Mesh mesh;
-  std::string line;
-  for (int line_no = 1; std::getline(in, line); ++line_no) {
-    std::istringstream ss(line);
-    std::string tag;
-    ss >> tag;
-    if (tag == "v") {
-      Vec3 p;
-      if (!(ss >> p.x >> p.y >> p.z))
-        return absl::InvalidArgumentError(path + ":" + std::to_string(line_no) + ": bad vertex");
-      mesh.positions.push_back(p);
-    } else if (tag == "f") {
-      std::vector<int> poly;
-      std::string token;
-      while (ss >> token) {
-        int idx = std::atoi(token.substr(0, token.find('/')).c_str());
-        idx = idx < 0 ? int(mesh.positions.size()) + idx : idx - 1;
-        if (idx < 0 || idx >= int(mesh.positions.size()))
-          return absl::InvalidArgumentError(path + ":" + std::to_string(line_no) +
-                                            ": bad face index");
-        poly.push_back(idx);
-      }
-      for (size_t k = 2; k < poly.size(); ++k)
-        mesh.faces.push_back({poly[0], poly[k - 1], poly[k]});
-    }
-  }
-  mesh.source = path;
   return mesh;
 }
 

@@ -3,10 +3,8 @@
 #pragma once
 
 #include <array>
-#include <string>
 #include <vector>
 
-#include "common/status.h"
 #include "renderer/mesh.h"
 
 namespace pb::fixtures {
@@ -33,10 +31,6 @@ Mesh MultiPart();
 
 /// Appends `part` moved by `offset` to `mesh`, labelling its faces `label`.
 void AppendPart(const Mesh& part, Vec3 offset, int label, Mesh* mesh);
-
-/// Minimal OBJ reader for tests: `v` and `f` lines only (polygons fanned, `a/b/c` and
-/// negative indices accepted), everything else ignored. Not the project's loader.
-absl::StatusOr<Mesh> ReadObjPositionsOnly(const std::string& path);
 
 /// Chart id per face: connected components of faces that share a UV index.
 std::vector<int> UvCharts(const Mesh& mesh, int* num_charts);

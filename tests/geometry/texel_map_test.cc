@@ -17,6 +17,8 @@ namespace {
 
 using fixtures::UvTriangle;
 
+constexpr char kSpotPath[] = PB_SHARED_DIR "/meshes/spot_remeshed_nouv/spot.obj";
+
 Vec2 InterpolateUv(const Mesh& mesh, const TexelMap& map, int i) {
   const auto uv = UvTriangle(mesh, map.face[i]);
   Vec2 q{0, 0};
@@ -258,8 +260,7 @@ TEST(TexelMap, MatchesBruteForceClassification) {
 }
 
 TEST(TexelMap, SpotAtlasAtFullResolution) {
-  auto loaded = fixtures::ReadObjPositionsOnly(std::string(PB_SHARED_DIR) +
-                                               "/meshes/spot_remeshed_nouv/spot.obj");
+  auto loaded = LoadMesh(kSpotPath);
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   Mesh mesh = *std::move(loaded);
   BuildUvAtlas(mesh);
@@ -299,6 +300,12 @@ TEST(TexelMap, BadInputsGiveEmptyMaps) {
   Mesh broken = UvPlane({{0, 0}, {1, 0}, {0, 1}}, {{0, 1, 2}});
   broken.face_uvs[0] = {0, 1, 7};
   EXPECT_EQ(BuildTexelMap(broken, 16).size(), 0);
+
+  // Absurd UVs and gutters are ignored or bounded rather than overflowing.
+  Mesh far = UvPlane({{0, 0}, {1e30f, 0}, {0, std::nanf("")}}, {{0, 1, 2}});
+  EXPECT_EQ(BuildTexelMap(far, 16, 1 << 30).size(), 0);
+  const Mesh half = UvPlane({{0, 0}, {1, 0}, {0, 1}}, {{0, 1, 2}});
+  EXPECT_EQ(BuildTexelMap(half, 16, 1 << 30).size(), 16 * 16);
 }
 
 }  // namespace

@@ -3,10 +3,12 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <iostream>
 #include <map>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "tests/geometry/atlas_test_util.h"
@@ -18,6 +20,7 @@ using fixtures::SignedArea;
 using fixtures::UvTriangle;
 
 constexpr double kPi = 3.14159265358979323846;
+constexpr char kSpotPath[] = PB_SHARED_DIR "/meshes/spot_remeshed_nouv/spot.obj";
 
 // Largest and smallest singular value of the linear map from face f's 3D triangle to its UV
 // triangle. An orthographic chart projection at global scale s has singular values s and
@@ -161,9 +164,8 @@ TEST(UvAtlas, SpiralRampIsSplitWhereItsProjectionOverlapsItself) {
   EXPECT_GE(stats.charts, 2);
 }
 
-TEST(UvAtlas, MultiPartChartsNeverSpanParts) {
-  Mesh mesh = fixtures::MultiPart();
-  const AtlasStats stats = BuildAndCheck(mesh, {}, "multipart");
+void ExpectChartsWithinParts(const Mesh& mesh) {
+  ASSERT_EQ(mesh.face_labels.size(), mesh.faces.size());
   int num_charts = 0;
   const std::vector<int> chart = fixtures::UvCharts(mesh, &num_charts);
   std::map<int, int> label_of_chart;
@@ -171,7 +173,21 @@ TEST(UvAtlas, MultiPartChartsNeverSpanParts) {
     const auto it = label_of_chart.emplace(chart[f], mesh.face_labels[f]).first;
     EXPECT_EQ(it->second, mesh.face_labels[f]) << "chart " << chart[f] << " spans two parts";
   }
+}
+
+TEST(UvAtlas, MultiPartChartsNeverSpanParts) {
+  Mesh mesh = fixtures::MultiPart();
+  const AtlasStats stats = BuildAndCheck(mesh, {}, "multipart");
+  ExpectChartsWithinParts(mesh);
   EXPECT_GE(stats.charts, 4);
+}
+
+TEST(UvAtlas, BuiltinCreature) {
+  auto loaded = LoadMesh("builtin:creature");
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  Mesh mesh = *std::move(loaded);
+  BuildAndCheck(mesh, {}, "creature");
+  ExpectChartsWithinParts(mesh);  // the parts are separate closed meshes
 }
 
 TEST(UvAtlas, WideGutterAtLowResolution) {
@@ -183,8 +199,7 @@ TEST(UvAtlas, WideGutterAtLowResolution) {
 }
 
 TEST(UvAtlas, SpotRemeshedWithoutUvs) {
-  auto loaded = fixtures::ReadObjPositionsOnly(std::string(PB_SHARED_DIR) +
-                                               "/meshes/spot_remeshed_nouv/spot.obj");
+  auto loaded = LoadMesh(kSpotPath);
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   Mesh mesh = *std::move(loaded);
   ASSERT_EQ(mesh.num_faces(), 23062);
@@ -199,6 +214,18 @@ TEST(UvAtlas, ReplacesOverlappingUvs) {
   mesh.face_uvs.assign(mesh.faces.size(), Tri{0, 1, 2});
   ASSERT_TRUE(UvTrianglesOverlap(mesh));
   BuildAndCheck(mesh, {}, "reatlas");
+}
+
+TEST(UvAtlas, TriangleSoupIsWeldedByPosition) {
+  const Mesh grid = fixtures::Grid(6);
+  Mesh soup;
+  for (const Tri& f : grid.faces) {
+    const int base = int(soup.positions.size());
+    for (int k : f) soup.positions.push_back(grid.positions[k]);
+    soup.faces.push_back({base, base + 1, base + 2});
+  }
+  const AtlasStats stats = BuildAndCheck(soup, {}, "soup");
+  EXPECT_EQ(stats.charts, 1);
 }
 
 TEST(UvAtlas, DegenerateFaceJoinsAChart) {
@@ -285,8 +312,7 @@ TEST(UvTrianglesOverlap, MeshWithoutUvsHasNoOverlap) {
 }
 
 TEST(UvTrianglesOverlap, FindsOverlapPlantedInALargeAtlas) {
-  auto loaded = fixtures::ReadObjPositionsOnly(std::string(PB_SHARED_DIR) +
-                                               "/meshes/spot_remeshed_nouv/spot.obj");
+  auto loaded = LoadMesh(kSpotPath);
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   Mesh mesh = *std::move(loaded);
   BuildUvAtlas(mesh);
