@@ -539,33 +539,9 @@ class GltfReader {
     return absl::OkStatus();
   }
 
-  // UVs and normals are all-or-nothing per mesh (as in obj_loader.cc).
   void FinishAttributes() {
     for (const Vec3& uv : uv3_) mesh_.uvs.push_back({uv.x, uv.y});
-    const auto count_with = [](const std::vector<Tri>& tris) {
-      return size_t(
-          std::count_if(tris.begin(), tris.end(), [](const Tri& t) { return t[0] >= 0; }));
-    };
-    const size_t with_uv = count_with(uv_faces_);
-    if (with_uv == 0) {
-      mesh_.uvs.clear();
-    } else {
-      if (with_uv < uv_faces_.size()) {
-        const int fallback = int(mesh_.uvs.size());
-        mesh_.uvs.push_back({0, 0});
-        for (Tri& t : uv_faces_)
-          if (t[0] < 0) t = {fallback, fallback, fallback};
-        mesh_.warnings.push_back(absl::StrCat(path_, ": ", uv_faces_.size() - with_uv,
-                                              " triangles have no TEXCOORD_0; they get (0,0)"));
-      }
-      mesh_.face_uvs = std::move(uv_faces_);
-    }
-    if (count_with(normal_faces_) == normal_faces_.size()) {
-      mesh_.face_normals = std::move(normal_faces_);
-    } else {
-      // LoadMesh computes normals for the whole mesh.
-      mesh_.normals.clear();
-    }
+    AdoptFaceAttributes(mesh_, std::move(uv_faces_), std::move(normal_faces_), path_, "TEXCOORD_0");
   }
 
   absl::Status ApplyMaterial() {

@@ -108,6 +108,36 @@ void RemoveDegenerateFaces(Mesh& mesh) {
   if (labels) mesh.face_labels.resize(kept);
 }
 
+void AdoptFaceAttributes(Mesh& mesh, std::vector<Tri> uv_faces, std::vector<Tri> normal_faces,
+                         const std::string& source, const std::string& uv_name) {
+  const auto count_with = [](const std::vector<Tri>& tris) {
+    return size_t(std::count_if(tris.begin(), tris.end(), [](const Tri& t) { return t[0] >= 0; }));
+  };
+  const size_t with_uv = count_with(uv_faces);
+  if (with_uv == 0) {
+    mesh.uvs.clear();
+  } else {
+    if (with_uv < uv_faces.size()) {
+      // A shared (0,0) UV keeps the UV index list complete for the faces that lack one.
+      const int fallback = int(mesh.uvs.size());
+      mesh.uvs.push_back({0, 0});
+      for (Tri& t : uv_faces)
+        if (t[0] < 0) t = {fallback, fallback, fallback};
+      mesh.warnings.push_back(
+          absl::StrCat(source, ": ", uv_faces.size() - with_uv, " faces have no ", uv_name, "; they get (0,0)"));
+    }
+    mesh.face_uvs = std::move(uv_faces);
+  }
+  const size_t with_normal = count_with(normal_faces);
+  if (with_normal == normal_faces.size()) {
+    mesh.face_normals = std::move(normal_faces);
+  } else {
+    if (with_normal > 0)
+      mesh.warnings.push_back(absl::StrCat(source, ": only some faces have normals; normals are recomputed"));
+    mesh.normals.clear();
+  }
+}
+
 Image ToRgbOrRgba(Image image) {
   if (image.channels != 1 && image.channels != 2) return image;
   const bool alpha = image.channels == 2;

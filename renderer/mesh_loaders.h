@@ -37,6 +37,12 @@ absl::StatusOr<std::string> ReadMeshFile(const std::string& path, int64_t max_by
 /// face_uvs / face_normals / face_labels entries; adds the number to mesh.degenerate_skipped.
 void RemoveDegenerateFaces(Mesh& mesh);
 
+/// Moves per-face UV and normal index lists (-1 marks a face without the attribute) into the
+/// mesh. UVs are all-or-nothing: faces without one share an extra (0,0) UV and a warning
+/// says how many. Partial normals are dropped (with a warning) so LoadMesh recomputes them all.
+void AdoptFaceAttributes(Mesh& mesh, std::vector<Tri> uv_faces, std::vector<Tri> normal_faces,
+                         const std::string& source, const std::string& uv_name);
+
 /// Expands grey / grey+alpha images to RGB / RGBA so `Mesh::base_color` is always RGB(A).
 Image ToRgbOrRgba(Image image);
 

@@ -342,38 +342,8 @@ class ObjParser {
     return absl::OkStatus();
   }
 
-  // Mesh UVs/normals are all-or-nothing per mesh; fills what the per-face lists leave open.
   void FinishAttributes() {
-    const auto count_with = [](const std::vector<Tri>& tris) {
-      return size_t(
-          std::count_if(tris.begin(), tris.end(), [](const Tri& t) { return t[0] >= 0; }));
-    };
-    const size_t with_uv = count_with(uv_faces_);
-    if (with_uv == 0) {
-      mesh_.uvs.clear();
-    } else {
-      if (with_uv < uv_faces_.size()) {
-        // A shared (0,0) UV keeps the UV index list complete for the faces that lack one.
-        const int fallback = int(mesh_.uvs.size());
-        mesh_.uvs.push_back({0, 0});
-        for (Tri& t : uv_faces_)
-          if (t[0] < 0) t = {fallback, fallback, fallback};
-        mesh_.warnings.push_back(
-            absl::StrCat(path_, ": ", uv_faces_.size() - with_uv,
-                         " faces have no texture coordinates; they get (0,0)"));
-      }
-      mesh_.face_uvs = std::move(uv_faces_);
-    }
-    const size_t with_normal = count_with(normal_faces_);
-    if (with_normal == normal_faces_.size()) {
-      mesh_.face_normals = std::move(normal_faces_);
-    } else {
-      // Partial normals cannot be trusted; LoadMesh recomputes them all.
-      if (with_normal > 0)
-        mesh_.warnings.push_back(
-            absl::StrCat(path_, ": only some faces have normals; normals are recomputed"));
-      mesh_.normals.clear();
-    }
+    AdoptFaceAttributes(mesh_, std::move(uv_faces_), std::move(normal_faces_), path_, "texture coordinates");
     if (!saw_group_) {
       mesh_.face_labels.clear();
       mesh_.label_names.clear();
