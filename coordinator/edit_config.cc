@@ -67,6 +67,7 @@ Json ToJson(const EditConfig& c) {
   const ModelConfig& m = c.model;
   return Json{
       {"mesh", c.mesh},
+      {"mesh_limits", {{"max_faces", c.mesh_limits.max_faces}, {"max_file_bytes", c.mesh_limits.max_file_bytes}}},
       {"object", c.prompt.object},
       {"edit", c.prompt.edit},
       {"style", c.prompt.style},
@@ -116,6 +117,8 @@ Json ToJson(const EditConfig& c) {
 absl::Status FromJson(const Json& j, EditConfig& c) {
   ModelConfig& m = c.model;
   c.mesh = j["mesh"];
+  c.mesh_limits.max_faces = j["mesh_limits"]["max_faces"];
+  c.mesh_limits.max_file_bytes = j["mesh_limits"]["max_file_bytes"];
   c.prompt.object = j["object"];
   c.prompt.edit = j["edit"];
   c.prompt.style = j["style"];
@@ -312,10 +315,14 @@ absl::Status ApplyPreset(const std::string& name, EditConfig& c) {
   if (name == "paper") return absl::OkStatus();
   if (name != "fast") return absl::InvalidArgumentError(absl::StrCat("unknown preset \"", name, "\"; expected paper or fast"));
   // Narrow fields and small renders: seconds per step on two CPU cores instead of minutes.
+  // Lower Fourier frequencies too: with ~20k supervised points a step, sigma 12/24 fields stay
+  // speckled for thousands of steps.
   for (FieldConfig* f : {&c.model.localization, &c.model.texture, &c.model.background}) {
     f->width = 64;
     f->fourier_features = 64;
+    f->sigma = 6;
   }
+  c.model.localization.sigma = 3;
   c.stage_resolutions = {32, 128};
   c.steps = 300;
   c.checkpoint_every = 50;
@@ -364,6 +371,8 @@ absl::Status LoadEditConfigFile(const std::string& path, EditConfig& config) {
 absl::Status ValidateEditConfig(const EditConfig& c) {
   auto bad = [](auto... parts) { return absl::InvalidArgumentError(absl::StrCat(parts...)); };
   if (c.mesh.empty()) return bad("mesh: must name a file or builtin:NAME");
+  if (c.mesh_limits.max_faces < 1 || c.mesh_limits.max_file_bytes < 1)
+    return bad("mesh_limits: max_faces and max_file_bytes must be >= 1");
   if (c.steps <= 0) return bad("steps: must be > 0, got ", c.steps);
   if (c.views < 1 || c.views > 64) return bad("views: must be in [1, 64], got ", c.views);
   if (c.checkpoint_every < 0) return bad("checkpoint_every: must be >= 0 (0 = only at the end)");

@@ -22,6 +22,7 @@ enum class Composition { kSimultaneous, kInSeries, kIndependent };
 
 struct EditConfig {
   std::string mesh = "builtin:creature";
+  LoadOptions mesh_limits;  // meshes over these are refused at load
   PromptSpec prompt;
   int steps = 5000;
   uint64_t seed = 0;

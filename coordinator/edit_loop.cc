@@ -191,7 +191,8 @@ absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& con
     mc.stage_resolutions.push_back(info.resolution);
   }
   if (config.composition == Composition::kIndependent) mc.texture_masking = TextureMasking::kUnmasked;
-  ASSIGN_OR_RETURN(Mesh mesh, LoadMesh(config.mesh));
+  ASSIGN_OR_RETURN(Mesh mesh, LoadMesh(config.mesh, config.mesh_limits));
+  for (const std::string& w : mesh.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   ASSIGN_OR_RETURN(s->model, EditModel::Create(std::move(mesh), mc));
   s->stages = std::move(stages);
   s->timings.stage.assign(s->stages.size(), 0);

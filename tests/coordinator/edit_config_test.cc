@@ -24,6 +24,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 EditConfig EveryFieldChanged() {
   EditConfig c;
   c.mesh = "meshes/spot.obj";
+  c.mesh_limits.max_faces = 1234;
+  c.mesh_limits.max_file_bytes = 5678;
   c.prompt.object = "cow";
   c.prompt.edit = "necklace";
   c.prompt.style = "gold chain link";

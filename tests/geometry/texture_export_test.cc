@@ -88,9 +88,10 @@ TEST(TextureExport, WritesEveryFileAndTheyReadBack) {
   EXPECT_NEAR(max_abs, 1.f, 1e-4);  // builtin:cube spans [-1, 1] before normalization
   const Image& tex = *glb->base_color;
   const Image composite = CompositeOverBase(f.maps, 0.5f);
-  for (int i = 0; i < 64 * 64; ++i)
-    if (f.maps.coverage.data[i] == 1.f)
-      for (int c = 0; c < 3; ++c) EXPECT_NEAR(tex.data[i * tex.channels + c], composite.data[i * 3 + c], 1.f / 255);
+  for (int i = 0; i < 64 * 64; ++i) {
+    if (f.maps.coverage.data[i] != 1.f) continue;
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(tex.data[i * tex.channels + c], composite.data[i * 3 + c], 1.f / 255);
+  }
   fs::remove_all(dir);
 }
 

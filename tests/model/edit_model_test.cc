@@ -113,8 +113,9 @@ TEST(EditModelRender, BackgroundIsWhiteAndLowerStagesAreAreaDownsampled) {
     ASSERT_EQ(lo.height, 8);
     for (int y = 0; y < 16; ++y)
       for (int x = 0; x < 16; ++x)
-        if (!rb.mask(x, y))
+        if (!rb.mask(x, y)) {
           for (int c = 0; c < 3; ++c) EXPECT_EQ(hi.image(0)[(c * 16 + y) * 16 + x], 1.f);
+        }
     for (int c = 0; c < 3; ++c)
       for (int y = 0; y < 8; ++y)
         for (int x = 0; x < 8; ++x) {
