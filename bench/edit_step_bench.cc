@@ -4,6 +4,7 @@
 //   build/bench/edit_step_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
 
+#include "common/allocator.h"
 #include "coordinator/edit_loop.h"
 
 namespace pb {
@@ -92,4 +93,9 @@ BENCHMARK(BM_FieldFwdBwd_Texel)->Arg(256)->Arg(32)->Unit(benchmark::kMillisecond
 }  // namespace
 }  // namespace pb
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  pb::KeepLargeAllocationsMapped();  // as the paintbrush binary does
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  return 0;
+}

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <mutex>
 #include <sstream>
+#include <thread>
 #include <unordered_map>
 
 #include "absl/strings/str_cat.h"
@@ -203,7 +204,8 @@ absl::StatusOr<std::unique_ptr<EditModel>> EditModel::Create(Mesh mesh, const Mo
     impl->atlas_stats.charts = -1;  // the mesh's own UVs
   }
   impl->mesh = std::move(mesh);
-  if (config.threads > 0) at::set_num_threads(config.threads);
+  // Debian's torch starts with one intra-op thread; use the cores unless told otherwise.
+  at::set_num_threads(config.threads > 0 ? config.threads : int(std::max(1u, std::thread::hardware_concurrency())));
 
   {
     std::lock_guard<std::mutex> lock(CreationMutex());

@@ -1,6 +1,65 @@
 #include "renderer/neural_field.h"
 
+#include <ATen/Parallel.h>
+
+#include <algorithm>
+#include <cmath>
+
 namespace pb {
+namespace {
+
+// sin(2 pi t) for t in [-0.5, 0.5]: fold into [-0.25, 0.25], then an odd Taylor polynomial in
+// theta = 2 pi t up to theta^13 (truncation < 1e-8 at pi/2). Branch-free so it vectorizes.
+inline float SinTurn(float t) {
+  t = std::max(std::min(t, 0.5f - t), -0.5f - t);  // sin(2 pi t) = sin(2 pi (+-0.5 - t))
+  const float x = 6.2831853071795864f * t, x2 = x * x;
+  float p = -1.f / 6227020800.f;  // -1/13!
+  p = p * x2 + 1.f / 479001600.f;
+  p = p * x2 - 1.f / 39916800.f;
+  p = p * x2 + 1.f / 362880.f;
+  p = p * x2 - 1.f / 5040.f;
+  p = p * x2 + 1.f / 120.f;
+  p = p * x2 - 1.f / 6.f;
+  return x + x * x2 * p;
+}
+
+// To [-0.5, 0.5]: adding and removing 1.5 * 2^23 rounds to the nearest integer (|u| < 2^22)
+// in plain arithmetic, which vectorizes where nearbyint() and branches do not.
+inline float Wrap(float u) {
+  constexpr float kRound = 12582912.f;
+  return u - ((u + kRound) - kRound);
+}
+
+// One row of features; cloned for AVX2 so the polynomial runs 8 lanes wide where available.
+__attribute__((target_clones("avx2", "default"))) void EncodeRow(const float* p, const float* b, int64_t f,
+                                                                 float* row) {
+  const float x0 = p[0], x1 = p[1], x2 = p[2];
+  row[0] = x0, row[1] = x1, row[2] = x2;
+  float* sin_out = row + 3;
+  float* cos_out = row + 3 + f;
+  for (int64_t j = 0; j < f; ++j) {
+    // In turns: 2 pi u is the angle, so only the fraction of u matters.
+    const float u = Wrap(x0 * b[j] + x1 * b[f + j] + x2 * b[2 * f + j]);
+    sin_out[j] = SinTurn(u);
+    cos_out[j] = SinTurn(Wrap(u + 0.25f));
+  }
+}
+
+}  // namespace
+
+torch::Tensor FourierFeatures(const torch::Tensor& points, const torch::Tensor& b) {
+  const torch::Tensor x = points.contiguous().to(torch::kFloat32);
+  const torch::Tensor bc = b.contiguous().to(torch::kFloat32);  // [3,F]: rows are unit-stride
+  const int64_t n = x.size(0), f = bc.size(1), width = 3 + 2 * f;
+  torch::Tensor out = torch::empty({n, width});
+  const float* px = x.data_ptr<float>();
+  const float* pb = bc.data_ptr<float>();
+  float* po = out.data_ptr<float>();
+  at::parallel_for(0, n, 1024, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) EncodeRow(px + i * 3, pb, f, po + i * width);
+  });
+  return out;
+}
 
 NeuralFieldImpl::NeuralFieldImpl(const FieldConfig& config, int out_channels) : config_(config) {
   fourier_ = register_buffer("fourier", torch::randn({3, config.fourier_features}) * config.sigma);
@@ -15,10 +74,7 @@ NeuralFieldImpl::NeuralFieldImpl(const FieldConfig& config, int out_channels) : 
   mlp_->push_back(torch::nn::Linear(in, out_channels));
 }
 
-torch::Tensor NeuralFieldImpl::forward(const torch::Tensor& points) {
-  const torch::Tensor proj = torch::matmul(points, fourier_) * (2.0 * M_PI);
-  return mlp_->forward(torch::cat({points, torch::sin(proj), torch::cos(proj)}, 1));
-}
+torch::Tensor NeuralFieldImpl::Encode(const torch::Tensor& points) const { return FourierFeatures(points, fourier_); }
 
 torch::Tensor ApplyActivation(const torch::Tensor& raw, OutputActivation activation) {
   switch (activation) {

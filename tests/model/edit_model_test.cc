@@ -2,6 +2,7 @@
 #include "renderer/edit_model.h"
 
 #include <gtest/gtest.h>
+#include <torch/torch.h>
 
 #include <cmath>
 #include <numeric>
@@ -325,6 +326,36 @@ TEST(EditModelBake, CarriesTheMeshsOwnTextureIntoTheAtlas) {
     }
   ASSERT_GT(n, 0);
   EXPECT_GT(red / n, blue / n + 0.1);
+}
+
+}  // namespace
+}  // namespace pb
+
+namespace pb {
+torch::Tensor FourierFeatures(const torch::Tensor& points, const torch::Tensor& b);
+namespace {
+
+TEST(FourierFeatures, MatchDoublePrecisionTrig) {
+  torch::manual_seed(3);
+  const torch::Tensor pts = torch::rand({500, 3}) * 2 - 1;
+  const torch::Tensor b = torch::randn({3, 64}) * 24;  // the authors' largest sigma
+  const torch::Tensor f = FourierFeatures(pts, b);
+  ASSERT_EQ(f.size(1), 3 + 2 * 64);
+  const auto pa = pts.accessor<float, 2>();
+  const auto ba = b.accessor<float, 2>();
+  const auto fa = f.accessor<float, 2>();
+  double worst = 0;
+  for (int i = 0; i < 500; ++i) {
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(fa[i][k], pa[i][k]);
+    for (int j = 0; j < 64; ++j) {
+      double u = 0;
+      for (int k = 0; k < 3; ++k) u += double(pa[i][k]) * ba[k][j];
+      worst = std::max({worst, std::abs(fa[i][3 + j] - std::sin(2 * M_PI * u)),
+                        std::abs(fa[i][3 + 64 + j] - std::cos(2 * M_PI * u))});
+    }
+  }
+  // float rounding of u (|u| up to ~100 turns) dominates: 100 * 2^-24 turns ~ 4e-5 rad.
+  EXPECT_LT(worst, 1e-4);
 }
 
 }  // namespace

@@ -1,10 +1,9 @@
 // paintbrush: one binary, one subcommand per process or job.
-#include <malloc.h>
-
 #include <cstdio>
 #include <cstring>
 #include <string>
 
+#include "common/allocator.h"
 #include "tools/cli/commands.h"
 
 namespace {
@@ -18,6 +17,7 @@ struct Command {
 constexpr Command kCommands[] = {
     {"edit", pb::cli::EditCommand, "run one local edit end to end in this process"},
     {"preview", pb::cli::PreviewCommand, "turntable contact sheet of a mesh (or an edit's result.glb)"},
+    {"scorer", pb::cli::ScorerCommand, "serve one cascade stage over gRPC (batching, health, metrics)"},
 };
 
 void PrintHelp() {
@@ -27,17 +27,11 @@ void PrintHelp() {
   std::printf("\n`paintbrush <command> --help` lists a command's flags.\n");
 }
 
-// Render buffers and tensors are large and reallocated every step; glibc would return them to
-// the OS and page-fault them back in (measured 5-8x slower rasterization). Keep them mapped.
-void KeepLargeAllocations() {
-  mallopt(M_MMAP_THRESHOLD, 512 << 20);
-  mallopt(M_TRIM_THRESHOLD, 1 << 30);
-}
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  KeepLargeAllocations();
+  pb::KeepLargeAllocationsMapped();
   if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
     PrintHelp();
     return argc < 2 ? 2 : 0;
