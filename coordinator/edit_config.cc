@@ -100,7 +100,8 @@ Json ToJson(const EditConfig& c) {
         {"fov_y", c.cameras.fov_y_deg}}},
       {"optim", {{"learning_rate", m.learning_rate}}},
       {"guidance",
-       {{"scorer", c.scorer}, {"stage_types", c.stage_types}, {"stage_resolutions", c.stage_resolutions},
+       {{"scorer", c.scorer}, {"stage_types", c.stage_types}, {"stage_params", c.stage_params},
+        {"stage_resolutions", c.stage_resolutions},
         {"schedule", c.schedule}, {"stages", NameOf(kStages, c.stages)}, {"lambdas", lambdas},
         {"guidance_scale", c.guidance_scale},
         {"t_range", {c.distillation.t_min, c.distillation.t_max}},
@@ -179,6 +180,17 @@ absl::Status FromJson(const Json& j, EditConfig& c) {
   const Json& g = j["guidance"];
   c.scorer = g["scorer"];
   c.stage_types = g["stage_types"].get<std::vector<std::string>>();
+  c.stage_params.clear();
+  for (size_t i = 0; i < g["stage_params"].size(); ++i) {
+    std::map<std::string, std::string> params;
+    for (const auto& [key, value] : g["stage_params"][i].items()) {
+      if (value.is_object() || value.is_array() || value.is_null())
+        return absl::InvalidArgumentError(
+            absl::StrCat("guidance.stage_params[", i, "].", key, ": expected a string or a number"));
+      params[key] = value.is_string() ? value.get<std::string>() : value.dump();
+    }
+    c.stage_params.push_back(std::move(params));
+  }
   c.stage_resolutions = g["stage_resolutions"].get<std::vector<int>>();
   c.schedule = g["schedule"];
   RETURN_IF_ERROR(ParseEnum(kStages, "guidance.stages", g["stages"], c.stages));
@@ -273,6 +285,7 @@ const Json& ConfigShape() {
   static const Json* shape = [] {
     EditConfig example;
     example.stage_types = {"mock"};
+    example.stage_params = {{}};
     return new Json(ToJson(example));
   }();
   return *shape;
@@ -383,6 +396,8 @@ absl::Status ValidateEditConfig(const EditConfig& c) {
     return bad("guidance.stage_resolutions: between 1 and 4 stages");
   if (!c.stage_types.empty() && c.stage_types.size() != c.stage_resolutions.size())
     return bad("guidance.stage_types: ", c.stage_types.size(), " types for ", c.stage_resolutions.size(), " stages");
+  if (!c.stage_params.empty() && c.stage_params.size() != c.stage_resolutions.size())
+    return bad("guidance.stage_params: ", c.stage_params.size(), " entries for ", c.stage_resolutions.size(), " stages");
   if (c.lambdas.size() != c.stage_resolutions.size())
     return bad("guidance.lambdas: ", c.lambdas.size(), " ramps for ", c.stage_resolutions.size(), " stages");
   for (size_t i = 0; i < c.lambdas.size(); ++i)

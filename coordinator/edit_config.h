@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -38,6 +39,8 @@ struct EditConfig {
   // Guidance.
   std::string scorer = "mock";                 // "mock" or one backend type for every stage
   std::vector<std::string> stage_types;        // per stage; empty = `scorer` for each
+  /// Per-stage backend settings, e.g. {"model": "/models/if-stage1"}; empty = none.
+  std::vector<std::map<std::string, std::string>> stage_params;
   std::vector<int> stage_resolutions{64, 256};  // for in-process backends
   std::string schedule = "cosine";
   std::vector<LambdaRamp> lambdas{{1.0, 1.0}, {0.0, 0.8}};

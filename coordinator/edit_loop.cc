@@ -163,6 +163,10 @@ absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const
     sc.resolution = config.stage_resolutions[i];
     sc.lower_resolution = i > 0 ? config.stage_resolutions[i - 1] : 0;
     sc.schedule = config.schedule;
+    if (!config.stage_params.empty()) sc.params = config.stage_params[i];
+    // Classifier-free guidance belongs to learned backends; the analytic mocks have none.
+    if (sc.type == "torchscript" && !sc.params.count("guidance_scale"))
+      sc.params["guidance_scale"] = absl::StrCat(config.guidance_scale);
     auto stage = MakeStage(sc);
     if (!stage.ok())
       return absl::Status(stage.status().code(),

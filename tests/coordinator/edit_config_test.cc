@@ -25,6 +25,7 @@ EditConfig EveryFieldChanged() {
   EditConfig c;
   c.mesh = "meshes/spot.obj";
   c.mesh_limits.max_faces = 1234;
+  c.stage_params = {{{"model", "/m1"}}, {{"model", "/m2"}, {"sigma", "0.2"}}};
   c.mesh_limits.max_file_bytes = 5678;
   c.prompt.object = "cow";
   c.prompt.edit = "necklace";
