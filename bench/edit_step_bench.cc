@@ -16,7 +16,10 @@ EditConfig Config(const std::string& preset, SamplingMode sampling) {
   EditConfig c;
   (void)ApplyPreset(preset, c);
   c.mesh = kSpot;
-  c.prompt = {"cow", "necklace", "gold chain", "a"};
+  c.prompt.object = "cow";
+  c.prompt.edit = "necklace";
+  c.prompt.style = "gold chain";
+  c.prompt.prefix = "a";
   c.model.sampling = sampling;
   c.steps = 1000;
   c.lambdas = {{1, 1}, {0.8, 0.8}};  // score both stages every step

@@ -2,10 +2,13 @@
 // sampled training cameras. Args: image size, threads (0 = all cores).
 #include <benchmark/benchmark.h>
 
+#include <cstdlib>
+
 #include <cmath>
 #include <string>
 #include <vector>
 
+#include "common/allocator.h"
 #include "renderer/camera.h"
 #include "renderer/mesh.h"
 #include "renderer/preview.h"
@@ -127,4 +130,10 @@ BENCHMARK(BM_RenderShadedSpot)->Arg(256)->Unit(benchmark::kMillisecond)->UseReal
 }  // namespace
 }  // namespace pb
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  // As the paintbrush binary: without it every 1024^2 G-buffer is page-faulted in anew.
+  if (!std::getenv("PB_DEFAULT_MALLOC")) pb::KeepLargeAllocationsMapped();
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  return 0;
+}
