@@ -21,6 +21,11 @@ find_package(nlohmann_json 3 CONFIG REQUIRED)
 find_package(yaml-cpp CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+# The scorer service: FindProtobuf module (Debian ships no protobuf config), gRPC's config,
+# prometheus-cpp's config (it has no version file, so no version here).
+find_package(Protobuf 3.21 REQUIRED)
+find_package(gRPC 1.51 CONFIG REQUIRED)
+find_package(prometheus-cpp CONFIG REQUIRED)
 
 # Torch adds its own flags to CMAKE_CXX_FLAGS; keep only ours warning-clean.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
@@ -28,6 +33,7 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 # The folders are the processes; each builds a library, the CLI links them.
 add_subdirectory(common)
 add_subdirectory(renderer)
+add_subdirectory(proto)
 add_subdirectory(scorer)
 add_subdirectory(coordinator)
 add_subdirectory(tools)

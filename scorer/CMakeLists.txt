@@ -6,3 +6,39 @@ add_library(pb_scorer STATIC
   colour_words.cc
 )
 target_link_libraries(pb_scorer PUBLIC pb_common)
+
+# DeepFloyd IF stages as TorchScript modules (type "torchscript"); torch stays out of its header.
+# libsentencepiece bundles and exports its own protobuf-lite, which clashes with the libprotobuf
+# that LibTorch loads; the shim module is dlopen'ed with a symbol scope of its own.
+pkg_check_modules(SPM REQUIRED IMPORTED_TARGET sentencepiece)
+add_library(pb_sentencepiece_shim MODULE sentencepiece_shim.cc)
+target_include_directories(pb_sentencepiece_shim PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(pb_sentencepiece_shim PRIVATE PkgConfig::SPM)
+set_target_properties(pb_sentencepiece_shim PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+add_library(pb_scorer_torch STATIC torchscript_stage.cc text_encoder.cc)
+target_link_libraries(pb_scorer_torch PUBLIC pb_scorer
+  PRIVATE torch nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})
+target_compile_definitions(pb_scorer_torch PRIVATE
+  PB_SENTENCEPIECE_SHIM="$<TARGET_FILE:pb_sentencepiece_shim>")
+add_dependencies(pb_scorer_torch pb_sentencepiece_shim)
+
+# The scorer as a gRPC service and its client (no torch: backends come in through MakeStage).
+add_library(pb_scorer_service STATIC
+  tensor_codec.cc
+  dynamic_batcher.cc
+  scorer_service.cc
+  scorer_metrics.cc
+  scorer_client.cc
+)
+target_link_libraries(pb_scorer_service PUBLIC pb_scorer pb_proto gRPC::grpc++
+  prometheus-cpp::pull prometheus-cpp::core absl::synchronization absl::time)
+# paintbrush_build_info{version,git_sha}; the sha is the one at configure time.
+execute_process(COMMAND git rev-parse --short=12 HEAD
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+  OUTPUT_VARIABLE pb_git_sha OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT pb_git_sha)
+  set(pb_git_sha unknown)
+endif()
+set_source_files_properties(scorer_metrics.cc PROPERTIES COMPILE_DEFINITIONS
+  "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_git_sha}\"")

@@ -20,8 +20,15 @@ endfunction()
 pb_test_suite(common_tests common pb_common)
 pb_test_suite(geometry_tests geometry pb_geometry)
 pb_test_suite(scorer_tests scorer pb_scorer)
+pb_test_suite(torchscript_tests torchscript pb_scorer_torch torch)
 pb_test_suite(model_tests model pb_model torch)
 pb_test_suite(coordinator_tests coordinator pb_coordinator torch nlohmann_json::nlohmann_json)
+# Scorer service over loopback sockets; some tests run the real `paintbrush scorer`,
+# a Python client and promtool against it.
+pb_test_suite(service_tests service pb_scorer_service pb_thread_stack_fix nlohmann_json::nlohmann_json)
+if(TARGET service_tests)
+  add_dependencies(service_tests paintbrush)
+endif()
 # End-to-end tests run the real `paintbrush` binary and peers (gltf-validator, exrheader).
 pb_test_suite(cli_tests cli pb_common pb_geometry nlohmann_json::nlohmann_json)
 if(TARGET cli_tests)

@@ -17,6 +17,7 @@ struct Command {
 constexpr Command kCommands[] = {
     {"edit", pb::cli::EditCommand, "run one local edit end to end in this process"},
     {"preview", pb::cli::PreviewCommand, "turntable contact sheet of a mesh (or an edit's result.glb)"},
+    {"scorer", pb::cli::ScorerCommand, "serve one cascade stage over gRPC (batching, health, metrics)"},
 };
 
 void PrintHelp() {

@@ -1,0 +1,386 @@
+#include "scorer/scorer_service.h"
+
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include <atomic>
+#include <mutex>
+#include <thread>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
+#include "paintbrush/v1/scorer.grpc.pb.h"
+#include "scorer/tensor_codec.h"
+
+namespace pb {
+namespace {
+
+namespace v1 = paintbrush::v1;
+
+// Lets clients re-resolve DNS (and find replicas added by scale-up) every few minutes.
+constexpr int kMaxConnectionAgeMs = 5 * 60 * 1000;
+// Clients ping every 30 s (scorer_client.cc); allow that without GOAWAY "too_many_pings".
+constexpr int kMinClientPingIntervalMs = 10 * 1000;
+// See ScoreReactor::OnCancel.
+constexpr absl::Duration kDeadlineSlack = absl::Milliseconds(50);
+
+// absl and gRPC share the canonical status codes, number for number.
+grpc::Status ToGrpcStatus(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(grpc::StatusCode(int(status.code())), std::string(status.message()));
+}
+
+constexpr char kLoading[] = "scorer is loading its model; not serving yet";
+constexpr char kDraining[] = "scorer is draining for shutdown; use another replica";
+
+// What the handlers need once the backend is loaded; published by `ready`.
+struct ServingState {
+  std::atomic<bool> ready{false};
+  std::atomic<bool> draining{false};
+  CascadeStage* stage = nullptr;
+  DynamicBatcher* batcher = nullptr;
+  StageInfo info;  // the backend's, with the batcher's max_batch
+  ScorerMetrics* metrics = nullptr;
+  int max_message_bytes = 0;
+
+  // Score calls not yet done (answer sent); the drain waits for them, not for idle
+  // connections.
+  absl::Mutex mutex;
+  int in_flight ABSL_GUARDED_BY(mutex) = 0;
+  bool Idle() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) { return in_flight == 0; }
+  void AddInFlight(int delta) {
+    absl::MutexLock lock(&mutex);
+    in_flight += delta;
+  }
+};
+
+// Why a call cannot be served now, if it cannot.
+absl::Status Availability(const ServingState& state) {
+  // Draining first: the count of calls in flight is raised before this is checked.
+  if (state.draining.load()) return absl::UnavailableError(kDraining);
+  if (!state.ready.load(std::memory_order_acquire)) return absl::UnavailableError(kLoading);
+  return absl::OkStatus();
+}
+
+// One Score call: validated on arrival, answered from the batcher (or by a refusal) exactly
+// once; cancellation while queued takes it out of the queue.
+class ScoreReactor final : public grpc::ServerUnaryReactor {
+ public:
+  explicit ScoreReactor(ServingState* state) : state_(state), arrival_(absl::Now()) {
+    state_->AddInFlight(1);
+    state_->metrics->AddPending(1);
+  }
+
+  void Begin(grpc::CallbackServerContext* context, const v1::ScoreRequest* message,
+             v1::ScoreResponse* response) {
+    if (absl::Status available = Availability(*state_); !available.ok()) return Reply(available);
+    absl::StatusOr<ScoreRequest> request = DecodeScoreRequest(*message);
+    if (!request.ok()) return Reply(request.status());
+    if (absl::Status valid = ValidateScoreRequest(state_->info, *request); !valid.ok()) {
+      return Reply(valid);
+    }
+    const v1::DType dtype = message->response_dtype() == v1::DTYPE_UNSPECIFIED
+                                ? v1::FLOAT32
+                                : message->response_dtype();
+    if (dtype != v1::FLOAT32 && dtype != v1::FLOAT16) {
+      return Reply(absl::InvalidArgumentError(absl::StrCat(
+          "response_dtype: expected FLOAT32 or FLOAT16, got ", int(message->response_dtype()))));
+    }
+    deadline_ = absl::FromChrono(context->deadline());
+    const int views = request->images.batch;
+    ticket_ = state_->batcher->Submit(std::move(*request), deadline_,
+                                      [this, response, dtype, views](BatchResult result) {
+                                        Answer(std::move(result), dtype, views, response);
+                                      });
+  }
+
+  void OnCancel() override {
+    // gRPC cancels the server side of a call when its deadline passes, too. A client whose own
+    // deadline fired sends a cancellation that can beat the server's timer (the server's
+    // deadline starts when the call arrives), so a cancellation that close to the deadline
+    // counts as the deadline.
+    const DynamicBatcher::Ticket ticket = ticket_.load();
+    if (ticket == 0) return;
+    state_->batcher->Cancel(
+        ticket, absl::Now() + kDeadlineSlack >= deadline_
+                    ? absl::DeadlineExceededError("deadline passed while queued; not computed")
+                    : absl::CancelledError("client cancelled the call while queued; not computed"));
+  }
+
+  // Only now has the answer left: the drain must not close the server before this.
+  void OnDone() override {
+    state_->AddInFlight(-1);
+    delete this;
+  }
+
+ private:
+  void Answer(BatchResult result, v1::DType dtype, int views, v1::ScoreResponse* response) {
+    if (result.batch_size > 0) {
+      state_->metrics->RecordQueueAndCompute(result.queue_time, result.compute_time);
+    }
+    if (!result.residuals.ok()) return Reply(result.residuals.status());
+    const ImageBatch& residuals = *result.residuals;
+    const int resolution = state_->info.resolution;
+    if (residuals.batch != views || residuals.channels != 3 || residuals.height != resolution ||
+        residuals.width != resolution) {
+      return Reply(absl::InternalError(
+          absl::StrCat("residuals: backend ", state_->info.model_id, " returned [", residuals.batch,
+                       ",", residuals.channels, ",", residuals.height, ",", residuals.width,
+                       "], expected [", views, ",3,", resolution, ",", resolution, "]")));
+    }
+    if (absl::Status encoded =
+            EncodeTensor(residuals, dtype, "residuals", response->mutable_residuals());
+        !encoded.ok()) {
+      return Reply(encoded);
+    }
+    response->set_model_id(state_->info.model_id);
+    response->set_batch_size(result.batch_size);
+    Reply(absl::OkStatus());
+  }
+
+  void Reply(const absl::Status& status) {
+    state_->metrics->RecordRequest(status.code(), absl::Now() - arrival_);
+    state_->metrics->AddPending(-1);
+    Finish(ToGrpcStatus(status));
+  }
+
+  ServingState* const state_;
+  const absl::Time arrival_;
+  absl::Time deadline_ = absl::InfiniteFuture();
+  std::atomic<DynamicBatcher::Ticket> ticket_{0};
+};
+
+class ScorerService final : public v1::Scorer::CallbackService {
+ public:
+  explicit ScorerService(ServingState* state) : state_(state) {}
+
+  grpc::ServerUnaryReactor* Score(grpc::CallbackServerContext* context,
+                                  const v1::ScoreRequest* request,
+                                  v1::ScoreResponse* response) override {
+    auto* reactor = new ScoreReactor(state_);
+    reactor->Begin(context, request, response);
+    return reactor;
+  }
+
+  grpc::ServerUnaryReactor* Info(grpc::CallbackServerContext* context, const v1::InfoRequest*,
+                                 v1::InfoResponse* response) override {
+    grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+    if (absl::Status available = Availability(*state_); !available.ok()) {
+      reactor->Finish(ToGrpcStatus(available));
+      return reactor;
+    }
+    const StageInfo& info = state_->info;
+    response->set_stage(info.stage);
+    response->set_resolution(info.resolution);
+    response->set_lower_resolution(info.lower_resolution);
+    response->set_schedule(info.schedule.name);
+    response->mutable_alphas_cumprod()->Assign(info.schedule.alphas_cumprod.begin(),
+                                               info.schedule.alphas_cumprod.end());
+    response->set_model_id(info.model_id);
+    response->set_max_batch(info.max_batch);
+    response->set_max_queue_delay_us(
+        absl::ToInt64Microseconds(state_->batcher->options().max_queue_delay));
+    response->set_max_message_bytes(state_->max_message_bytes);
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+  }
+
+ private:
+  ServingState* const state_;
+};
+
+// One view at mid-schedule: enough to run every code path of a forward pass once.
+ScoreRequest WarmUpRequest(const StageInfo& info) {
+  ScoreRequest request;
+  request.stage = info.stage;
+  request.images = ImageBatch(1, 3, info.resolution, info.resolution, 0.5f);
+  request.t = {info.schedule.num_timesteps() / 2};
+  request.prompt = "warm-up";
+  request.noise_seeds = {0};
+  if (info.stage > 1) {
+    request.lower_images = ImageBatch(1, 3, info.lower_resolution, info.lower_resolution, 0.5f);
+    request.s = {info.schedule.num_timesteps() / 2};
+  }
+  return request;
+}
+
+}  // namespace
+
+struct ScorerServer::Impl {
+  StageLoader loader;
+  ScorerServerOptions options;
+  ServingState state;
+  std::unique_ptr<ScorerMetrics> metrics;
+  std::unique_ptr<ScorerService> service;
+  std::unique_ptr<grpc::Server> server;
+  int metrics_port = 0;
+
+  std::thread load_thread;
+  absl::Notification loaded;
+  absl::Status load_status;  // written before `loaded` is notified
+
+  std::mutex mutex;  // guards `stage`, `batcher` and `shutting_down` against the load thread
+  std::unique_ptr<CascadeStage> stage;
+  std::unique_ptr<DynamicBatcher> batcher;
+  bool shutting_down = false;
+
+  std::atomic<bool> shutdown_started{false};
+  absl::Notification stopped;
+
+  void Load();
+  absl::Status LoadAndWarmUp();
+  void SetHealth(bool serving);
+};
+
+void ScorerServer::Impl::SetHealth(bool serving) {
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  if (health == nullptr) return;
+  health->SetServingStatus("", serving);
+  health->SetServingStatus(v1::Scorer::service_full_name(), serving);
+}
+
+absl::Status ScorerServer::Impl::LoadAndWarmUp() {
+  ASSIGN_OR_RETURN(std::unique_ptr<CascadeStage> loaded_stage, loader());
+  if (loaded_stage == nullptr) return absl::InternalError("backend: the loader returned no stage");
+  StageInfo info = loaded_stage->info();
+  if (info.stage != options.stage) {
+    return absl::InvalidArgumentError(absl::StrCat("stage: the backend serves stage ", info.stage,
+                                                   ", the server was started for stage ",
+                                                   options.stage));
+  }
+  BatcherOptions batching = options.batching;
+  if (batching.max_batch == 0) batching.max_batch = info.max_batch;
+  if (batching.max_batch > info.max_batch) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "max_batch: ", batching.max_batch, " exceeds the backend's max_batch ", info.max_batch));
+  }
+  RETURN_IF_ERROR(ValidateBatcherOptions(batching));
+  info.max_batch = batching.max_batch;
+  if (absl::StatusOr<ImageBatch> warm = loaded_stage->Score(WarmUpRequest(info)); !warm.ok()) {
+    return absl::Status(warm.status().code(),
+                        absl::StrCat("warm-up Score failed: ", warm.status().message()));
+  }
+  std::lock_guard<std::mutex> lock(mutex);
+  if (shutting_down) return absl::CancelledError("shut down while loading");
+  stage = std::move(loaded_stage);
+  ScorerMetrics* metrics_ptr = metrics.get();
+  batcher = std::make_unique<DynamicBatcher>(
+      stage.get(), batching, [metrics_ptr](int views) { metrics_ptr->RecordBatch(views); });
+  state.stage = stage.get();
+  state.batcher = batcher.get();
+  state.info = std::move(info);
+  state.ready.store(true, std::memory_order_release);
+  // After a Shutdown has begun the health service ignores this (it stays NOT_SERVING).
+  SetHealth(true);
+  return absl::OkStatus();
+}
+
+void ScorerServer::Impl::Load() {
+  // Backends may throw while loading (LibTorch); the status is the module boundary.
+  try {
+    load_status = LoadAndWarmUp();
+  } catch (const std::exception& e) {
+    load_status = absl::InternalError(absl::StrCat("backend: loading threw: ", e.what()));
+  }
+  loaded.Notify();
+}
+
+ScorerServer::ScorerServer(StageLoader loader) : impl_(std::make_unique<Impl>()) {
+  impl_->loader = std::move(loader);
+}
+
+ScorerServer::ScorerServer(std::unique_ptr<CascadeStage> stage)
+    : ScorerServer([shared = std::make_shared<std::unique_ptr<CascadeStage>>(
+                        std::move(stage))]() -> absl::StatusOr<std::unique_ptr<CascadeStage>> {
+        return std::move(*shared);
+      }) {}
+
+ScorerServer::~ScorerServer() { Shutdown(); }
+
+absl::StatusOr<int> ScorerServer::Start(const std::string& address,
+                                        const ScorerServerOptions& options) {
+  if (impl_->metrics != nullptr) return absl::FailedPreconditionError("Start: already started");
+  if (options.max_message_bytes < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_message_bytes: expected > 0, got ", options.max_message_bytes));
+  }
+  impl_->options = options;
+  impl_->metrics = std::make_unique<ScorerMetrics>(options.stage);
+  impl_->state.metrics = impl_->metrics.get();
+  impl_->state.max_message_bytes = options.max_message_bytes;
+  if (!options.metrics_address.empty()) {
+    ASSIGN_OR_RETURN(impl_->metrics_port, impl_->metrics->Expose(options.metrics_address));
+  }
+
+  grpc::EnableDefaultHealthCheckService(true);
+  impl_->service = std::make_unique<ScorerService>(&impl_->state);
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(impl_->service.get());
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_message_bytes);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS, kMaxConnectionAgeMs);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS,
+                             int(absl::ToInt64Milliseconds(options.drain_grace)));
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
+                             kMinClientPingIntervalMs);
+  impl_->server = builder.BuildAndStart();
+  if (impl_->server == nullptr || port == 0) {
+    impl_->server.reset();
+    return absl::UnavailableError(absl::StrCat("address: cannot listen on ", address));
+  }
+  impl_->SetHealth(false);
+  impl_->load_thread = std::thread([impl = impl_.get()] { impl->Load(); });
+  return port;
+}
+
+absl::Status ScorerServer::WaitUntilReady() {
+  if (impl_->server == nullptr) return absl::FailedPreconditionError("WaitUntilReady: not started");
+  impl_->loaded.WaitForNotification();
+  return impl_->load_status;
+}
+
+// gRPC's own Server::Shutdown(deadline) also waits for clients to close their idle
+// connections (up to the deadline), so the drain refuses new calls and waits for the calls in
+// flight itself, then closes the server at once.
+void ScorerServer::Shutdown() {
+  if (impl_->shutdown_started.exchange(true)) return Wait();
+  if (impl_->server != nullptr) {
+    ServingState& state = impl_->state;
+    if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
+      health->Shutdown();  // NOT_SERVING for every name, and no later changes
+    }
+    if (state.ready.load() && impl_->options.drain_notice > absl::ZeroDuration()) {
+      absl::SleepFor(impl_->options.drain_notice);
+    }
+    state.draining.store(true);
+    {
+      std::lock_guard<std::mutex> lock(impl_->mutex);
+      impl_->shutting_down = true;
+      if (impl_->batcher != nullptr) impl_->batcher->Drain();  // stop waiting for company
+    }
+    {
+      absl::MutexLock lock(&state.mutex);
+      state.mutex.AwaitWithTimeout(absl::Condition(&state, &ServingState::Idle),
+                                   impl_->options.drain_grace);
+    }
+    // Cancels what is still running after the grace period.
+    impl_->server->Shutdown(absl::ToChronoTime(absl::Now()));
+    if (impl_->load_thread.joinable()) impl_->load_thread.join();
+    if (impl_->batcher != nullptr) impl_->batcher->Shutdown();
+    impl_->server->Wait();
+  }
+  if (impl_->metrics != nullptr) impl_->metrics->StopExposer();
+  impl_->stopped.Notify();
+}
+
+void ScorerServer::Wait() { impl_->stopped.WaitForNotification(); }
+
+int ScorerServer::metrics_port() const { return impl_->metrics_port; }
+
+const ScorerMetrics& ScorerServer::metrics() const { return *impl_->metrics; }
+
+}  // namespace pb

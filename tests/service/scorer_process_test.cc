@@ -1,0 +1,165 @@
+// The real `paintbrush scorer` process: graceful drain on SIGTERM, an independent Python
+// client, and promtool on its /metrics.
+#include <signal.h>
+
+#include <cstdio>
+#include <fstream>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+#include "scorer/scorer_client.h"
+#include "tests/service/service_test_util.h"
+
+namespace pb {
+namespace {
+
+using ::testing::Contains;
+using ::testing::HasSubstr;
+
+constexpr absl::Duration kStartup = absl::Seconds(30);  // loads LibTorch's libraries
+constexpr char kPrompt[] = "a gray cow with gold chain necklace";
+constexpr int kResolution = 32;
+
+std::unique_ptr<CascadeStage> Reference() {
+  return test::MakeMockStage("gaussian", 1, kResolution, 0);
+}
+
+std::unique_ptr<test::ScorerProcess> StartScorer(std::vector<std::string> extra = {}) {
+  std::vector<std::string> args = {"--backend", "gaussian", "--resolution",
+                                   std::to_string(kResolution)};
+  args.insert(args.end(), extra.begin(), extra.end());
+  auto process = std::make_unique<test::ScorerProcess>(args);
+  EXPECT_TRUE(process->AwaitListening(kStartup));
+  EXPECT_EQ(test::AwaitHealth(process->target(), "", "SERVING", kStartup), "SERVING");
+  return process;
+}
+
+TEST(ScorerProcessTest, SigtermDrainsTheCallInFlightAndExitsZero) {
+  // The queue delay holds the lone request in the server until the drain flushes it.
+  auto scorer = StartScorer(
+      {"--max-queue-delay-ms", "5000", "--drain-notice-ms", "300", "--grace-seconds", "10"});
+  ClientOptions options;
+  options.connect_timeout = kStartup;
+  absl::StatusOr<std::unique_ptr<CascadeStage>> client = ConnectScorer(scorer->target(), options);
+  ASSERT_TRUE(client.ok()) << client.status();
+  const ScoreRequest request = test::MakeRequest(1, 1, kResolution, 0, kPrompt);
+  absl::StatusOr<ImageBatch> in_flight;
+  std::thread call([&] { in_flight = (*client)->Score(request); });
+
+  const absl::Time deadline = absl::Now() + absl::Seconds(10);
+  while (test::MetricValue(test::HttpGet(scorer->metrics_port(), "/metrics"),
+                           "paintbrush_scorer_pending_requests", {}) < 1 &&
+         absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(5));
+  }
+  scorer->Signal(SIGTERM);
+  EXPECT_EQ(test::AwaitHealth(scorer->target(), "", "NOT_SERVING", absl::Seconds(5)),
+            "NOT_SERVING");
+  call.join();
+  ASSERT_TRUE(in_flight.ok()) << in_flight.status();
+  EXPECT_EQ(in_flight->data, Reference()->Score(request)->data);
+  EXPECT_EQ(scorer->AwaitExit(absl::Seconds(15)), 0);
+}
+
+TEST(ScorerProcessTest, UnknownBackendFailsTheLoadAndExitsOne) {
+  test::ScorerProcess scorer({"--backend", "no-such-backend"});
+  ASSERT_TRUE(scorer.AwaitListening(kStartup));
+  EXPECT_EQ(scorer.AwaitExit(absl::Seconds(15)), 1);
+}
+
+TEST(ScorerProcessTest, PythonGrpcClientSeesInfoScoreHealthAndReflection) {
+  auto scorer = StartScorer();
+  const test::CommandResult run = test::RunCommand(
+      absl::StrCat("/usr/bin/python3 " PB_SOURCE_DIR "/tests/service/python_client.py --target ",
+                   scorer->target(), " --proto-root " PB_SOURCE_DIR "/proto --views 2 --prompt '",
+                   kPrompt, "'"));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const nlohmann::json out = nlohmann::json::parse(run.output, nullptr, false);
+  ASSERT_FALSE(out.is_discarded()) << run.output;
+
+  EXPECT_EQ(out["health"][""], "SERVING");
+  EXPECT_EQ(out["health"]["paintbrush.v1.Scorer"], "SERVING");
+  EXPECT_EQ(out["health"]["no.such.Service"], "NOT_FOUND");
+  const std::vector<std::string> services = out["services"];
+  EXPECT_THAT(services, Contains("paintbrush.v1.Scorer"));
+  EXPECT_THAT(services, Contains("grpc.health.v1.Health"));
+
+  std::unique_ptr<CascadeStage> reference = Reference();
+  const StageInfo& info = reference->info();
+  EXPECT_EQ(out["info"]["stage"], 1);
+  EXPECT_EQ(out["info"]["resolution"], kResolution);
+  EXPECT_EQ(out["info"]["schedule"], "cosine");
+  EXPECT_EQ(out["info"]["num_alphas_cumprod"], info.schedule.num_timesteps());
+  EXPECT_EQ(out["info"]["alphas_cumprod_500"].get<double>(), info.schedule.alphas_cumprod[500]);
+  EXPECT_EQ(out["info"]["model_id"], info.model_id);
+  EXPECT_EQ(out["info"]["max_batch"], info.max_batch);
+  EXPECT_EQ(out["info"]["max_queue_delay_us"], 2000);
+
+  // The same request built in C++ and scored in this process.
+  absl::StatusOr<ImageBatch> local =
+      reference->Score(test::MakeRequest(1, 2, kResolution, 0, kPrompt));
+  ASSERT_TRUE(local.ok());
+  EXPECT_EQ(out["score"]["shape"], (std::vector<int>{2, 3, kResolution, kResolution}));
+  EXPECT_EQ(out["score"]["dtype"], "FLOAT32");
+  EXPECT_EQ(out["score"]["batch_size"], 2);
+  const std::vector<double> head = out["score"]["head"];
+  ASSERT_EQ(head.size(), 16u);
+  for (size_t i = 0; i < head.size(); ++i) EXPECT_EQ(head[i], double(local->data[i])) << i;
+  double sum = 0;
+  for (float v : local->data) sum += v;
+  EXPECT_NEAR(out["score"]["sum"].get<double>(), sum, 1e-9 * std::abs(sum) + 1e-9);
+
+  EXPECT_EQ(out["score_float16"]["dtype"], "FLOAT16");
+  EXPECT_EQ(out["score_float16"]["bytes"], local->data.size() * 2);
+  EXPECT_EQ(out["score_float16"]["matches_numpy_rounding"], true);
+
+  EXPECT_EQ(out["nan_request"]["code"], "INVALID_ARGUMENT");
+  EXPECT_THAT(out["nan_request"]["details"].get<std::string>(),
+              HasSubstr("images: pixel [b=0,c=1,y=2,x=3]"));
+  EXPECT_EQ(out["after_bad_request_equal"], true);
+}
+
+TEST(ScorerProcessTest, PromtoolAcceptsTheScrapedMetrics) {
+  auto scorer = StartScorer();
+  ClientOptions options;
+  options.connect_timeout = kStartup;
+  absl::StatusOr<std::unique_ptr<CascadeStage>> client = ConnectScorer(scorer->target(), options);
+  ASSERT_TRUE(client.ok()) << client.status();
+  ScoreRequest request = test::MakeRequest(1, 2, kResolution, 0, kPrompt);
+  ASSERT_TRUE((*client)->Score(request).ok());
+  request.t[0] = -1;
+  EXPECT_FALSE((*client)->Score(request).ok());
+
+  const std::string text = test::HttpGet(scorer->metrics_port(), "/metrics");
+  ASSERT_FALSE(text.empty());
+  const std::string path = ::testing::TempDir() + "/scorer_metrics.txt";
+  std::ofstream(path) << text;
+  const test::CommandResult check = test::RunCommand("/usr/bin/promtool check metrics < " + path);
+  EXPECT_EQ(check.exit_code, 0) << check.output << "\n" << text;
+  std::remove(path.c_str());
+
+  for (const auto& [name, type] : std::vector<std::pair<std::string, std::string>>{
+           {"paintbrush_scorer_requests_total", "counter"},
+           {"paintbrush_scorer_request_duration_seconds", "histogram"},
+           {"paintbrush_scorer_queue_duration_seconds", "histogram"},
+           {"paintbrush_scorer_compute_duration_seconds", "histogram"},
+           {"paintbrush_scorer_batch_size", "histogram"},
+           {"paintbrush_scorer_pending_requests", "gauge"},
+           {"paintbrush_build_info", "gauge"}}) {
+    EXPECT_THAT(text, HasSubstr(absl::StrCat("# TYPE ", name, " ", type, "\n")));
+  }
+  EXPECT_EQ(
+      test::MetricValue(text, "paintbrush_scorer_requests_total", {{"code", "OK"}, {"stage", "1"}}),
+      1);
+  EXPECT_EQ(test::MetricValue(text, "paintbrush_scorer_requests_total",
+                              {{"code", "INVALID_ARGUMENT"}, {"stage", "1"}}),
+            1);
+  EXPECT_EQ(test::MetricValue(text, "paintbrush_scorer_batch_size_sum", {}), 2);
+  EXPECT_EQ(test::MetricValue(text, "paintbrush_build_info", {{"version", "0.1.0"}}), 1);
+}
+
+}  // namespace
+}  // namespace pb

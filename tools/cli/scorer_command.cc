@@ -1,0 +1,182 @@
+// `paintbrush scorer`: one cascade stage as a gRPC service (one process per stage replica).
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <pthread.h>
+#include <signal.h>
+
+#include <atomic>
+#include <cstdio>
+#include <cstring>
+#include <map>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "scorer/cascade_stage.h"
+#include "scorer/scorer_service.h"
+#include "scorer/torchscript_stage.h"
+#include "tools/cli/args.h"
+#include "tools/cli/commands.h"
+
+namespace pb::cli {
+namespace {
+
+constexpr char kParamFlag[] = "--param";
+
+int Fail(int code, const absl::Status& status) {
+  std::fprintf(stderr, "paintbrush scorer: %s\n", std::string(status.message()).c_str());
+  return code;
+}
+
+// Args keeps one value per flag, so the repeatable --param key=value is taken out first.
+absl::Status SplitParams(int argc, char** argv, std::vector<char*>& rest,
+                         std::map<std::string, std::string>& params) {
+  for (int i = 0; i < argc; ++i) {
+    std::string value;
+    if (std::strcmp(argv[i], kParamFlag) == 0) {
+      if (i + 1 >= argc) return absl::InvalidArgumentError("--param needs a value (KEY=VALUE)");
+      value = argv[++i];
+    } else if (std::strncmp(argv[i], "--param=", 8) == 0) {
+      value = argv[i] + 8;
+    } else {
+      rest.push_back(argv[i]);
+      continue;
+    }
+    const size_t eq = value.find('=');
+    if (eq == 0 || eq == std::string::npos) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--param: expected KEY=VALUE, got \"", value, "\""));
+    }
+    params[value.substr(0, eq)] = value.substr(eq + 1);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int> IntFlag(const Args& args, const std::string& name, int lo, int hi) {
+  ASSIGN_OR_RETURN(const int value, args.GetInt(name));
+  if (value < lo || value > hi) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--", name, ": expected [", lo, ", ", hi, "], got ", value));
+  }
+  return value;
+}
+
+absl::Status ReadFlags(const Args& args, StageConfig& config, ScorerServerOptions& options,
+                       int& port, int& metrics_port) {
+  ASSIGN_OR_RETURN(config.stage, IntFlag(args, "stage", 1, 8));
+  config.type = args.Get("backend");
+  config.schedule = args.Get("schedule");
+  // DeepFloyd IF's layout: stage I at 64^2, the super-resolution stages at 256^2 over 64^2.
+  config.resolution = config.stage == 1 ? 64 : 256;
+  config.lower_resolution = config.stage == 1 ? 0 : 64;
+  if (args.Has("resolution")) {
+    ASSIGN_OR_RETURN(config.resolution, IntFlag(args, "resolution", 1, 4096));
+  }
+  if (args.Has("lower-resolution")) {
+    ASSIGN_OR_RETURN(config.lower_resolution, IntFlag(args, "lower-resolution", 0, 4096));
+  }
+  if (args.Has("model")) config.params["model"] = args.Get("model");
+
+  ASSIGN_OR_RETURN(port, IntFlag(args, "port", 0, 65535));
+  ASSIGN_OR_RETURN(metrics_port, IntFlag(args, "metrics-port", -1, 65535));
+  options.stage = config.stage;
+  ASSIGN_OR_RETURN(options.batching.max_batch, IntFlag(args, "max-batch", 0, 4096));
+  ASSIGN_OR_RETURN(options.batching.max_queue, IntFlag(args, "max-queue", 1, 1 << 20));
+  ASSIGN_OR_RETURN(const double delay_ms, args.GetDouble("max-queue-delay-ms"));
+  if (delay_ms < 0 || delay_ms > 60000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--max-queue-delay-ms: expected [0, 60000], got ", delay_ms));
+  }
+  options.batching.max_queue_delay = absl::Microseconds(int64_t(delay_ms * 1000));
+  ASSIGN_OR_RETURN(options.max_message_bytes,
+                   IntFlag(args, "max-message-bytes", 1 << 20, 2047 << 20));
+  ASSIGN_OR_RETURN(const int notice_ms, IntFlag(args, "drain-notice-ms", 0, 600000));
+  options.drain_notice = absl::Milliseconds(notice_ms);
+  ASSIGN_OR_RETURN(const int grace_s, IntFlag(args, "grace-seconds", 0, 3600));
+  options.drain_grace = absl::Seconds(grace_s);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int ScorerCommand(int argc, char** argv) {
+  // Blocked before any thread exists, so every thread inherits the mask and only sigwait below
+  // sees them. SIGUSR1 wakes the waiter when loading fails.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGUSR1);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  Args args("scorer",
+            "Serves one stage of the cascaded diffusion model over gRPC (paintbrush.v1.Scorer):\n"
+            "dynamic batching, grpc.health.v1 (SERVING once the backend is loaded and warmed\n"
+            "up), reflection, Prometheus /metrics, graceful drain on SIGTERM. Prints\n"
+            "\"scorer listening on HOST:PORT metrics HOST:MPORT\" once bound.");
+  args.Value("stage", "N", "1-based stage of the cascade", "1")
+      .Value("backend", "TYPE", "zero, gaussian, region, mock or torchscript", "mock")
+      .Value("host", "ADDR", "address to listen on", "0.0.0.0")
+      .Value("port", "P", "gRPC port; 0 picks a free one", "0")
+      .Value("metrics-port", "Q", "/metrics port; 0 picks a free one, -1 serves none", "0")
+      .Value("resolution", "R", "image size of this stage (default 64 for stage 1, else 256)")
+      .Value("lower-resolution", "r", "image size of the stage below (default 0 / 64)")
+      .Value("schedule", "NAME", "noise schedule: cosine or linear", "cosine")
+      .Value("max-batch", "N", "views per forward pass; 0 takes the backend's", "0")
+      .Value("max-queue-delay-ms", "D", "longest wait for a fuller batch", "2")
+      .Value("max-queue", "N", "queued requests before RESOURCE_EXHAUSTED", "256")
+      .Value("max-message-bytes", "B", "largest request or response", std::to_string(64 << 20))
+      .Value("model", "DIR", "model folder (backend parameter `model`)")
+      .Value("param", "KEY=VALUE", "backend parameter (repeatable)")
+      .Value("drain-notice-ms", "MS", "on SIGTERM, NOT_SERVING this long before closing", "0")
+      .Value("grace-seconds", "S", "on SIGTERM, time in-flight calls get to finish", "25");
+  std::vector<char*> rest;
+  StageConfig config;
+  if (absl::Status st = SplitParams(argc, argv, rest, config.params); !st.ok()) return Fail(2, st);
+  if (absl::Status st = args.Parse(int(rest.size()), rest.data()); !st.ok()) return Fail(2, st);
+  if (args.help()) {
+    std::printf("%s", args.Usage().c_str());
+    return 0;
+  }
+  ScorerServerOptions options;
+  int port = 0, metrics_port = 0;
+  if (absl::Status st = ReadFlags(args, config, options, port, metrics_port); !st.ok()) {
+    return Fail(2, st);
+  }
+  const std::string host = args.Get("host");
+  if (metrics_port >= 0) options.metrics_address = absl::StrCat(host, ":", metrics_port);
+
+  RegisterTorchScriptBackend();
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  ScorerServer server([config] { return MakeStage(config); });
+  absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), options);
+  if (!bound.ok()) return Fail(1, bound.status());
+  const std::string metrics =
+      metrics_port >= 0 ? absl::StrCat(host, ":", server.metrics_port()) : "none";
+  std::printf("scorer listening on %s:%d metrics %s\n", host.c_str(), *bound, metrics.c_str());
+  std::fflush(stdout);
+
+  std::atomic<bool> terminated{false};
+  std::thread waiter([&] {
+    int signal = 0;
+    sigwait(&signals, &signal);
+    if (signal != SIGUSR1) {
+      terminated = true;
+      std::fprintf(stderr, "paintbrush scorer: %s, draining\n", strsignal(signal));
+    }
+    server.Shutdown();
+  });
+  const absl::Status ready = server.WaitUntilReady();
+  if (ready.ok()) {
+    std::fprintf(stderr, "paintbrush scorer: stage %d serving (backend %s, warm-up done)\n",
+                 config.stage, config.type.c_str());
+  } else if (!terminated) {
+    Fail(1, ready);
+    pthread_kill(waiter.native_handle(), SIGUSR1);
+  }
+  server.Wait();
+  waiter.join();
+  return ready.ok() || terminated ? 0 : 1;
+}
+
+}  // namespace pb::cli
