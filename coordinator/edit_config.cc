@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -100,7 +101,8 @@ Json ToJson(const EditConfig& c) {
         {"fov_y", c.cameras.fov_y_deg}}},
       {"optim", {{"learning_rate", m.learning_rate}}},
       {"guidance",
-       {{"scorer", c.scorer}, {"stage_types", c.stage_types}, {"stage_params", c.stage_params},
+       {{"scorer", c.scorer}, {"stage_addresses", c.stage_addresses}, {"stage_types", c.stage_types},
+        {"stage_params", c.stage_params},
         {"stage_resolutions", c.stage_resolutions},
         {"schedule", c.schedule}, {"stages", NameOf(kStages, c.stages)}, {"lambdas", lambdas},
         {"guidance_scale", c.guidance_scale},
@@ -180,6 +182,7 @@ absl::Status FromJson(const Json& j, EditConfig& c) {
   const Json& g = j["guidance"];
   c.scorer = g["scorer"];
   c.stage_types = g["stage_types"].get<std::vector<std::string>>();
+  c.stage_addresses = g["stage_addresses"].get<std::vector<std::string>>();
   c.stage_params.clear();
   for (size_t i = 0; i < g["stage_params"].size(); ++i) {
     std::map<std::string, std::string> params;
@@ -286,6 +289,7 @@ const Json& ConfigShape() {
     EditConfig example;
     example.stage_types = {"mock"};
     example.stage_params = {{}};
+    example.stage_addresses = {"127.0.0.1:50051"};
     return new Json(ToJson(example));
   }();
   return *shape;
@@ -396,6 +400,13 @@ absl::Status ValidateEditConfig(const EditConfig& c) {
     return bad("guidance.stage_resolutions: between 1 and 4 stages");
   if (!c.stage_types.empty() && c.stage_types.size() != c.stage_resolutions.size())
     return bad("guidance.stage_types: ", c.stage_types.size(), " types for ", c.stage_resolutions.size(), " stages");
+  const bool remote = c.scorer == "grpc" ||
+                      std::find(c.stage_types.begin(), c.stage_types.end(), "grpc") != c.stage_types.end();
+  if (remote && c.stage_addresses.size() != c.stage_resolutions.size())
+    return bad("guidance.stage_addresses: scorer grpc needs one address list per stage (--stage1 ADDRS --stage2 ADDRS), got ",
+               c.stage_addresses.size(), " for ", c.stage_resolutions.size(), " stages");
+  for (size_t i = 0; i < c.stage_addresses.size(); ++i)
+    if (remote && c.stage_addresses[i].empty()) return bad("guidance.stage_addresses[", i, "]: empty");
   if (!c.stage_params.empty() && c.stage_params.size() != c.stage_resolutions.size())
     return bad("guidance.stage_params: ", c.stage_params.size(), " entries for ", c.stage_resolutions.size(), " stages");
   if (c.lambdas.size() != c.stage_resolutions.size())

@@ -37,7 +37,9 @@ struct EditConfig {
   CameraSampling cameras;
 
   // Guidance.
-  std::string scorer = "mock";                 // "mock" or one backend type for every stage
+  std::string scorer = "mock";                 // a backend type for every stage, or "grpc"
+  /// scorer "grpc": per stage, "host:port[,host:port...]" (replicas) or "dns:///name:port".
+  std::vector<std::string> stage_addresses;
   std::vector<std::string> stage_types;        // per stage; empty = `scorer` for each
   /// Per-stage backend settings, e.g. {"model": "/models/if-stage1"}; empty = none.
   std::vector<std::map<std::string, std::string>> stage_params;

@@ -12,7 +12,9 @@
 #include "common/image_io.h"
 #include "common/progress.h"
 #include "common/rng.h"
+#include "absl/strings/match.h"
 #include "renderer/preview.h"
+#include "scorer/scorer_client.h"
 
 namespace pb {
 namespace {
@@ -51,6 +53,14 @@ struct Phase {
   std::array<bool, kNumBranches> scored{true, true, true};
   ApplyOptions apply;
 };
+
+// "a:1,b:2" -> "ipv4:a:1,b:2" (gRPC's static address list); names with a scheme pass through.
+std::string ScorerTarget(const std::string& addresses) {
+  if (addresses.find(":///") != std::string::npos || absl::StartsWith(addresses, "ipv4:") ||
+      absl::StartsWith(addresses, "ipv6:") || absl::StartsWith(addresses, "unix:"))
+    return addresses;
+  return addresses.find(',') == std::string::npos ? addresses : absl::StrCat("ipv4:", addresses);
+}
 
 }  // namespace
 
@@ -163,6 +173,17 @@ absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const
     sc.resolution = config.stage_resolutions[i];
     sc.lower_resolution = i > 0 ? config.stage_resolutions[i - 1] : 0;
     sc.schedule = config.schedule;
+    if (sc.type == "grpc") {
+      auto remote = ConnectScorer(ScorerTarget(config.stage_addresses[i]), ClientOptions{});
+      if (!remote.ok())
+        return absl::Status(remote.status().code(),
+                            absl::StrCat("guidance stage ", i + 1, " (grpc): ", remote.status().message()));
+      if ((*remote)->info().stage != sc.stage)
+        return absl::InvalidArgumentError(absl::StrCat("guidance stage ", i + 1, ": ", config.stage_addresses[i],
+                                                       " serves stage ", (*remote)->info().stage));
+      stages.push_back(std::move(remote).value());
+      continue;
+    }
     if (!config.stage_params.empty()) sc.params = config.stage_params[i];
     // Classifier-free guidance belongs to learned backends; the analytic mocks have none.
     if (sc.type == "torchscript" && !sc.params.count("guidance_scale"))

@@ -186,7 +186,9 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> ConnectScorer(const std::string& t
   args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, kKeepaliveTimeMs);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, kKeepaliveTimeoutMs);
   args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);  // a forward pass may take minutes
-  const bool balanced = absl::StartsWith(target, "dns:");
+  // Several replicas (a dns: name, or an ipv4:/ipv6: address list): balance and health-check.
+  const bool balanced = absl::StartsWith(target, "dns:") || absl::StartsWith(target, "ipv4:") ||
+                        absl::StartsWith(target, "ipv6:");
   args.SetServiceConfigJSON(
       absl::StrCat("{", balanced ? kBalancingConfig : "", kMethodConfig, "}"));
   std::shared_ptr<grpc::Channel> channel =

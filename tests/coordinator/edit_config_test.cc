@@ -26,6 +26,7 @@ EditConfig EveryFieldChanged() {
   c.mesh = "meshes/spot.obj";
   c.mesh_limits.max_faces = 1234;
   c.stage_params = {{{"model", "/m1"}}, {{"model", "/m2"}, {"sigma", "0.2"}}};
+  c.stage_addresses = {"127.0.0.1:1,127.0.0.1:2", "dns:///scorer-s2:50051"};
   c.mesh_limits.max_file_bytes = 5678;
   c.prompt.object = "cow";
   c.prompt.edit = "necklace";

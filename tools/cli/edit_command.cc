@@ -7,6 +7,7 @@
 #include "common/atomic_file.h"
 #include "coordinator/edit_config.h"
 #include "coordinator/edit_loop.h"
+#include "scorer/torchscript_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 
@@ -56,6 +57,12 @@ absl::Status ApplyFlags(const Args& args, EditConfig& c) {
     ASSIGN_OR_RETURN(c.model.threads, args.GetInt("threads"));
   }
   if (args.Has("scorer")) c.scorer = args.Get("scorer");
+  for (int i = 1; i <= 4; ++i) {
+    const std::string flag = absl::StrCat("stage", i);
+    if (!args.Has(flag)) continue;
+    if (int(c.stage_addresses.size()) < i) c.stage_addresses.resize(i);
+    c.stage_addresses[i - 1] = args.Get(flag);
+  }
   if (args.Has("sampling")) {
     const std::string s = args.Get("sampling");
     if (s != "surface" && s != "texel") return absl::InvalidArgumentError("--sampling: expected surface or texel");
@@ -94,6 +101,7 @@ int Fail(const absl::Status& st, int code = 1) {
 }  // namespace
 
 int EditCommand(int argc, char** argv) {
+  RegisterTorchScriptBackend();
   Args args("edit", "Runs one local edit (all three fields, every cascade stage) in this process and writes\n"
                     "localization.exr/.png, texture.png, background.png, result.glb, progress.png and edit.json.");
   args.Value("mesh", "PATH", "OBJ, glTF/GLB file or builtin:NAME[?seed=N]", "builtin:creature")
@@ -110,7 +118,9 @@ int EditCommand(int argc, char** argv) {
       .Value("texture-res", "PX", "texel-mode map size and export size")
       .Value("export-res", "PX", "export texture size (super-resolution queries the fields)")
       .Value("sampling", "MODE", "surface (fields at visible pixels) or texel (bake maps, the paper's way)")
-      .Value("scorer", "TYPE", "scorer backend for every stage: mock, region, gaussian, zero")
+      .Value("scorer", "TYPE", "scorer backend for every stage: mock, region, gaussian, zero, torchscript, or grpc")
+      .Value("stage1", "ADDRS", "with --scorer grpc: stage-1 scorers, host:port[,host:port...] or dns:///name:port")
+      .Value("stage2", "ADDRS", "with --scorer grpc: stage-2 scorers")
       .Value("stages", "SEL", "csd (all stages), stage1 (plain SDS) or stage2 (stage 2 only)")
       .Value("lambda1", "W[,END]", "stage-1 weight, or a linear ramp over the run")
       .Value("lambda2", "W[,END]", "stage-2 weight, or a linear ramp over the run")
@@ -141,6 +151,10 @@ int EditCommand(int argc, char** argv) {
     auto stored = EditLoop::ReadCheckpointConfig(resume);
     if (!stored.ok()) return Fail(stored.status());
     config = *stored;
+    // Scoring is a pure function of the request, so a resumed run may use other scorer replicas.
+    for (int i = 1; i <= 2; ++i)
+      if (args.Has(absl::StrCat("stage", i)) && int(config.stage_addresses.size()) >= i)
+        config.stage_addresses[i - 1] = args.Get(absl::StrCat("stage", i));
   } else {
     if (absl::Status st = ApplyPreset(args.Get("preset"), config); !st.ok()) return Fail(st, 2);
     if (args.Has("config"))
@@ -158,6 +172,9 @@ int EditCommand(int argc, char** argv) {
 
   const bool mock = config.scorer == "mock" || config.scorer == "region" || config.scorer == "gaussian" ||
                     config.scorer == "zero";
+  if (config.scorer == "grpc")
+    for (size_t i = 0; i < config.stage_addresses.size(); ++i)
+      std::fprintf(stderr, "stage %zu: remote scorers %s\n", i + 1, config.stage_addresses[i].c_str());
   std::fprintf(stderr, "paintbrush edit: %s, %d steps, seed %llu -> %s\n", config.mesh.c_str(), config.steps,
                (unsigned long long)config.seed, out.c_str());
   if (mock)

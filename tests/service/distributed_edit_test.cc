@@ -1,0 +1,134 @@
+// One edit run in-process and against remote scorer processes (two replicas per stage) gives
+// the same output files, also when a replica is SIGKILLed mid-edit: scoring is a pure function
+// of the request, so the client's retry on the other replica returns the same residual.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "absl/strings/str_join.h"
+#include "tests/service/service_test_util.h"
+
+extern char** environ;
+
+namespace pb::test {
+namespace {
+
+namespace fs = std::filesystem;
+
+const char* kOutputs[] = {"localization.exr", "localization.png", "texture.png", "background.png", "result.glb",
+                          "progress.png"};
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+class DistributedEdit : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("pb_distributed_" + std::to_string(getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    std::ofstream(dir_ / "tiny.json") << R"({"steps": 10, "views": 2, "checkpoint_every": 5, "snapshots": 2,
+      "export": {"resolution": 64}, "mesh": "builtin:creature?seed=4",
+      "guidance": {"stage_resolutions": [16, 32]},
+      "fields": {"localization": {"width": 16, "fourier_features": 16},
+                 "texture": {"width": 16, "fourier_features": 16},
+                 "background": {"width": 16, "fourier_features": 16}}})";
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  std::vector<std::string> EditArgs(const std::string& out) const {
+    return {PB_BINARY_DIR "/paintbrush", "edit", "--preset", "fast", "--config", (dir_ / "tiny.json").string(),
+            "--out", (dir_ / out).string(), "--quiet", "--threads", "1"};
+  }
+
+  // Starts `argv`; returns the pid.
+  static pid_t Spawn(const std::vector<std::string>& argv) {
+    std::vector<char*> cargv;
+    for (const std::string& a : argv) cargv.push_back(const_cast<char*>(a.c_str()));
+    cargv.push_back(nullptr);
+    pid_t pid = -1;
+    EXPECT_EQ(posix_spawn(&pid, cargv[0], nullptr, nullptr, cargv.data(), environ), 0);
+    return pid;
+  }
+  static int WaitExit(pid_t pid) {
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+
+  void ExpectSameOutputs(const std::string& a, const std::string& b) {
+    for (const char* name : kOutputs) {
+      const std::string fa = Slurp(dir_ / a / name), fb = Slurp(dir_ / b / name);
+      ASSERT_FALSE(fa.empty()) << a << "/" << name;
+      EXPECT_TRUE(fa == fb) << name << " differs between " << a << " and " << b;
+    }
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(DistributedEdit, RemoteScorersGiveTheLocalResultAndSurviveAReplicaKill) {
+  std::vector<std::unique_ptr<ScorerProcess>> s1, s2;
+  for (int r = 0; r < 2; ++r) {
+    s1.push_back(std::make_unique<ScorerProcess>(
+        std::vector<std::string>{"--stage", "1", "--backend", "mock", "--resolution", "16"}));
+    s2.push_back(std::make_unique<ScorerProcess>(std::vector<std::string>{
+        "--stage", "2", "--backend", "mock", "--resolution", "32", "--lower-resolution", "16"}));
+  }
+  for (auto* pool : {&s1, &s2})
+    for (auto& p : *pool) ASSERT_TRUE(p->AwaitListening(absl::Seconds(60)));
+  const std::string addrs1 = s1[0]->target() + "," + s1[1]->target();
+  const std::string addrs2 = s2[0]->target() + "," + s2[1]->target();
+
+  std::vector<std::string> local = EditArgs("local");
+  local.insert(local.end(), {"--scorer", "mock"});
+  ASSERT_EQ(WaitExit(Spawn(local)), 0);
+
+  std::vector<std::string> remote = EditArgs("remote");
+  remote.insert(remote.end(), {"--scorer", "grpc", "--stage1", addrs1, "--stage2", addrs2});
+  ASSERT_EQ(WaitExit(Spawn(remote)), 0);
+  ExpectSameOutputs("local", "remote");
+
+  // Kill one replica of each stage once the edit has checkpointed half way.
+  std::vector<std::string> faulty = EditArgs("faulty");
+  faulty.insert(faulty.end(), {"--scorer", "grpc", "--stage1", addrs1, "--stage2", addrs2});
+  const pid_t edit = Spawn(faulty);
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (!fs::exists(dir_ / "faulty" / "checkpoint" / "state.json") && std::chrono::steady_clock::now() < give_up)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_FALSE(fs::exists(dir_ / "faulty" / "edit.json")) << "the edit ended before the fault";
+  s1[0]->Signal(SIGKILL);
+  s2[1]->Signal(SIGKILL);
+  ASSERT_EQ(WaitExit(edit), 0);
+  ExpectSameOutputs("local", "faulty");
+}
+
+TEST_F(DistributedEdit, UnreachableOrWrongStageScorersAreClearErrors) {
+  ScorerProcess stage2({"--stage", "2", "--backend", "mock", "--resolution", "32", "--lower-resolution", "16"});
+  ASSERT_TRUE(stage2.AwaitListening(absl::Seconds(60)));
+  std::vector<std::string> wrong = EditArgs("wrong");
+  wrong.insert(wrong.end(), {"--scorer", "grpc", "--stage1", stage2.target(), "--stage2", stage2.target()});
+  const CommandResult r = RunCommand(absl::StrJoin(wrong, " ") + " 2>&1");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("serves stage 2"), std::string::npos) << r.output;
+
+  std::vector<std::string> missing = EditArgs("missing");
+  missing.insert(missing.end(), {"--scorer", "grpc", "--stage1", stage2.target()});
+  const CommandResult m = RunCommand(absl::StrJoin(missing, " ") + " 2>&1");
+  EXPECT_EQ(m.exit_code, 2);
+  EXPECT_NE(m.output.find("stage_addresses"), std::string::npos) << m.output;
+}
+
+}  // namespace
+}  // namespace pb::test
