@@ -5,6 +5,7 @@ add_library(pb_geometry STATIC
   gltf_loader.cc
   builtin_meshes.cc
   uv_atlas.cc
+  atlas_packing.cc
   texel_map.cc
   camera.cc
   rasterizer.cc
