@@ -25,6 +25,7 @@ namespace fs = std::filesystem;
 
 constexpr int kSnapshotViews = 3;
 constexpr int kSnapshotTile = 128;
+constexpr float kSnapshotRadius = 1.1f;  // closer than training views: the object fills the tile
 constexpr uint64_t kCameraStream = 0xCA3E7A;
 
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
@@ -110,7 +111,7 @@ struct EditLoop::State {
 
   absl::Status Snapshot() {
     const auto t0 = Clock::now();
-    const std::vector<Camera> cams = TurntableCameras(kSnapshotViews, 30.f, 1.5f, config.cameras.target);
+    const std::vector<Camera> cams = TurntableCameras(kSnapshotViews, 30.f, kSnapshotRadius, config.cameras.target);
     ASSIGN_OR_RETURN(const BranchImages imgs, model->Render(cams));
     std::vector<Image> tiles;
     for (int br = 0; br < kNumBranches; ++br)
