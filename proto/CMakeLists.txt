@@ -4,6 +4,7 @@
 # protoc's include root is this folder instead, build-stack.md pitfall 3.)
 add_library(pb_proto STATIC
   paintbrush/v1/scorer.proto
+  paintbrush/v1/renderer.proto
   grpc/health/v1/health.proto
 )
 target_link_libraries(pb_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)

@@ -21,3 +21,12 @@ add_library(pb_model STATIC
   edit_model.cc
 )
 target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR)
+
+# The renderer as a gRPC service holding several edits, and its client (no torch in either:
+# the model comes in through edit_model.h).
+add_library(pb_renderer_service STATIC
+  renderer_service.cc
+  renderer_client.cc
+)
+target_link_libraries(pb_renderer_service PUBLIC pb_model pb_coordinator pb_scorer_service pb_proto
+  gRPC::grpc++)

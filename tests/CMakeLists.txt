@@ -23,6 +23,8 @@ pb_test_suite(scorer_tests scorer pb_scorer)
 pb_test_suite(torchscript_tests torchscript pb_scorer_torch torch)
 pb_test_suite(model_tests model pb_model torch)
 pb_test_suite(coordinator_tests coordinator pb_coordinator torch nlohmann_json::nlohmann_json)
+# The renderer service over loopback, against an in-process EditModel.
+pb_test_suite(renderer_service_tests renderer_service pb_renderer_service)
 # Scorer service over loopback sockets; some tests run the real `paintbrush scorer`,
 # a Python client and promtool against it.
 pb_test_suite(service_tests service pb_scorer_service pb_thread_stack_fix nlohmann_json::nlohmann_json)

@@ -7,5 +7,6 @@ namespace pb::cli {
 int EditCommand(int argc, char** argv);
 int PreviewCommand(int argc, char** argv);
 int ScorerCommand(int argc, char** argv);
+int RendererCommand(int argc, char** argv);
 
 }  // namespace pb::cli

@@ -18,6 +18,7 @@ constexpr Command kCommands[] = {
     {"edit", pb::cli::EditCommand, "run one local edit end to end in this process"},
     {"preview", pb::cli::PreviewCommand, "turntable contact sheet of a mesh (or an edit's result.glb)"},
     {"scorer", pb::cli::ScorerCommand, "serve one cascade stage over gRPC (batching, health, metrics)"},
+    {"renderer", pb::cli::RendererCommand, "serve edits' renderers/optimizers over gRPC (several per process)"},
 };
 
 void PrintHelp() {

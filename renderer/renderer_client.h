@@ -1,0 +1,71 @@
+/** @file renderer_client.h
+ *  @brief One edit on a remote renderer process (paintbrush.v1.Renderer), with the calls of an
+ *  in-process EditModel; the client keeps the step so every Render and Apply names it. */
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/time/time.h"
+#include "common/status.h"
+#include "renderer/camera.h"
+#include "renderer/edit_model.h"
+
+namespace pb {
+
+struct RendererClientOptions {
+  /// Deadline of Open (mesh load, atlas, field creation, checkpoint load).
+  absl::Duration open_timeout = absl::Seconds(120);
+  /// Deadline of Render, Apply, Checkpoint and Close.
+  absl::Duration timeout = absl::Seconds(60);
+  /// Deadline of Export (map baking at full resolution, PNG/EXR/GLB encoding).
+  absl::Duration export_timeout = absl::Seconds(300);
+  /// Largest message sent or received; match the server's (RendererServerOptions).
+  int max_message_bytes = 256 << 20;
+};
+
+/// What Open sends: the EditConfig JSON and, optionally, the mesh file and a checkpoint.
+struct RemoteEditSpec {
+  std::string edit_id;
+  std::string config_json;             // EditConfigToJson
+  std::string mesh_bytes;              // empty = the config's mesh spec
+  std::string mesh_name;               // with mesh_bytes: ".obj", ".glb" or ".gltf" file name
+  std::string checkpoint;              // empty = fresh fields
+  std::vector<int> stage_resolutions;  // empty = the config's
+};
+
+struct RemoteExportOptions {
+  int resolution = 1024;
+  ExportOptions files;
+};
+
+class RemoteRenderer {
+ public:
+  /// Opens `spec.edit_id` on the renderer at `target` ("host:port", ...). Errors carry the
+  /// server's status code and message, prefixed with the target.
+  static absl::StatusOr<std::unique_ptr<RemoteRenderer>> Open(const std::string& target,
+                                                              const RemoteEditSpec& spec,
+                                                              const RendererClientOptions& options);
+  ~RemoteRenderer();
+
+  absl::StatusOr<BranchImages> Render(const std::vector<Camera>& cameras);
+  absl::StatusOr<ApplyStats> Apply(const BranchImages& gradients, const ApplyOptions& options = {});
+  absl::StatusOr<std::string> SaveCheckpoint();
+  /// File name -> bytes (localization.exr, texture.png, ..., result.glb).
+  absl::StatusOr<std::map<std::string, std::string>> Export(const RemoteExportOptions& options);
+  /// Frees the edit on the server; later calls answer NOT_FOUND.
+  absl::Status Close();
+
+  int step() const;
+  int64_t num_parameters() const;
+  int atlas_charts() const;
+
+ private:
+  struct Impl;
+  explicit RemoteRenderer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace pb

@@ -1,0 +1,484 @@
+#include "renderer/renderer_service.h"
+
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <stdlib.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cctype>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/notification.h"
+#include "common/atomic_file.h"
+#include "coordinator/edit_config.h"
+#include "paintbrush/v1/renderer.grpc.pb.h"
+#include "renderer/edit_model.h"
+#include "scorer/tensor_codec.h"
+
+namespace pb {
+namespace {
+
+namespace fs = std::filesystem;
+namespace v1 = paintbrush::v1;
+
+// absl and gRPC share the canonical status codes, number for number.
+grpc::Status ToGrpcStatus(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(grpc::StatusCode(int(status.code())), std::string(status.message()));
+}
+
+absl::Status Prefixed(const std::string& edit_id, const absl::Status& status) {
+  if (status.ok()) return status;
+  return absl::Status(status.code(), absl::StrCat("edit \"", edit_id, "\": ", status.message()));
+}
+
+// A folder of its own under the system temp dir, removed with everything in it on scope exit.
+class TempDir {
+ public:
+  static absl::StatusOr<TempDir> Create() {
+    std::string pattern = (fs::temp_directory_path() / "pb-renderer-XXXXXX").string();
+    if (mkdtemp(pattern.data()) == nullptr) {
+      return absl::InternalError(absl::StrCat("cannot create a temp folder like ", pattern));
+    }
+    return TempDir(std::move(pattern));
+  }
+  TempDir(TempDir&& other) noexcept : path_(std::move(other.path_)) { other.path_.clear(); }
+  TempDir(const TempDir&) = delete;
+  ~TempDir() {
+    std::error_code ignored;
+    if (!path_.empty()) fs::remove_all(path_, ignored);
+  }
+  const std::string& path() const { return path_; }
+
+ private:
+  explicit TempDir(std::string path) : path_(std::move(path)) {}
+  std::string path_;
+};
+
+int64_t FieldParameters(const FieldConfig& field, int outputs) {
+  const int64_t w = field.width;
+  return 2 * int64_t(field.fourier_features) * w + w + field.depth * (w * w + w) + w * outputs +
+         outputs;
+}
+
+// An upper-bound style estimate of one edit's memory, made before the model exists: fields
+// with gradients and both Adam moments, the activations autograd keeps for every rendered
+// pixel, the branch images and, in texel mode, the texel map.
+int64_t EstimateEditBytes(const ModelConfig& model, int views) {
+  const bool background = model.background_branch && !model.background_from_texture;
+  const int64_t parameters = FieldParameters(model.localization, 1) +
+                             FieldParameters(model.texture, 3) +
+                             (background ? FieldParameters(model.background, 3) : 0);
+  const int64_t side = int64_t(model.stage_resolutions.back()) * model.supersample;
+  const int64_t pixels = std::max(views, 1) * side * side;
+  auto activations = [](const FieldConfig& f) {
+    return 2 * int64_t(f.fourier_features) + int64_t(f.width) * (f.depth + 2);
+  };
+  const int64_t per_pixel = activations(model.localization) + activations(model.texture) +
+                            (background ? activations(model.background) : 0) + kNumBranches * 3;
+  const int64_t texels = model.sampling == SamplingMode::kTexel
+                             ? int64_t(model.texture_resolution) * model.texture_resolution
+                             : 0;
+  return parameters * 4 * 4 + pixels * per_pixel * 4 + texels * 32;
+}
+
+absl::StatusOr<Vec3> DecodeVec3(const google::protobuf::RepeatedField<float>& values,
+                                const std::string& field) {
+  if (values.size() != 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": expected 3 values, got ", values.size()));
+  }
+  return Vec3{values[0], values[1], values[2]};
+}
+
+absl::StatusOr<std::vector<Camera>> DecodeCameras(
+    const google::protobuf::RepeatedPtrField<v1::Camera>& messages) {
+  std::vector<Camera> cameras;
+  for (int i = 0; i < messages.size(); ++i) {
+    const v1::Camera& m = messages[i];
+    const std::string name = absl::StrCat("cameras[", i, "]");
+    Camera camera;
+    ASSIGN_OR_RETURN(camera.eye, DecodeVec3(m.eye(), name + ".eye"));
+    ASSIGN_OR_RETURN(camera.target, DecodeVec3(m.target(), name + ".target"));
+    ASSIGN_OR_RETURN(camera.up, DecodeVec3(m.up(), name + ".up"));
+    if (!(m.fov_y_deg() > 0.f && m.fov_y_deg() < 180.f)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, ".fov_y_deg: expected (0, 180), got ", m.fov_y_deg()));
+    }
+    camera.fov_y_deg = m.fov_y_deg();
+    cameras.push_back(camera);
+  }
+  return cameras;
+}
+
+absl::StatusOr<BranchImages> DecodeGradients(
+    const google::protobuf::RepeatedPtrField<v1::BranchImages>& messages) {
+  BranchImages gradients;
+  std::array<bool, kNumBranches> seen{};
+  for (int i = 0; i < messages.size(); ++i) {
+    const int branch = messages[i].branch();
+    if (branch < 0 || branch >= kNumBranches || seen[branch]) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "gradients[", i, "].branch: ", branch, " is ",
+          branch < 0 || branch >= kNumBranches ? "not a branch (0..2)" : "given twice"));
+    }
+    seen[branch] = true;
+    for (int s = 0; s < messages[i].stages_size(); ++s) {
+      ASSIGN_OR_RETURN(
+          ImageBatch stage,
+          DecodeTensor(messages[i].stages(s), absl::StrCat("gradients[", i, "].stages[", s, "]")));
+      gradients.images[branch].push_back(std::move(stage));
+    }
+  }
+  return gradients;
+}
+
+absl::StatusOr<Mesh> LoadRequestMesh(const v1::OpenRequest& request, const EditConfig& config) {
+  if (request.mesh().empty()) return LoadMesh(config.mesh, config.mesh_limits);
+  std::string extension = fs::path(request.mesh_name()).extension().string();
+  std::transform(extension.begin(), extension.end(), extension.begin(),
+                 [](unsigned char c) { return char(std::tolower(c)); });
+  if (extension != ".obj" && extension != ".glb" && extension != ".gltf") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("mesh_name: \"", request.mesh_name(), "\" must end in .obj, .glb or .gltf"));
+  }
+  // The loaders read files; a .gltf must embed its buffers (data: URIs) to load this way.
+  ASSIGN_OR_RETURN(TempDir dir, TempDir::Create());
+  const std::string path = (fs::path(dir.path()) / ("mesh" + extension)).string();
+  RETURN_IF_ERROR(WriteFileAtomic(path, request.mesh()));
+  absl::StatusOr<Mesh> mesh = LoadMesh(path, config.mesh_limits);
+  if (!mesh.ok()) {
+    return absl::Status(mesh.status().code(),
+                        absl::StrCat("mesh ", request.mesh_name(), ": ", mesh.status().message()));
+  }
+  mesh->source = request.mesh_name();
+  return mesh;
+}
+
+void EncodeImages(const std::vector<ImageBatch>& stages, int branch, v1::BranchImages* message,
+                  absl::Status* status) {
+  message->set_branch(branch);
+  for (size_t s = 0; s < stages.size() && status->ok(); ++s) {
+    *status = EncodeTensor(stages[s], v1::FLOAT32, absl::StrCat(BranchName(branch), "[", s, "]"),
+                           message->add_stages());
+  }
+}
+
+// One open edit. `mutex` serializes its calls; `model` is null while it is being created and
+// after a failed Open or a Close.
+struct Edit {
+  std::mutex mutex;
+  std::unique_ptr<EditModel> model;
+  int rendered_step = -1;  // the step whose Render the next Apply backpropagates through
+  int64_t memory_bytes = 0;
+};
+
+class RendererService final : public v1::Renderer::Service {
+ public:
+  explicit RendererService(int64_t budget) : budget_(budget) {}
+
+  int num_edits() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return int(edits_.size());
+  }
+  int64_t memory_bytes() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return used_;
+  }
+
+  grpc::Status Open(grpc::ServerContext*, const v1::OpenRequest* request,
+                    v1::OpenResponse* response) override {
+    return ToGrpcStatus(Prefixed(request->edit_id(), DoOpen(*request, response)));
+  }
+
+  grpc::Status Render(grpc::ServerContext*, const v1::RenderRequest* request,
+                      v1::RenderResponse* response) override {
+    return ToGrpcStatus(Prefixed(request->edit_id(), WithEdit(request->edit_id(), [&](Edit& e) {
+                                   return DoRender(e, *request, response);
+                                 })));
+  }
+
+  grpc::Status Apply(grpc::ServerContext*, const v1::ApplyRequest* request,
+                     v1::ApplyResponse* response) override {
+    return ToGrpcStatus(Prefixed(request->edit_id(), WithEdit(request->edit_id(), [&](Edit& e) {
+                                   return DoApply(e, *request, response);
+                                 })));
+  }
+
+  grpc::Status Checkpoint(grpc::ServerContext*, const v1::CheckpointRequest* request,
+                          v1::CheckpointResponse* response) override {
+    return ToGrpcStatus(
+        Prefixed(request->edit_id(), WithEdit(request->edit_id(), [&](Edit& e) -> absl::Status {
+                   ASSIGN_OR_RETURN(*response->mutable_checkpoint(), e.model->SaveCheckpoint());
+                   response->set_step(e.model->step());
+                   return absl::OkStatus();
+                 })));
+  }
+
+  grpc::Status Export(grpc::ServerContext*, const v1::ExportRequest* request,
+                      v1::ExportResponse* response) override {
+    return ToGrpcStatus(Prefixed(request->edit_id(), WithEdit(request->edit_id(), [&](Edit& e) {
+                                   return DoExport(e, *request, response);
+                                 })));
+  }
+
+  grpc::Status Close(grpc::ServerContext*, const v1::CloseRequest* request,
+                     v1::CloseResponse*) override {
+    std::shared_ptr<Edit> edit;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto it = edits_.find(request->edit_id());
+      if (it == edits_.end()) return ToGrpcStatus(NotFound(request->edit_id()));
+      edit = std::move(it->second);
+      edits_.erase(it);
+      used_ -= edit->memory_bytes;
+    }
+    // Waits for a call in flight on this edit, then frees the model.
+    std::lock_guard<std::mutex> lock(edit->mutex);
+    edit->model.reset();
+    return grpc::Status::OK;
+  }
+
+ private:
+  static absl::Status NotFound(const std::string& edit_id) {
+    return absl::NotFoundError(absl::StrCat("edit \"", edit_id, "\" is not open on this renderer"));
+  }
+
+  template <typename Body>
+  absl::Status WithEdit(const std::string& edit_id, Body body) {
+    std::shared_ptr<Edit> edit;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto it = edits_.find(edit_id);
+      if (it == edits_.end()) return NotFound(edit_id);
+      edit = it->second;
+    }
+    std::lock_guard<std::mutex> lock(edit->mutex);
+    if (edit->model == nullptr) return NotFound(edit_id);
+    return body(*edit);
+  }
+
+  absl::Status DoOpen(const v1::OpenRequest& request, v1::OpenResponse* response) {
+    if (request.edit_id().empty()) return absl::InvalidArgumentError("edit_id: empty");
+    EditConfig config;
+    RETURN_IF_ERROR(MergeEditConfig(request.model_config_json(), "model_config_json", config));
+    // The same model EditLoop::Create builds from the config.
+    ModelConfig model = config.model;
+    model.seed = config.seed;
+    model.stage_resolutions.assign(request.stage_resolutions().begin(),
+                                   request.stage_resolutions().end());
+    if (model.stage_resolutions.empty()) model.stage_resolutions = config.stage_resolutions;
+    if (model.stage_resolutions.empty()) {
+      return absl::InvalidArgumentError("stage_resolutions: at least one stage");
+    }
+    if (config.composition == Composition::kIndependent) {
+      model.texture_masking = TextureMasking::kUnmasked;
+    }
+    const int64_t estimate = EstimateEditBytes(model, config.views);
+
+    // Reserve the id and the memory first, so concurrent Opens cannot both pass the checks;
+    // the edit stays locked (and unusable) until its model exists.
+    auto edit = std::make_shared<Edit>();
+    edit->memory_bytes = estimate;
+    std::unique_lock<std::mutex> edit_lock(edit->mutex);
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (edits_.count(request.edit_id())) {
+        return absl::AlreadyExistsError("already open on this renderer; Close it first");
+      }
+      if (used_ + estimate > budget_) {
+        return absl::ResourceExhaustedError(absl::StrCat(
+            "needs an estimated ", estimate, " bytes, but ", used_, " of the memory budget of ",
+            budget_, " bytes are in use by ", edits_.size(), " edits"));
+      }
+      edits_[request.edit_id()] = edit;
+      used_ += estimate;
+    }
+    absl::Status created = CreateModel(request, config, model, *edit);
+    if (!created.ok()) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto it = edits_.find(request.edit_id());
+      if (it != edits_.end() && it->second == edit) {
+        edits_.erase(it);
+        used_ -= estimate;
+      }
+      return created;
+    }
+    response->set_num_parameters(edit->model->num_parameters());
+    response->set_atlas_charts(edit->model->atlas_stats().charts);
+    response->set_step(edit->model->step());
+    response->set_memory_bytes(estimate);
+    return absl::OkStatus();
+  }
+
+  static absl::Status CreateModel(const v1::OpenRequest& request, const EditConfig& config,
+                                  const ModelConfig& model_config, Edit& edit) {
+    ASSIGN_OR_RETURN(Mesh mesh, LoadRequestMesh(request, config));
+    ASSIGN_OR_RETURN(std::unique_ptr<EditModel> model,
+                     EditModel::Create(std::move(mesh), model_config));
+    if (!request.checkpoint().empty()) {
+      absl::Status loaded = model->LoadCheckpoint(request.checkpoint());
+      if (!loaded.ok()) {
+        return absl::Status(loaded.code(), absl::StrCat("checkpoint: ", loaded.message()));
+      }
+    }
+    edit.model = std::move(model);
+    return absl::OkStatus();
+  }
+
+  static absl::Status CheckStep(const Edit& edit, int step, const char* call) {
+    const int at = edit.model->step();
+    if (step == at) return absl::OkStatus();
+    return absl::FailedPreconditionError(absl::StrCat(
+        call, " for step ", step, ", but the model is at step ", at,
+        step < at ? " (that step was already applied; not done again)" : " (step is ahead)"));
+  }
+
+  static absl::Status DoRender(Edit& edit, const v1::RenderRequest& request,
+                               v1::RenderResponse* response) {
+    RETURN_IF_ERROR(CheckStep(edit, request.step(), "Render"));
+    ASSIGN_OR_RETURN(const std::vector<Camera> cameras, DecodeCameras(request.cameras()));
+    ASSIGN_OR_RETURN(const BranchImages images, edit.model->Render(cameras));
+    edit.rendered_step = request.step();
+    absl::Status status;
+    for (int branch = 0; branch < kNumBranches && status.ok(); ++branch) {
+      if (images.images[branch].empty()) continue;
+      EncodeImages(images.images[branch], branch, response->add_branches(), &status);
+    }
+    const std::vector<int>& coverage = edit.model->last_coverage();
+    response->mutable_coverage()->Assign(coverage.begin(), coverage.end());
+    return status;
+  }
+
+  static absl::Status DoApply(Edit& edit, const v1::ApplyRequest& request,
+                              v1::ApplyResponse* response) {
+    RETURN_IF_ERROR(CheckStep(edit, request.step(), "Apply"));
+    if (edit.rendered_step != request.step()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("Apply for step ", request.step(), " without a Render for that step"));
+    }
+    ASSIGN_OR_RETURN(const BranchImages gradients, DecodeGradients(request.gradients()));
+    ApplyOptions options;
+    options.update_localization = request.update_localization();
+    options.update_texture = request.update_texture();
+    options.update_background = request.update_background();
+    ASSIGN_OR_RETURN(const ApplyStats stats, edit.model->Apply(gradients, options));
+    edit.rendered_step = -1;
+    response->set_grad_norm(stats.grad_norm);
+    response->set_step(stats.step);
+    return absl::OkStatus();
+  }
+
+  static absl::Status DoExport(Edit& edit, const v1::ExportRequest& request,
+                               v1::ExportResponse* response) {
+    if (request.resolution() < 8 || request.resolution() > 8192) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("resolution: expected [8, 8192], got ", request.resolution()));
+    }
+    if (request.dilate_texels() < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("dilate_texels: expected >= 0, got ", request.dilate_texels()));
+    }
+    ASSIGN_OR_RETURN(const TextureMaps maps, edit.model->BakeMaps(request.resolution()));
+    ExportOptions options;
+    options.threshold = request.threshold();
+    options.dilate_texels = request.dilate_texels();
+    options.write_glb = request.glb();
+    ASSIGN_OR_RETURN(TempDir dir, TempDir::Create());
+    RETURN_IF_ERROR(ExportTextureMaps(dir.path(), maps, edit.model->mesh(),
+                                      edit.model->normalization(), options));
+    std::vector<fs::path> paths;
+    for (const fs::directory_entry& entry : fs::directory_iterator(dir.path())) {
+      if (entry.is_regular_file()) paths.push_back(entry.path());
+    }
+    std::sort(paths.begin(), paths.end());
+    for (const fs::path& path : paths) {
+      v1::File* file = response->add_files();
+      file->set_name(path.filename().string());
+      ASSIGN_OR_RETURN(*file->mutable_data(), ReadFile(path.string()));
+    }
+    return absl::OkStatus();
+  }
+
+  const int64_t budget_;
+  mutable std::mutex mutex_;  // guards edits_ and used_
+  std::map<std::string, std::shared_ptr<Edit>> edits_;
+  int64_t used_ = 0;
+};
+
+}  // namespace
+
+struct RendererServer::Impl {
+  RendererServerOptions options;
+  std::unique_ptr<RendererService> service;
+  std::unique_ptr<grpc::Server> server;
+  std::atomic<bool> shutdown_started{false};
+  absl::Notification stopped;
+};
+
+RendererServer::RendererServer() : impl_(std::make_unique<Impl>()) {}
+
+RendererServer::~RendererServer() { Shutdown(); }
+
+absl::StatusOr<int> RendererServer::Start(const std::string& address,
+                                          const RendererServerOptions& options) {
+  if (impl_->service != nullptr) return absl::FailedPreconditionError("Start: already started");
+  if (options.max_message_bytes < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_message_bytes: expected > 0, got ", options.max_message_bytes));
+  }
+  if (options.memory_budget_bytes < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("memory_budget_bytes: expected > 0, got ", options.memory_budget_bytes));
+  }
+  impl_->options = options;
+  impl_->service = std::make_unique<RendererService>(options.memory_budget_bytes);
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(impl_->service.get());
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_message_bytes);
+  impl_->server = builder.BuildAndStart();
+  if (impl_->server == nullptr || port == 0) {
+    impl_->server.reset();
+    return absl::UnavailableError(absl::StrCat("address: cannot listen on ", address));
+  }
+  if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
+    health->SetServingStatus("", true);
+    health->SetServingStatus(paintbrush::v1::Renderer::service_full_name(), true);
+  }
+  return port;
+}
+
+void RendererServer::Shutdown() {
+  if (impl_->shutdown_started.exchange(true)) return Wait();
+  if (impl_->server != nullptr) {
+    if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
+      health->Shutdown();  // NOT_SERVING for every name
+    }
+    impl_->server->Shutdown(absl::ToChronoTime(absl::Now() + impl_->options.drain_grace));
+    impl_->server->Wait();
+  }
+  impl_->stopped.Notify();
+}
+
+void RendererServer::Wait() { impl_->stopped.WaitForNotification(); }
+
+int RendererServer::num_edits() const {
+  return impl_->service == nullptr ? 0 : impl_->service->num_edits();
+}
+
+int64_t RendererServer::memory_bytes() const {
+  return impl_->service == nullptr ? 0 : impl_->service->memory_bytes();
+}
+
+}  // namespace pb

@@ -1,0 +1,93 @@
+// `paintbrush renderer`: a renderer process holding several edits' models for a coordinator.
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <pthread.h>
+#include <signal.h>
+
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "renderer/renderer_service.h"
+#include "tools/cli/args.h"
+#include "tools/cli/commands.h"
+
+namespace pb::cli {
+namespace {
+
+int Fail(int code, const absl::Status& status) {
+  std::fprintf(stderr, "paintbrush renderer: %s\n", std::string(status.message()).c_str());
+  return code;
+}
+
+absl::StatusOr<int> IntFlag(const Args& args, const std::string& name, int lo, int hi) {
+  ASSIGN_OR_RETURN(const int value, args.GetInt(name));
+  if (value < lo || value > hi) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--", name, ": expected [", lo, ", ", hi, "], got ", value));
+  }
+  return value;
+}
+
+absl::Status ReadFlags(const Args& args, RendererServerOptions& options, int& port) {
+  ASSIGN_OR_RETURN(port, IntFlag(args, "port", 0, 65535));
+  ASSIGN_OR_RETURN(const int budget_mb, IntFlag(args, "memory-budget-mb", 1, 1 << 24));
+  options.memory_budget_bytes = int64_t(budget_mb) << 20;
+  ASSIGN_OR_RETURN(options.max_message_bytes,
+                   IntFlag(args, "max-message-bytes", 1 << 20, 2047 << 20));
+  ASSIGN_OR_RETURN(const int grace_s, IntFlag(args, "grace-seconds", 0, 3600));
+  options.drain_grace = absl::Seconds(grace_s);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int RendererCommand(int argc, char** argv) {
+  // Blocked before any thread exists, so every thread inherits the mask and only sigwait below
+  // sees them.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  Args args("renderer",
+            "Serves edits' renderers/optimizers over gRPC (paintbrush.v1.Renderer): Open,\n"
+            "Render, Apply, Checkpoint, Export, Close; several edits per process within a\n"
+            "memory budget. grpc.health.v1 is SERVING once listening; reflection; graceful\n"
+            "drain on SIGTERM. Prints \"renderer listening on HOST:PORT\" once bound.");
+  args.Value("host", "ADDR", "address to listen on", "0.0.0.0")
+      .Value("port", "P", "gRPC port; 0 picks a free one", "0")
+      .Value("memory-budget-mb", "N", "estimated memory all open edits may take", "8192")
+      .Value("max-message-bytes", "B", "largest request or response", std::to_string(256 << 20))
+      .Value("grace-seconds", "S", "on SIGTERM, time in-flight calls get to finish", "25");
+  if (absl::Status st = args.Parse(argc, argv); !st.ok()) return Fail(2, st);
+  if (args.help()) {
+    std::printf("%s", args.Usage().c_str());
+    return 0;
+  }
+  RendererServerOptions options;
+  int port = 0;
+  if (absl::Status st = ReadFlags(args, options, port); !st.ok()) return Fail(2, st);
+  const std::string host = args.Get("host");
+
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  RendererServer server;
+  absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), options);
+  if (!bound.ok()) return Fail(1, bound.status());
+  std::printf("renderer listening on %s:%d\n", host.c_str(), *bound);
+  std::fflush(stdout);
+
+  std::thread waiter([&] {
+    int signal = 0;
+    sigwait(&signals, &signal);
+    std::fprintf(stderr, "paintbrush renderer: %s, draining\n", strsignal(signal));
+    server.Shutdown();
+  });
+  server.Wait();
+  waiter.join();
+  return 0;
+}
+
+}  // namespace pb::cli
