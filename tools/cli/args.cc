@@ -66,6 +66,13 @@ absl::StatusOr<int> Args::GetInt(const std::string& name) const {
   return v;
 }
 
+absl::StatusOr<int> Args::GetInt(const std::string& name, int lo, int hi) const {
+  ASSIGN_OR_RETURN(const int value, GetInt(name));
+  if (value < lo || value > hi)
+    return absl::InvalidArgumentError(absl::StrCat("--", name, ": expected [", lo, ", ", hi, "], got ", value));
+  return value;
+}
+
 absl::StatusOr<double> Args::GetDouble(const std::string& name) const {
   double v = 0;
   if (!absl::SimpleAtod(Get(name), &v) || !std::isfinite(v))

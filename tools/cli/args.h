@@ -28,6 +28,8 @@ class Args {
   bool On(const std::string& name) const { return Has(name); }
   std::string Get(const std::string& name) const;
   absl::StatusOr<int> GetInt(const std::string& name) const;
+  /// GetInt, and an error naming the flag and the range when outside [lo, hi].
+  absl::StatusOr<int> GetInt(const std::string& name, int lo, int hi) const;
   absl::StatusOr<double> GetDouble(const std::string& name) const;
   bool help() const { return help_; }
   std::string Usage() const;

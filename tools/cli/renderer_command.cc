@@ -21,22 +21,13 @@ int Fail(int code, const absl::Status& status) {
   return code;
 }
 
-absl::StatusOr<int> IntFlag(const Args& args, const std::string& name, int lo, int hi) {
-  ASSIGN_OR_RETURN(const int value, args.GetInt(name));
-  if (value < lo || value > hi) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--", name, ": expected [", lo, ", ", hi, "], got ", value));
-  }
-  return value;
-}
-
 absl::Status ReadFlags(const Args& args, RendererServerOptions& options, int& port) {
-  ASSIGN_OR_RETURN(port, IntFlag(args, "port", 0, 65535));
-  ASSIGN_OR_RETURN(const int budget_mb, IntFlag(args, "memory-budget-mb", 1, 1 << 24));
+  ASSIGN_OR_RETURN(port, args.GetInt("port", 0, 65535));
+  ASSIGN_OR_RETURN(const int budget_mb, args.GetInt("memory-budget-mb", 1, 1 << 24));
   options.memory_budget_bytes = int64_t(budget_mb) << 20;
   ASSIGN_OR_RETURN(options.max_message_bytes,
-                   IntFlag(args, "max-message-bytes", 1 << 20, 2047 << 20));
-  ASSIGN_OR_RETURN(const int grace_s, IntFlag(args, "grace-seconds", 0, 3600));
+                   args.GetInt("max-message-bytes", 1 << 20, 2047 << 20));
+  ASSIGN_OR_RETURN(const int grace_s, args.GetInt("grace-seconds", 0, 3600));
   options.drain_grace = absl::Seconds(grace_s);
   return absl::OkStatus();
 }

@@ -52,36 +52,27 @@ absl::Status SplitParams(int argc, char** argv, std::vector<char*>& rest,
   return absl::OkStatus();
 }
 
-absl::StatusOr<int> IntFlag(const Args& args, const std::string& name, int lo, int hi) {
-  ASSIGN_OR_RETURN(const int value, args.GetInt(name));
-  if (value < lo || value > hi) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--", name, ": expected [", lo, ", ", hi, "], got ", value));
-  }
-  return value;
-}
-
 absl::Status ReadFlags(const Args& args, StageConfig& config, ScorerServerOptions& options,
                        int& port, int& metrics_port) {
-  ASSIGN_OR_RETURN(config.stage, IntFlag(args, "stage", 1, 8));
+  ASSIGN_OR_RETURN(config.stage, args.GetInt("stage", 1, 8));
   config.type = args.Get("backend");
   config.schedule = args.Get("schedule");
   // DeepFloyd IF's layout: stage I at 64^2, the super-resolution stages at 256^2 over 64^2.
   config.resolution = config.stage == 1 ? 64 : 256;
   config.lower_resolution = config.stage == 1 ? 0 : 64;
   if (args.Has("resolution")) {
-    ASSIGN_OR_RETURN(config.resolution, IntFlag(args, "resolution", 1, 4096));
+    ASSIGN_OR_RETURN(config.resolution, args.GetInt("resolution", 1, 4096));
   }
   if (args.Has("lower-resolution")) {
-    ASSIGN_OR_RETURN(config.lower_resolution, IntFlag(args, "lower-resolution", 0, 4096));
+    ASSIGN_OR_RETURN(config.lower_resolution, args.GetInt("lower-resolution", 0, 4096));
   }
   if (args.Has("model")) config.params["model"] = args.Get("model");
 
-  ASSIGN_OR_RETURN(port, IntFlag(args, "port", 0, 65535));
-  ASSIGN_OR_RETURN(metrics_port, IntFlag(args, "metrics-port", -1, 65535));
+  ASSIGN_OR_RETURN(port, args.GetInt("port", 0, 65535));
+  ASSIGN_OR_RETURN(metrics_port, args.GetInt("metrics-port", -1, 65535));
   options.stage = config.stage;
-  ASSIGN_OR_RETURN(options.batching.max_batch, IntFlag(args, "max-batch", 0, 4096));
-  ASSIGN_OR_RETURN(options.batching.max_queue, IntFlag(args, "max-queue", 1, 1 << 20));
+  ASSIGN_OR_RETURN(options.batching.max_batch, args.GetInt("max-batch", 0, 4096));
+  ASSIGN_OR_RETURN(options.batching.max_queue, args.GetInt("max-queue", 1, 1 << 20));
   ASSIGN_OR_RETURN(const double delay_ms, args.GetDouble("max-queue-delay-ms"));
   if (delay_ms < 0 || delay_ms > 60000) {
     return absl::InvalidArgumentError(
@@ -89,10 +80,10 @@ absl::Status ReadFlags(const Args& args, StageConfig& config, ScorerServerOption
   }
   options.batching.max_queue_delay = absl::Microseconds(int64_t(delay_ms * 1000));
   ASSIGN_OR_RETURN(options.max_message_bytes,
-                   IntFlag(args, "max-message-bytes", 1 << 20, 2047 << 20));
-  ASSIGN_OR_RETURN(const int notice_ms, IntFlag(args, "drain-notice-ms", 0, 600000));
+                   args.GetInt("max-message-bytes", 1 << 20, 2047 << 20));
+  ASSIGN_OR_RETURN(const int notice_ms, args.GetInt("drain-notice-ms", 0, 600000));
   options.drain_notice = absl::Milliseconds(notice_ms);
-  ASSIGN_OR_RETURN(const int grace_s, IntFlag(args, "grace-seconds", 0, 3600));
+  ASSIGN_OR_RETURN(const int grace_s, args.GetInt("grace-seconds", 0, 3600));
   options.drain_grace = absl::Seconds(grace_s);
   return absl::OkStatus();
 }
