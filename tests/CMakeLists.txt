@@ -1,5 +1,9 @@
 include(GoogleTest)
 
+# Helpers shared by several suites (running real peer tools).
+add_library(pb_test_support STATIC support/run_command.cc)
+target_include_directories(pb_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+
 # One test executable per folder; each folder links the library it tests.
 function(pb_test_suite name folder)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cc)
@@ -8,7 +12,7 @@ function(pb_test_suite name folder)
   endif()
   file(GLOB helpers CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_util.cc)
   add_executable(${name} ${sources} ${helpers})
-  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE ${ARGN} pb_test_support GTest::gtest GTest::gmock GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE
     PB_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -13,6 +13,7 @@
 
 #include "common/atomic_file.h"
 #include "common/rng.h"
+#include "tests/support/run_command.h"
 
 namespace pb {
 namespace {
@@ -52,20 +53,7 @@ void WriteBytes(const std::string& path, const std::string& bytes) {
   ASSERT_TRUE(WriteFileAtomic(path, bytes).ok());
 }
 
-// Runs a command and returns its combined output; `status` gets the exit status.
-std::string RunCommand(const std::string& command, int* status) {
-  std::FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-  if (!pipe) {
-    *status = -1;
-    return "";
-  }
-  std::string out;
-  char buf[4096];
-  for (size_t n; (n = std::fread(buf, 1, sizeof buf, pipe)) > 0;) out.append(buf, n);
-  const int raw = pclose(pipe);
-  *status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  return out;
-}
+using test_support::RunCommand;
 
 class PngChannelsTest : public ImageIoTest, public ::testing::WithParamInterface<int> {};
 

@@ -16,6 +16,7 @@
 
 #include "common/atomic_file.h"
 #include "common/image_io.h"
+#include "tests/support/run_command.h"
 
 namespace pb {
 namespace {
@@ -117,20 +118,7 @@ std::vector<double> ReadAccessor(const tinygltf::Model& model, int index) {
   return out;
 }
 
-// Runs a command; returns its stdout and stderr, `status` gets the exit status.
-std::string RunCommand(const std::string& command, int* status) {
-  std::FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-  if (!pipe) {
-    *status = -1;
-    return "";
-  }
-  std::string out;
-  char buf[4096];
-  for (size_t n; (n = std::fread(buf, 1, sizeof buf, pipe)) > 0;) out.append(buf, n);
-  const int raw = pclose(pipe);
-  *status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  return out;
-}
+using test_support::RunCommand;
 
 class GlbWriterTest : public ::testing::Test {
  protected:
