@@ -385,6 +385,14 @@ absl::Status LoadEditConfigFile(const std::string& path, EditConfig& config) {
   return MergeEditConfig(text, path, config);
 }
 
+ModelConfig ModelConfigFor(const EditConfig& config, std::vector<int> stage_resolutions) {
+  ModelConfig model = config.model;
+  model.seed = config.seed;
+  model.stage_resolutions = std::move(stage_resolutions);
+  if (config.composition == Composition::kIndependent) model.texture_masking = TextureMasking::kUnmasked;
+  return model;
+}
+
 absl::Status ValidateEditConfig(const EditConfig& c) {
   auto bad = [](auto... parts) { return absl::InvalidArgumentError(absl::StrCat(parts...)); };
   if (c.mesh.empty()) return bad("mesh: must name a file or builtin:NAME");

@@ -62,6 +62,11 @@ std::string EditConfigToJson(const EditConfig& config, int indent = 2);
 absl::Status MergeEditConfig(const std::string& text, const std::string& source, EditConfig& config);
 absl::Status LoadEditConfigFile(const std::string& path, EditConfig& config);
 
+/// The renderer's model for an edit: its fields and render settings, its seed, the given stage
+/// resolutions (reported by the scorers), and the texture masking its composition needs. One
+/// place, so the in-process loop and the renderer service build the same model.
+ModelConfig ModelConfigFor(const EditConfig& config, std::vector<int> stage_resolutions);
+
 /// Range and consistency checks run once before an edit starts.
 absl::Status ValidateEditConfig(const EditConfig& config);
 

@@ -207,16 +207,14 @@ absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& con
   auto s = std::make_unique<State>();
   s->config = config;
   ASSIGN_OR_RETURN(s->prompts, BuildPrompts(config.prompt));
-  ModelConfig mc = config.model;
-  mc.seed = config.seed;
-  mc.stage_resolutions.clear();
+  std::vector<int> resolutions;
   for (size_t i = 0; i < stages.size(); ++i) {
     const StageInfo& info = stages[i]->info();
     if (info.stage != int(i) + 1)
       return absl::InvalidArgumentError(absl::StrCat("scorer for stage ", i + 1, " reports stage ", info.stage));
-    mc.stage_resolutions.push_back(info.resolution);
+    resolutions.push_back(info.resolution);
   }
-  if (config.composition == Composition::kIndependent) mc.texture_masking = TextureMasking::kUnmasked;
+  const ModelConfig mc = ModelConfigFor(config, std::move(resolutions));
   ASSIGN_OR_RETURN(Mesh mesh, LoadMesh(config.mesh, config.mesh_limits));
   for (const std::string& w : mesh.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   ASSIGN_OR_RETURN(s->model, EditModel::Create(std::move(mesh), mc));

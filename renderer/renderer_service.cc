@@ -269,18 +269,10 @@ class RendererService final : public v1::Renderer::Service {
     if (request.edit_id().empty()) return absl::InvalidArgumentError("edit_id: empty");
     EditConfig config;
     RETURN_IF_ERROR(MergeEditConfig(request.model_config_json(), "model_config_json", config));
-    // The same model EditLoop::Create builds from the config.
-    ModelConfig model = config.model;
-    model.seed = config.seed;
-    model.stage_resolutions.assign(request.stage_resolutions().begin(),
-                                   request.stage_resolutions().end());
-    if (model.stage_resolutions.empty()) model.stage_resolutions = config.stage_resolutions;
-    if (model.stage_resolutions.empty()) {
-      return absl::InvalidArgumentError("stage_resolutions: at least one stage");
-    }
-    if (config.composition == Composition::kIndependent) {
-      model.texture_masking = TextureMasking::kUnmasked;
-    }
+    std::vector<int> resolutions(request.stage_resolutions().begin(), request.stage_resolutions().end());
+    if (resolutions.empty()) resolutions = config.stage_resolutions;
+    if (resolutions.empty()) return absl::InvalidArgumentError("stage_resolutions: at least one stage");
+    const ModelConfig model = ModelConfigFor(config, std::move(resolutions));
     const int64_t estimate = EstimateEditBytes(model, config.views);
 
     // Reserve the id and the memory first, so concurrent Opens cannot both pass the checks;
