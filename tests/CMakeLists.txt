@@ -1,8 +1,9 @@
 include(GoogleTest)
 
 # Helpers shared by several suites (running real peer tools).
-add_library(pb_test_support STATIC support/run_command.cc)
+add_library(pb_test_support STATIC support/run_command.cc support/scratch_dir.cc)
 target_include_directories(pb_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(pb_test_support PUBLIC GTest::gtest)
 
 # One test executable per folder; each folder links the library it tests.
 function(pb_test_suite name folder)

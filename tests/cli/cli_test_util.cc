@@ -164,32 +164,6 @@ CommandResult RunPaintbrush(const std::vector<std::string>& args) {
   return RunCommand(Paintbrush(args));
 }
 
-ScratchDir::ScratchDir() {
-  std::string pattern = ::testing::TempDir() + "pb_cli_XXXXXX";
-  if (mkdtemp(pattern.data()) == nullptr) {
-    ADD_FAILURE() << "mkdtemp " << pattern << ": " << std::strerror(errno);
-    pattern.clear();
-  }
-  path_ = pattern;
-}
-
-ScratchDir::~ScratchDir() {
-  std::error_code ec;
-  if (!path_.empty()) fs::remove_all(path_, ec);
-}
-
-std::string ScratchDir::operator/(const std::string& name) const {
-  return (fs::path(path_) / name).string();
-}
-
-std::string ScratchDir::Write(const std::string& name, const std::string& contents) const {
-  const fs::path path = fs::path(path_) / name;
-  std::error_code ec;
-  fs::create_directories(path.parent_path(), ec);
-  std::ofstream(path, std::ios::binary) << contents;
-  return path.string();
-}
-
 std::vector<std::string> ListFiles(const std::string& dir) {
   std::vector<std::string> files;
   std::error_code ec;

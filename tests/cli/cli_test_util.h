@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <string>
 #include <vector>
+#include "tests/support/scratch_dir.h"
 
 namespace pb::cli_test {
 
@@ -54,23 +55,7 @@ std::string PaintbrushPath();
 std::vector<std::string> Paintbrush(const std::vector<std::string>& args);
 CommandResult RunPaintbrush(const std::vector<std::string>& args);
 
-/// A fresh folder under the test temp dir, removed with the object.
-class ScratchDir {
- public:
-  ScratchDir();
-  ~ScratchDir();
-  ScratchDir(const ScratchDir&) = delete;
-  ScratchDir& operator=(const ScratchDir&) = delete;
-
-  const std::string& path() const { return path_; }
-  /// path()/name.
-  std::string operator/(const std::string& name) const;
-  /// Writes `contents` to path()/name (creating sub-folders) and returns the full path.
-  std::string Write(const std::string& name, const std::string& contents) const;
-
- private:
-  std::string path_;
-};
+using test_support::ScratchDir;
 
 /// Relative paths of the regular files under `dir` (recursively), sorted; empty if it is missing.
 std::vector<std::string> ListFiles(const std::string& dir);

@@ -38,31 +38,6 @@ std::string Array(const char* key, const std::vector<std::string>& items) {
 
 }  // namespace
 
-ScratchDir::ScratchDir() {
-  static std::atomic<int> counter{0};
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  std::string name =
-      info ? absl::StrCat(info->test_suite_name(), "_", info->name()) : std::string("mesh");
-  std::replace(name.begin(), name.end(), '/', '_');  // parameterized names contain '/'
-  path_ =
-      (fs::path(::testing::TempDir()) / absl::StrCat("pb_", name, "_", ::getpid(), "_", counter++))
-          .string();
-  fs::remove_all(path_);
-  fs::create_directories(path_);
-}
-
-ScratchDir::~ScratchDir() {
-  std::error_code ec;
-  fs::remove_all(path_, ec);
-}
-
-std::string ScratchDir::Write(const std::string& name, const std::string& contents) const {
-  const fs::path file = fs::path(path_) / name;
-  fs::create_directories(file.parent_path());
-  std::ofstream(file, std::ios::binary) << contents;
-  return file.string();
-}
-
 int GltfWriter::AddView(const std::string& bytes) {
   while (bin_.size() % 4 != 0) bin_.push_back('\0');
   buffer_views.push_back(absl::StrCat(R"({"buffer":0,"byteOffset":)", bin_.size(),

@@ -7,24 +7,11 @@
 #include <vector>
 
 #include "renderer/mesh.h"
+#include "tests/support/scratch_dir.h"
 
 namespace pb::mesh_test {
 
-/// A fresh folder under the test temp dir, removed with the object.
-class ScratchDir {
- public:
-  ScratchDir();
-  ~ScratchDir();
-  ScratchDir(const ScratchDir&) = delete;
-  ScratchDir& operator=(const ScratchDir&) = delete;
-
-  const std::string& path() const { return path_; }
-  /// Writes `contents` to path()/name (creating sub-folders) and returns the full path.
-  std::string Write(const std::string& name, const std::string& contents) const;
-
- private:
-  std::string path_;
-};
+using test_support::ScratchDir;
 
 /// Builds glTF documents piece by piece. Data goes into one binary buffer; the JSON of every
 /// accessor / bufferView / mesh / node is kept as text that tests may edit to break it.
