@@ -35,7 +35,7 @@ void RunSteps(benchmark::State& state, const EditConfig& c) {
   }
   (void)(*loop)->Step();  // warm-up
   const EditTimings before = (*loop)->timings();
-  const ModelTimings mb = (*loop)->model().timings();
+  const ModelTimings mb = (*loop)->local_model()->timings();
   int steps = 0;
   for (auto _ : state) {
     auto r = (*loop)->Step();
@@ -43,14 +43,14 @@ void RunSteps(benchmark::State& state, const EditConfig& c) {
     ++steps;
   }
   const EditTimings& t = (*loop)->timings();
-  const ModelTimings& mt = (*loop)->model().timings();
+  const ModelTimings& mt = (*loop)->local_model()->timings();
   state.counters["raster_s"] = (mt.rasterize - mb.rasterize) / steps;
   state.counters["fwd_s"] = (mt.forward - mb.forward) / steps;
   state.counters["bwd_s"] = (mt.backward - mb.backward) / steps;
   state.counters["adam_s"] = (mt.adam - mb.adam) / steps;
   state.counters["stage1_s"] = (t.stage[0] - before.stage[0]) / steps;
   state.counters["stage2_s"] = (t.stage[1] - before.stage[1]) / steps;
-  state.counters["params"] = double((*loop)->model().num_parameters());
+  state.counters["params"] = double((*loop)->local_model()->num_parameters());
 }
 
 void BM_EditStep_Paper_Surface(benchmark::State& s) { RunSteps(s, Config("paper", SamplingMode::kSurface)); }

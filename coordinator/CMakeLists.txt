@@ -1,4 +1,27 @@
 # The edit loop and its control plane: config, prompts, timestep schedule, CSD weighting.
-file(GLOB pb_coordinator_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
-add_library(pb_coordinator STATIC ${pb_coordinator_sources})
+add_library(pb_coordinator STATIC
+  edit_config.cc
+  edit_loop.cc
+  edit_renderer.cc
+  prompts.cc
+  score_distillation.cc
+)
 target_link_libraries(pb_coordinator PUBLIC pb_model pb_scorer pb_scorer_service PRIVATE nlohmann_json::nlohmann_json yaml-cpp)
+
+# The durable job records, apart so that their tests and tools need neither torch nor gRPC.
+find_package(SQLite3 REQUIRED)
+add_library(pb_job_store STATIC job_store.cc)
+target_link_libraries(pb_job_store PUBLIC pb_common absl::status absl::statusor
+  PRIVATE SQLite::SQLite3 absl::strings)
+
+# The coordinator process: job engine over renderer and scorer pools, EditService, metrics.
+add_library(pb_coordinator_service STATIC
+  renderer_pool.cc
+  edit_scheduler.cc
+  edit_service.cc
+  coordinator_metrics.cc
+)
+target_link_libraries(pb_coordinator_service PUBLIC pb_coordinator pb_renderer_service pb_job_store pb_proto
+  gRPC::grpc++ gRPC::grpc++_reflection prometheus-cpp::pull prometheus-cpp::core)
+set_source_files_properties(coordinator_metrics.cc PROPERTIES COMPILE_DEFINITIONS
+  "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_git_sha}\"")

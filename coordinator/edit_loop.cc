@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <thread>
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
@@ -55,21 +56,13 @@ struct Phase {
   ApplyOptions apply;
 };
 
-// "a:1,b:2" -> "ipv4:a:1,b:2" (gRPC's static address list); names with a scheme pass through.
-std::string ScorerTarget(const std::string& addresses) {
-  if (addresses.find(":///") != std::string::npos || absl::StartsWith(addresses, "ipv4:") ||
-      absl::StartsWith(addresses, "ipv6:") || absl::StartsWith(addresses, "unix:"))
-    return addresses;
-  return addresses.find(',') == std::string::npos ? addresses : absl::StrCat("ipv4:", addresses);
-}
-
 }  // namespace
 
 struct EditLoop::State {
   EditConfig config;
   BranchPrompts prompts;
   std::vector<std::unique_ptr<CascadeStage>> stages;
-  std::unique_ptr<EditModel> model;
+  std::unique_ptr<EditRenderer> model;
   int step = 0;
   EditTimings timings;
   StepReport last;
@@ -163,7 +156,8 @@ EditLoop::EditLoop(std::unique_ptr<State> state) : s_(std::move(state)) {}
 EditLoop::~EditLoop() = default;
 int EditLoop::step() const { return s_->step; }
 const EditTimings& EditLoop::timings() const { return s_->timings; }
-EditModel& EditLoop::model() { return *s_->model; }
+EditRenderer& EditLoop::renderer() { return *s_->model; }
+EditModel* EditLoop::local_model() { return s_->model->local_model(); }
 
 absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config) {
   std::vector<std::unique_ptr<CascadeStage>> stages;
@@ -198,15 +192,15 @@ absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const
   return stages;
 }
 
-absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& config,
-                                                           std::vector<std::unique_ptr<CascadeStage>> stages) {
+namespace {
+
+// The resolution of each stage, as its scorer reports it, once they agree with the config.
+absl::StatusOr<std::vector<int>> StageResolutions(const EditConfig& config,
+                                                  const std::vector<std::unique_ptr<CascadeStage>>& stages) {
   RETURN_IF_ERROR(ValidateEditConfig(config));
   if (stages.size() != config.stage_resolutions.size())
     return absl::InvalidArgumentError(
         absl::StrCat(stages.size(), " scorer stages for ", config.stage_resolutions.size(), " cascade stages"));
-  auto s = std::make_unique<State>();
-  s->config = config;
-  ASSIGN_OR_RETURN(s->prompts, BuildPrompts(config.prompt));
   std::vector<int> resolutions;
   for (size_t i = 0; i < stages.size(); ++i) {
     const StageInfo& info = stages[i]->info();
@@ -214,10 +208,30 @@ absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& con
       return absl::InvalidArgumentError(absl::StrCat("scorer for stage ", i + 1, " reports stage ", info.stage));
     resolutions.push_back(info.resolution);
   }
+  return resolutions;
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& config,
+                                                           std::vector<std::unique_ptr<CascadeStage>> stages) {
+  ASSIGN_OR_RETURN(std::vector<int> resolutions, StageResolutions(config, stages));
   const ModelConfig mc = ModelConfigFor(config, std::move(resolutions));
   ASSIGN_OR_RETURN(Mesh mesh, LoadMesh(config.mesh, config.mesh_limits));
   for (const std::string& w : mesh.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
-  ASSIGN_OR_RETURN(s->model, EditModel::Create(std::move(mesh), mc));
+  ASSIGN_OR_RETURN(std::unique_ptr<EditModel> model, EditModel::Create(std::move(mesh), mc));
+  return Create(config, std::move(stages), MakeLocalRenderer(std::move(model)));
+}
+
+absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& config,
+                                                           std::vector<std::unique_ptr<CascadeStage>> stages,
+                                                           std::unique_ptr<EditRenderer> renderer) {
+  RETURN_IF_ERROR(StageResolutions(config, stages).status());
+  if (renderer == nullptr) return absl::InvalidArgumentError("EditLoop: no renderer");
+  auto s = std::make_unique<State>();
+  s->config = config;
+  ASSIGN_OR_RETURN(s->prompts, BuildPrompts(config.prompt));
+  s->model = std::move(renderer);
   s->stages = std::move(stages);
   s->timings.stage.assign(s->stages.size(), 0);
   s->last.losses.assign(s->stages.size(), {0, 0, 0});
@@ -286,10 +300,22 @@ absl::StatusOr<StepReport> EditLoop::Step() {
   report.losses.assign(s.stages.size(), {0, 0, 0});
   BranchImages grads;
   for (int br = 0; br < kNumBranches; ++br) grads.images[br].resize(render.images[br].size());
+
+  // Every (stage, branch) request of the step goes out at once: one ScoreMany per stage, the
+  // stages in parallel, so remote pools see the whole step and can batch it.
+  struct StageWork {
+    double lambda = 0;
+    std::vector<int> branches;
+    std::vector<TimestepDraw> draws;
+    std::vector<ScoreRequest> requests;
+    std::vector<absl::StatusOr<ImageBatch>> residuals;
+    double seconds = 0;
+  };
+  std::vector<StageWork> work(s.stages.size());
   for (size_t i = 0; i < s.stages.size(); ++i) {
-    const double lambda = c.lambdas[i].At(k, c.steps);
-    if (!s.StageActive(int(i)) || lambda == 0) continue;  // a zero weight contributes nothing
-    t0 = Clock::now();
+    StageWork& w = work[i];
+    w.lambda = c.lambdas[i].At(k, c.steps);
+    if (!s.StageActive(int(i)) || w.lambda == 0) continue;  // a zero weight contributes nothing
     for (int br = 0; br < kNumBranches; ++br) {
       if (!phase.scored[br] || render.images[br].empty()) continue;
       const TimestepDraw draw = DrawTimesteps(c.distillation, c.seed, k, int(i) + 1, br, c.views);
@@ -301,16 +327,43 @@ absl::StatusOr<StepReport> EditLoop::Step() {
       if (i > 0) req.s = draw.s;
       req.prompt = s.Prompt(br);
       req.noise_seeds = draw.noise_seeds;
-      auto residual = s.stages[i]->Score(req);
-      if (!residual.ok())
-        return absl::Status(residual.status().code(), absl::StrCat("step ", k, ", stage ", i + 1, ", ", BranchName(br),
-                                                                   " branch: ", residual.status().message()));
-      ASSIGN_OR_RETURN(StageGradient g, ImageGradient(*residual, draw.t, s.stages[i]->info().schedule, lambda,
-                                                      c.distillation));
+      w.branches.push_back(br);
+      w.draws.push_back(draw);
+      w.requests.push_back(std::move(req));
+    }
+  }
+  auto score_stage = [&s, &work](size_t i) {
+    StageWork& w = work[i];
+    const auto start = Clock::now();
+    std::vector<const ScoreRequest*> requests;
+    for (const ScoreRequest& r : w.requests) requests.push_back(&r);
+    w.residuals = s.stages[i]->ScoreMany(requests);
+    w.seconds = Since(start);
+  };
+  std::vector<std::thread> threads;
+  for (size_t i = 1; i < work.size(); ++i)
+    if (!work[i].requests.empty()) threads.emplace_back(score_stage, i);
+  if (!work.empty() && !work[0].requests.empty()) score_stage(0);
+  for (std::thread& t : threads) t.join();
+
+  for (size_t i = 0; i < work.size(); ++i) {
+    StageWork& w = work[i];
+    if (w.requests.empty()) continue;
+    s.timings.stage[i] += w.seconds;
+    if (w.residuals.size() != w.requests.size())
+      return absl::InternalError(absl::StrCat("stage ", i + 1, ": ", w.residuals.size(), " residuals for ",
+                                              w.requests.size(), " requests"));
+    for (size_t j = 0; j < w.requests.size(); ++j) {
+      const int br = w.branches[j];
+      if (!w.residuals[j].ok())
+        return absl::Status(w.residuals[j].status().code(),
+                            absl::StrCat("step ", k, ", stage ", i + 1, ", ", BranchName(br),
+                                         " branch: ", w.residuals[j].status().message()));
+      ASSIGN_OR_RETURN(StageGradient g, ImageGradient(*w.residuals[j], w.draws[j].t, s.stages[i]->info().schedule,
+                                                      w.lambda, c.distillation));
       grads.images[br][i] = std::move(g.gradient);
       report.losses[i][br] = g.loss;
     }
-    s.timings.stage[i] += Since(t0);
   }
 
   t0 = Clock::now();
@@ -332,7 +385,7 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
   const int end = options.stop_after >= 0 ? std::min(options.stop_after, c.steps) : c.steps;
   ProgressBar bar("edit", c.steps, s.step, options.progress_bar ? stderr : nullptr);
   const int interval = s.SnapshotInterval();
-  while (s.step < end) {
+  while (s.step < end && !(options.should_stop && options.should_stop())) {
     ASSIGN_OR_RETURN(const StepReport r, Step());
     if (interval > 0 && s.step % interval == 0 && int(s.snapshot_rows.size()) < c.snapshots)
       RETURN_IF_ERROR(s.Snapshot());
@@ -346,7 +399,7 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
   EditResult result;
   result.steps_done = s.step;
   result.last = s.last;
-  if (s.step < c.steps) {  // interrupted on purpose: leave a resumable checkpoint, no outputs
+  if (s.step < c.steps) {  // stopped on purpose: leave a resumable checkpoint, no outputs
     RETURN_IF_ERROR(s.WriteCheckpoint(options.out_dir));
     result.timings = s.timings;
     return result;
@@ -355,8 +408,7 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
   RETURN_IF_ERROR(s.WriteCheckpoint(options.out_dir));
 
   auto t0 = Clock::now();
-  ASSIGN_OR_RETURN(const TextureMaps maps, s.model->BakeMaps(c.export_resolution));
-  RETURN_IF_ERROR(ExportTextureMaps(options.out_dir, maps, s.model->mesh(), s.model->normalization(), c.export_options));
+  RETURN_IF_ERROR(s.model->Export(options.out_dir, c.export_resolution, c.export_options));
   if (!s.snapshot_rows.empty())
     RETURN_IF_ERROR(WritePng((fs::path(options.out_dir) / "progress.png").string(), ContactSheet(s.snapshot_rows, 1)));
   s.timings.export_ += Since(t0);
@@ -372,8 +424,15 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
                     {"background", s.last.losses[i][2]}};
     scorers.push_back(s.stages[i]->info().model_id);
   }
-  const Mesh& mesh = s.model->mesh();
-  const ModelTimings& mt = s.model->timings();
+  const RendererFacts facts = s.model->facts();
+  Json timings{{"render", s.timings.render}, {"scoring", stage_timings}, {"apply", s.timings.apply},
+               {"checkpoint", s.timings.checkpoint}, {"snapshot", s.timings.snapshot}, {"export", s.timings.export_}};
+  if (const EditModel* local = s.model->local_model()) {
+    // Finer split of render/apply, for the steps run by this process (a resume restarts it).
+    const ModelTimings& mt = local->timings();
+    timings["this_process"] = {{"rasterize", mt.rasterize}, {"fields_forward", mt.forward},
+                               {"backward", mt.backward}, {"adam", mt.adam}};
+  }
   const Json edit{
       {"config", Json::parse(EditConfigToJson(c))},
       {"seed", c.seed},
@@ -381,18 +440,13 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
       {"prompts", {{"localization", s.prompts.localization}, {"texture", s.prompts.texture},
                    {"background", s.prompts.background}}},
       {"scorers", scorers},
-      {"mesh", {{"source", mesh.source}, {"vertices", mesh.positions.size()}, {"faces", mesh.faces.size()},
-                {"degenerate_skipped", mesh.degenerate_skipped}, {"atlas_charts", s.model->atlas_stats().charts},
-                {"atlas_utilization", s.model->atlas_stats().utilization}}},
-      {"parameters", s.model->num_parameters()},
+      {"mesh", {{"source", facts.mesh_source}, {"vertices", facts.vertices}, {"faces", facts.faces},
+                {"degenerate_skipped", facts.degenerate_skipped}, {"atlas_charts", facts.atlas_charts},
+                {"atlas_utilization", facts.atlas_utilization}}},
+      {"parameters", facts.num_parameters},
       {"final_losses", losses},
       {"final_grad_norm", s.last.grad_norm},
-      {"timings_seconds",
-       {{"render", s.timings.render}, {"scoring", stage_timings}, {"apply", s.timings.apply},
-        {"checkpoint", s.timings.checkpoint}, {"snapshot", s.timings.snapshot}, {"export", s.timings.export_},
-        // Finer split of render/apply, for the steps run by this process (a resume restarts it).
-        {"this_process", {{"rasterize", mt.rasterize}, {"fields_forward", mt.forward},
-                          {"backward", mt.backward}, {"adam", mt.adam}}}}},
+      {"timings_seconds", timings},
   };
   RETURN_IF_ERROR(WriteFileAtomic((fs::path(options.out_dir) / "edit.json").string(), edit.dump(2)));
   result.finished = true;

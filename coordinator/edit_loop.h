@@ -11,6 +11,7 @@
 
 #include "common/status.h"
 #include "coordinator/edit_config.h"
+#include "coordinator/edit_renderer.h"
 #include "renderer/edit_model.h"
 #include "scorer/cascade_stage.h"
 
@@ -37,12 +38,14 @@ struct RunOptions {
   bool progress_bar = true;
   /// Stop (after writing a checkpoint) once this many steps are done: an interrupted run, for tests.
   int stop_after = -1;
+  /// Asked after every step; true stops the run as stop_after does (cancel, shutdown).
+  std::function<bool()> should_stop;
   std::function<void(const StepReport&)> on_step;
 };
 
 struct EditResult {
   int steps_done = 0;
-  bool finished = false;  // false when stopped by RunOptions::stop_after
+  bool finished = false;  // false when stopped by RunOptions::stop_after or should_stop
   StepReport last;
   EditTimings timings;
 };
@@ -55,6 +58,11 @@ class EditLoop {
   /// Loads the mesh, builds prompts and the model; `stages` must match config.stage_resolutions.
   static absl::StatusOr<std::unique_ptr<EditLoop>> Create(const EditConfig& config,
                                                           std::vector<std::unique_ptr<CascadeStage>> stages);
+  /// The same loop over a model that lives elsewhere (a renderer service), opened by the caller
+  /// with ModelConfigFor(config, stage resolutions).
+  static absl::StatusOr<std::unique_ptr<EditLoop>> Create(const EditConfig& config,
+                                                          std::vector<std::unique_ptr<CascadeStage>> stages,
+                                                          std::unique_ptr<EditRenderer> renderer);
   /// Reads `<dir>/checkpoint`: the config it was started with and the state after its last step.
   static absl::StatusOr<EditConfig> ReadCheckpointConfig(const std::string& dir);
   absl::Status Resume(const std::string& dir);
@@ -62,11 +70,13 @@ class EditLoop {
   /// Runs to config.steps (or options.stop_after), then exports into options.out_dir.
   absl::StatusOr<EditResult> Run(const RunOptions& options);
 
-  /// One optimization step (public for benchmarks and the distributed coordinator's tests).
+  /// One optimization step: render, score every (stage, branch) in parallel, apply.
   absl::StatusOr<StepReport> Step();
   int step() const;
   const EditTimings& timings() const;
-  EditModel& model();
+  EditRenderer& renderer();
+  /// The in-process model, or nullptr when the model is on a renderer service.
+  EditModel* local_model();
   ~EditLoop();
 
  private:

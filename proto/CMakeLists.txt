@@ -5,6 +5,7 @@
 add_library(pb_proto STATIC
   paintbrush/v1/scorer.proto
   paintbrush/v1/renderer.proto
+  paintbrush/v1/coordinator.proto
   grpc/health/v1/health.proto
 )
 target_link_libraries(pb_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)

@@ -19,6 +19,14 @@
 namespace pb {
 namespace {
 
+// Debian's torch starts with one intra-op thread; use the cores unless told otherwise. The
+// setting is per calling thread (OpenMP), and a renderer service calls from many gRPC threads,
+// so every entry point sets it: the same thread count gives the same float reductions.
+void UseIntraOpThreads(const ModelConfig& config) {
+  const int want = config.threads > 0 ? config.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  if (at::get_num_threads() != want) at::set_num_threads(want);
+}
+
 // Kaolin's SH band-0/1 constants with the authors' lights [1,1,1,1,0...]: L = c0 + c1 (nx+ny+nz).
 constexpr float kShC0 = 0.28209479f;
 constexpr float kShC1 = 0.48860251f;
@@ -204,8 +212,7 @@ absl::StatusOr<std::unique_ptr<EditModel>> EditModel::Create(Mesh mesh, const Mo
     impl->atlas_stats.charts = -1;  // the mesh's own UVs
   }
   impl->mesh = std::move(mesh);
-  // Debian's torch starts with one intra-op thread; use the cores unless told otherwise.
-  at::set_num_threads(config.threads > 0 ? config.threads : int(std::max(1u, std::thread::hardware_concurrency())));
+  UseIntraOpThreads(config);
 
   {
     std::lock_guard<std::mutex> lock(CreationMutex());
@@ -229,6 +236,7 @@ absl::StatusOr<std::unique_ptr<EditModel>> EditModel::Create(Mesh mesh, const Mo
 }
 
 absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& cameras) {
+  UseIntraOpThreads(impl_->config);
   Impl& m = *impl_;
   if (cameras.empty()) return absl::InvalidArgumentError("Render: no cameras");
   const int B = int(cameras.size());
@@ -374,6 +382,7 @@ absl::Status EditModel::Impl::Backprop(const BranchImages& gradients) {
 
 absl::StatusOr<ApplyStats> EditModel::Apply(const BranchImages& gradients, const ApplyOptions& options) {
   Impl& m = *impl_;
+  UseIntraOpThreads(m.config);
   RETURN_IF_ERROR(m.Backprop(gradients));
   ApplyStats stats;
   double sq = 0;
@@ -391,6 +400,7 @@ absl::StatusOr<ApplyStats> EditModel::Apply(const BranchImages& gradients, const
 }
 
 absl::StatusOr<std::vector<float>> EditModel::Backward(const BranchImages& gradients) {
+  UseIntraOpThreads(impl_->config);
   Impl& m = *impl_;
   RETURN_IF_ERROR(m.Backprop(gradients));
   std::vector<float> flat;
@@ -494,6 +504,7 @@ absl::Status EditModel::LoadCheckpoint(const std::string& bytes) {
 }
 
 absl::StatusOr<TextureMaps> EditModel::BakeMaps(int resolution) {
+  UseIntraOpThreads(impl_->config);
   Impl& m = *impl_;
   if (resolution < 8 || resolution > 8192) return absl::InvalidArgumentError("BakeMaps: resolution must be in [8, 8192]");
   const TexelMap tm = BuildTexelMap(m.mesh, resolution);

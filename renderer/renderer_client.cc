@@ -5,6 +5,8 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/string_view.h"
+#include "absl/strings/strip.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
 #include "scorer/tensor_codec.h"
 
@@ -13,10 +15,20 @@ namespace {
 
 namespace v1 = paintbrush::v1;
 
-absl::Status FromGrpcStatus(const grpc::Status& status, const std::string& target) {
-  if (status.ok()) return absl::OkStatus();
-  return absl::Status(absl::StatusCode(int(status.error_code())),
-                      absl::StrCat("renderer ", target, ": ", status.error_message()));
+// "renderer HOST:PORT: Render of edit "a": ...", whether the message came from the server
+// (which puts `edit "a": ` in front, dropped here as said once) or from the channel
+// ("failed to connect", "Deadline Exceeded").
+absl::Status CallError(absl::StatusCode code, const std::string& target, const char* call,
+                       const std::string& edit_id, absl::string_view message) {
+  absl::ConsumePrefix(&message, absl::StrCat("edit \"", edit_id, "\": "));
+  return absl::Status(
+      code, absl::StrCat("renderer ", target, ": ", call, " of edit \"", edit_id, "\": ", message));
+}
+
+// A file name from Export is joined to the caller's output folder: a plain name only.
+bool IsPlainFileName(const std::string& name) {
+  return !name.empty() && name != "." && name != ".." &&
+         name.find_first_of("/\\") == std::string::npos && name.find('\0') == std::string::npos;
 }
 
 void SetVec3(const Vec3& v, google::protobuf::RepeatedField<float>* field) {
@@ -32,6 +44,10 @@ absl::Status EncodeBranches(const BranchImages& images, const char* what,
     v1::BranchImages* message = messages->Add();
     message->set_branch(branch);
     for (size_t s = 0; s < images.images[branch].size(); ++s) {
+      if (images.images[branch][s].batch == 0) {  // nothing from this stage: an empty Tensor
+        message->add_stages();
+        continue;
+      }
       RETURN_IF_ERROR(EncodeTensor(images.images[branch][s], v1::FLOAT32,
                                    absl::StrCat(what, ".", BranchName(branch), "[", s, "]"),
                                    message->add_stages()));
@@ -47,14 +63,25 @@ struct RemoteRenderer::Impl {
   std::string edit_id;
   RendererClientOptions options;
   std::unique_ptr<v1::Renderer::Stub> stub;
-  int step = 0;
-  int64_t num_parameters = 0;
-  int atlas_charts = 0;
+  RemoteEditInfo info;
 
   void SetDeadline(grpc::ClientContext& context, absl::Duration timeout) const {
     context.set_deadline(absl::ToChronoTime(absl::Now() + timeout));
   }
-  absl::Status Check(const grpc::Status& status) const { return FromGrpcStatus(status, target); }
+  absl::Status Check(const grpc::Status& status, const char* call) const {
+    if (status.ok()) return absl::OkStatus();
+    return CallError(absl::StatusCode(int(status.error_code())), target, call, edit_id,
+                     status.error_message());
+  }
+  // A response this client cannot use: the server broke the contract.
+  absl::Status BadResponse(const char* call, absl::string_view what) const {
+    return CallError(absl::StatusCode::kInternal, target, call, edit_id,
+                     absl::StrCat("bad response: ", what));
+  }
+  // A request this client could not build (e.g. a gradient that does not encode).
+  absl::Status BadRequest(const char* call, const absl::Status& status) const {
+    return CallError(status.code(), target, call, edit_id, status.message());
+  }
 };
 
 RemoteRenderer::RemoteRenderer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -63,7 +90,8 @@ RemoteRenderer::~RemoteRenderer() = default;
 absl::StatusOr<std::unique_ptr<RemoteRenderer>> RemoteRenderer::Open(
     const std::string& target, const RemoteEditSpec& spec, const RendererClientOptions& options) {
   if (options.max_message_bytes < 1) {
-    return absl::InvalidArgumentError(
+    return CallError(
+        absl::StatusCode::kInvalidArgument, target, "Open", spec.edit_id,
         absl::StrCat("max_message_bytes: expected > 0, got ", options.max_message_bytes));
   }
   grpc::ChannelArguments args;
@@ -84,20 +112,27 @@ absl::StatusOr<std::unique_ptr<RemoteRenderer>> RemoteRenderer::Open(
   request.set_checkpoint(spec.checkpoint);
   request.mutable_stage_resolutions()->Assign(spec.stage_resolutions.begin(),
                                               spec.stage_resolutions.end());
+  request.set_replace(spec.replace);
   grpc::ClientContext context;
   impl->SetDeadline(context, options.open_timeout);
   v1::OpenResponse response;
-  RETURN_IF_ERROR(impl->Check(impl->stub->Open(&context, request, &response)));
-  impl->step = response.step();
-  impl->num_parameters = response.num_parameters();
-  impl->atlas_charts = response.atlas_charts();
+  RETURN_IF_ERROR(impl->Check(impl->stub->Open(&context, request, &response), "Open"));
+  RemoteEditInfo& info = impl->info;
+  info.num_parameters = response.num_parameters();
+  info.atlas_charts = response.atlas_charts();
+  info.atlas_utilization = response.atlas_utilization();
+  info.mesh_source = response.mesh_source();
+  info.vertices = response.vertices();
+  info.faces = response.faces();
+  info.degenerate_skipped = response.degenerate_skipped();
+  info.step = response.step();
   return std::unique_ptr<RemoteRenderer>(new RemoteRenderer(std::move(impl)));
 }
 
 absl::StatusOr<BranchImages> RemoteRenderer::Render(const std::vector<Camera>& cameras) {
   v1::RenderRequest request;
   request.set_edit_id(impl_->edit_id);
-  request.set_step(impl_->step);
+  request.set_step(impl_->info.step);
   for (const Camera& camera : cameras) {
     v1::Camera* message = request.add_cameras();
     SetVec3(camera.eye, message->mutable_eye());
@@ -108,20 +143,18 @@ absl::StatusOr<BranchImages> RemoteRenderer::Render(const std::vector<Camera>& c
   grpc::ClientContext context;
   impl_->SetDeadline(context, impl_->options.timeout);
   v1::RenderResponse response;
-  RETURN_IF_ERROR(impl_->Check(impl_->stub->Render(&context, request, &response)));
+  RETURN_IF_ERROR(impl_->Check(impl_->stub->Render(&context, request, &response), "Render"));
   BranchImages images;
   for (const v1::BranchImages& branch : response.branches()) {
-    if (branch.branch() < 0 || branch.branch() >= kNumBranches) {
-      return absl::InternalError(
-          absl::StrCat("renderer ", impl_->target, ": bad response: branch ", branch.branch()));
+    if (branch.branch() < 0 || branch.branch() >= kNumBranches ||
+        !images.images[branch.branch()].empty()) {
+      return impl_->BadResponse("Render", absl::StrCat("branch ", branch.branch(),
+                                                       " is not a branch (0..2) or given twice"));
     }
     for (int s = 0; s < branch.stages_size(); ++s) {
       absl::StatusOr<ImageBatch> stage =
           DecodeTensor(branch.stages(s), absl::StrCat(BranchName(branch.branch()), "[", s, "]"));
-      if (!stage.ok()) {
-        return absl::InternalError(
-            absl::StrCat("renderer ", impl_->target, ": bad response: ", stage.status().message()));
-      }
+      if (!stage.ok()) return impl_->BadResponse("Render", stage.status().message());
       images.images[branch.branch()].push_back(std::move(*stage));
     }
   }
@@ -132,16 +165,19 @@ absl::StatusOr<ApplyStats> RemoteRenderer::Apply(const BranchImages& gradients,
                                                  const ApplyOptions& options) {
   v1::ApplyRequest request;
   request.set_edit_id(impl_->edit_id);
-  request.set_step(impl_->step);
-  RETURN_IF_ERROR(EncodeBranches(gradients, "gradients", request.mutable_gradients()));
+  request.set_step(impl_->info.step);
+  if (absl::Status encoded = EncodeBranches(gradients, "gradients", request.mutable_gradients());
+      !encoded.ok()) {
+    return impl_->BadRequest("Apply", encoded);
+  }
   request.set_update_localization(options.update_localization);
   request.set_update_texture(options.update_texture);
   request.set_update_background(options.update_background);
   grpc::ClientContext context;
   impl_->SetDeadline(context, impl_->options.timeout);
   v1::ApplyResponse response;
-  RETURN_IF_ERROR(impl_->Check(impl_->stub->Apply(&context, request, &response)));
-  impl_->step = response.step();
+  RETURN_IF_ERROR(impl_->Check(impl_->stub->Apply(&context, request, &response), "Apply"));
+  impl_->info.step = response.step();
   ApplyStats stats;
   stats.grad_norm = response.grad_norm();
   stats.step = response.step();
@@ -154,7 +190,8 @@ absl::StatusOr<std::string> RemoteRenderer::SaveCheckpoint() {
   grpc::ClientContext context;
   impl_->SetDeadline(context, impl_->options.timeout);
   v1::CheckpointResponse response;
-  RETURN_IF_ERROR(impl_->Check(impl_->stub->Checkpoint(&context, request, &response)));
+  RETURN_IF_ERROR(
+      impl_->Check(impl_->stub->Checkpoint(&context, request, &response), "Checkpoint"));
   return std::move(*response.mutable_checkpoint());
 }
 
@@ -169,9 +206,13 @@ absl::StatusOr<std::map<std::string, std::string>> RemoteRenderer::Export(
   grpc::ClientContext context;
   impl_->SetDeadline(context, impl_->options.export_timeout);
   v1::ExportResponse response;
-  RETURN_IF_ERROR(impl_->Check(impl_->stub->Export(&context, request, &response)));
+  RETURN_IF_ERROR(impl_->Check(impl_->stub->Export(&context, request, &response), "Export"));
   std::map<std::string, std::string> files;
   for (v1::File& file : *response.mutable_files()) {
+    if (!IsPlainFileName(file.name()) || files.count(file.name())) {
+      return impl_->BadResponse(
+          "Export", absl::StrCat("file name \"", file.name(), "\" is not a plain name or repeats"));
+    }
     files[file.name()] = std::move(*file.mutable_data());
   }
   return files;
@@ -183,11 +224,12 @@ absl::Status RemoteRenderer::Close() {
   grpc::ClientContext context;
   impl_->SetDeadline(context, impl_->options.timeout);
   v1::CloseResponse response;
-  return impl_->Check(impl_->stub->Close(&context, request, &response));
+  return impl_->Check(impl_->stub->Close(&context, request, &response), "Close");
 }
 
-int RemoteRenderer::step() const { return impl_->step; }
-int64_t RemoteRenderer::num_parameters() const { return impl_->num_parameters; }
-int RemoteRenderer::atlas_charts() const { return impl_->atlas_charts; }
+const RemoteEditInfo& RemoteRenderer::info() const { return impl_->info; }
+int RemoteRenderer::step() const { return impl_->info.step; }
+int64_t RemoteRenderer::num_parameters() const { return impl_->info.num_parameters; }
+int RemoteRenderer::atlas_charts() const { return impl_->info.atlas_charts; }
 
 }  // namespace pb

@@ -3,6 +3,7 @@
  *  in-process EditModel; the client keeps the step so every Render and Apply names it. */
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <string>
@@ -34,6 +35,20 @@ struct RemoteEditSpec {
   std::string mesh_name;               // with mesh_bytes: ".obj", ".glb" or ".gltf" file name
   std::string checkpoint;              // empty = fresh fields
   std::vector<int> stage_resolutions;  // empty = the config's
+  /// Close an edit of the same id that is already open there, instead of ALREADY_EXISTS
+  /// (a restarted coordinator re-opening its edits).
+  bool replace = false;
+};
+
+/// What Open answered about the edit, as an in-process EditModel would report it: the
+/// normalized, atlased mesh the fields live on and the model's size.
+struct RemoteEditInfo {
+  int64_t num_parameters = 0;
+  int atlas_charts = 0;
+  double atlas_utilization = 0;
+  std::string mesh_source;
+  int64_t vertices = 0, faces = 0, degenerate_skipped = 0;
+  int step = 0;  // optimizer steps taken; kept current by Apply
 };
 
 struct RemoteExportOptions {
@@ -43,8 +58,8 @@ struct RemoteExportOptions {
 
 class RemoteRenderer {
  public:
-  /// Opens `spec.edit_id` on the renderer at `target` ("host:port", ...). Errors carry the
-  /// server's status code and message, prefixed with the target.
+  /// Opens `spec.edit_id` on the renderer at `target` ("host:port", ...). Errors of every call
+  /// carry the server's status code, and a message naming the target, the call and the edit.
   static absl::StatusOr<std::unique_ptr<RemoteRenderer>> Open(const std::string& target,
                                                               const RemoteEditSpec& spec,
                                                               const RendererClientOptions& options);
@@ -58,6 +73,7 @@ class RemoteRenderer {
   /// Frees the edit on the server; later calls answer NOT_FOUND.
   absl::Status Close();
 
+  const RemoteEditInfo& info() const;
   int step() const;
   int64_t num_parameters() const;
   int atlas_charts() const;

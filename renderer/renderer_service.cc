@@ -2,6 +2,7 @@
 
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/support/server_interceptor.h>
 #include <stdlib.h>
 
 #include <algorithm>
@@ -10,11 +11,13 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <set>
 #include <system_error>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
 #include "common/atomic_file.h"
 #include "coordinator/edit_config.h"
@@ -27,6 +30,10 @@ namespace {
 
 namespace fs = std::filesystem;
 namespace v1 = paintbrush::v1;
+
+constexpr char kDraining[] =
+    "renderer is draining for shutdown; open the edit on another renderer (from its last "
+    "checkpoint)";
 
 // absl and gRPC share the canonical status codes, number for number.
 grpc::Status ToGrpcStatus(const absl::Status& status) {
@@ -131,6 +138,11 @@ absl::StatusOr<BranchImages> DecodeGradients(
     }
     seen[branch] = true;
     for (int s = 0; s < messages[i].stages_size(); ++s) {
+      // No shape: that stage sent nothing this step (its weight was 0).
+      if (messages[i].stages(s).shape_size() == 0) {
+        gradients.images[branch].emplace_back();
+        continue;
+      }
       ASSIGN_OR_RETURN(
           ImageBatch stage,
           DecodeTensor(messages[i].stages(s), absl::StrCat("gradients[", i, "].stages[", s, "]")));
@@ -171,6 +183,99 @@ void EncodeImages(const std::vector<ImageBatch>& stages, int branch, v1::BranchI
   }
 }
 
+// Renderer calls from arrival until their answer has been sent (what the drain waits for),
+// and which of them are served. That is decided on arrival: a call that arrived before the
+// drain began is served, even if its handler starts later; one arriving after is refused.
+class CallGate {
+ public:
+  using Call = const grpc::ServerContextBase*;
+
+  void Arrive(Call call) {
+    absl::MutexLock lock(&mutex_);
+    ++count_;
+    if (draining_) refused_.insert(call);
+  }
+  void Leave(Call call) {
+    absl::MutexLock lock(&mutex_);
+    --count_;
+    refused_.erase(call);
+  }
+  bool Refused(Call call) const {
+    absl::MutexLock lock(&mutex_);
+    return refused_.count(call) > 0;
+  }
+  void BeginDrain() {
+    absl::MutexLock lock(&mutex_);
+    draining_ = true;
+  }
+  // True when no call is left within `timeout`.
+  bool AwaitIdle(absl::Duration timeout) {
+    absl::MutexLock lock(&mutex_);
+    return mutex_.AwaitWithTimeout(absl::Condition(this, &CallGate::IdleLocked), timeout);
+  }
+
+ private:
+  bool IdleLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return count_ == 0; }
+
+  mutable absl::Mutex mutex_;
+  bool draining_ ABSL_GUARDED_BY(mutex_) = false;
+  int count_ ABSL_GUARDED_BY(mutex_) = 0;
+  std::set<Call> refused_ ABSL_GUARDED_BY(mutex_);  // empty until the drain
+};
+
+// What the handlers and the call observers share with the server.
+struct ServerState {
+  explicit ServerState(int64_t budget) : metrics(budget) {}
+  RendererMetrics metrics;
+  CallGate gate;
+};
+
+// Sees one Renderer call from its arrival until its ServerContext is destroyed, which in the
+// synchronous server is after the answer has been sent; records it when it ends.
+class CallObserver final : public grpc::experimental::Interceptor {
+ public:
+  CallObserver(RendererMethod method, CallGate::Call call, ServerState* state)
+      : method_(method), call_(call), state_(state), arrival_(absl::Now()) {
+    state_->gate.Arrive(call_);
+    state_->metrics.AddInFlight(1);
+  }
+  ~CallObserver() override {
+    state_->metrics.RecordRequest(method_, code_, absl::Now() - arrival_);
+    state_->metrics.AddInFlight(-1);
+    state_->gate.Leave(call_);
+  }
+
+  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
+    if (methods->QueryInterceptionHookPoint(
+            grpc::experimental::InterceptionHookPoints::PRE_SEND_STATUS)) {
+      code_ = absl::StatusCode(int(methods->GetSendStatus().error_code()));
+    }
+    methods->Proceed();
+  }
+
+ private:
+  const RendererMethod method_;
+  const CallGate::Call call_;
+  ServerState* const state_;
+  const absl::Time arrival_;
+  absl::StatusCode code_ = absl::StatusCode::kCancelled;  // no answer was sent
+};
+
+class CallObserverFactory final : public grpc::experimental::ServerInterceptorFactoryInterface {
+ public:
+  explicit CallObserverFactory(ServerState* state) : state_(state) {}
+  // Health and reflection calls go unobserved: a health Watch stays open for good.
+  grpc::experimental::Interceptor* CreateServerInterceptor(
+      grpc::experimental::ServerRpcInfo* info) override {
+    RendererMethod method;
+    if (!ParseRendererMethod(info->method(), &method)) return nullptr;
+    return new CallObserver(method, info->server_context(), state_);
+  }
+
+ private:
+  ServerState* const state_;
+};
+
 // One open edit. `mutex` serializes its calls; `model` is null while it is being created and
 // after a failed Open or a Close.
 struct Edit {
@@ -182,7 +287,7 @@ struct Edit {
 
 class RendererService final : public v1::Renderer::Service {
  public:
-  explicit RendererService(int64_t budget) : budget_(budget) {}
+  RendererService(int64_t budget, ServerState* state) : budget_(budget), state_(state) {}
 
   int num_edits() const {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -193,106 +298,137 @@ class RendererService final : public v1::Renderer::Service {
     return used_;
   }
 
-  grpc::Status Open(grpc::ServerContext*, const v1::OpenRequest* request,
+  grpc::Status Open(grpc::ServerContext* context, const v1::OpenRequest* request,
                     v1::OpenResponse* response) override {
-    return ToGrpcStatus(Prefixed(request->edit_id(), DoOpen(*request, response)));
+    return Answer(context, request->edit_id(), [&] { return DoOpen(*request, response); });
   }
 
-  grpc::Status Render(grpc::ServerContext*, const v1::RenderRequest* request,
+  grpc::Status Render(grpc::ServerContext* context, const v1::RenderRequest* request,
                       v1::RenderResponse* response) override {
-    return ToGrpcStatus(Prefixed(request->edit_id(), WithEdit(request->edit_id(), [&](Edit& e) {
-                                   return DoRender(e, *request, response);
-                                 })));
+    return OnEdit(context, request->edit_id(),
+                  [&](Edit& e) { return DoRender(e, *request, response); });
   }
 
-  grpc::Status Apply(grpc::ServerContext*, const v1::ApplyRequest* request,
+  grpc::Status Apply(grpc::ServerContext* context, const v1::ApplyRequest* request,
                      v1::ApplyResponse* response) override {
-    return ToGrpcStatus(Prefixed(request->edit_id(), WithEdit(request->edit_id(), [&](Edit& e) {
-                                   return DoApply(e, *request, response);
-                                 })));
+    return OnEdit(context, request->edit_id(),
+                  [&](Edit& e) { return DoApply(e, *request, response); });
   }
 
-  grpc::Status Checkpoint(grpc::ServerContext*, const v1::CheckpointRequest* request,
+  grpc::Status Checkpoint(grpc::ServerContext* context, const v1::CheckpointRequest* request,
                           v1::CheckpointResponse* response) override {
-    return ToGrpcStatus(
-        Prefixed(request->edit_id(), WithEdit(request->edit_id(), [&](Edit& e) -> absl::Status {
-                   ASSIGN_OR_RETURN(*response->mutable_checkpoint(), e.model->SaveCheckpoint());
-                   response->set_step(e.model->step());
-                   return absl::OkStatus();
-                 })));
+    return OnEdit(context, request->edit_id(), [&](Edit& e) -> absl::Status {
+      ASSIGN_OR_RETURN(*response->mutable_checkpoint(), e.model->SaveCheckpoint());
+      response->set_step(e.model->step());
+      return absl::OkStatus();
+    });
   }
 
-  grpc::Status Export(grpc::ServerContext*, const v1::ExportRequest* request,
+  grpc::Status Export(grpc::ServerContext* context, const v1::ExportRequest* request,
                       v1::ExportResponse* response) override {
-    return ToGrpcStatus(Prefixed(request->edit_id(), WithEdit(request->edit_id(), [&](Edit& e) {
-                                   return DoExport(e, *request, response);
-                                 })));
+    return OnEdit(context, request->edit_id(),
+                  [&](Edit& e) { return DoExport(e, *request, response); });
   }
 
-  grpc::Status Close(grpc::ServerContext*, const v1::CloseRequest* request,
+  grpc::Status Close(grpc::ServerContext* context, const v1::CloseRequest* request,
                      v1::CloseResponse*) override {
-    std::shared_ptr<Edit> edit;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      auto it = edits_.find(request->edit_id());
-      if (it == edits_.end()) return ToGrpcStatus(NotFound(request->edit_id()));
-      edit = std::move(it->second);
-      edits_.erase(it);
-      used_ -= edit->memory_bytes;
-    }
-    // Waits for a call in flight on this edit, then frees the model.
-    std::lock_guard<std::mutex> lock(edit->mutex);
-    edit->model.reset();
-    return grpc::Status::OK;
+    return Answer(context, request->edit_id(), [&] { return DoClose(request->edit_id()); });
   }
 
  private:
-  static absl::Status NotFound(const std::string& edit_id) {
-    return absl::NotFoundError(absl::StrCat("edit \"", edit_id, "\" is not open on this renderer"));
+  static absl::Status NotFound() { return absl::NotFoundError("not open on this renderer"); }
+
+  // Answers with `body`'s status, the edit id in front; a call that arrived during the drain
+  // is refused.
+  template <typename Body>
+  grpc::Status Answer(const grpc::ServerContext* context, const std::string& edit_id, Body body) {
+    const absl::Status status =
+        state_->gate.Refused(context) ? absl::UnavailableError(kDraining) : body();
+    return ToGrpcStatus(Prefixed(edit_id, status));
   }
 
+  // Answer() with `body` run on the open edit `edit_id`, its calls serialized.
   template <typename Body>
-  absl::Status WithEdit(const std::string& edit_id, Body body) {
+  grpc::Status OnEdit(const grpc::ServerContext* context, const std::string& edit_id, Body body) {
+    return Answer(context, edit_id, [&]() -> absl::Status {
+      std::shared_ptr<Edit> edit;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        auto it = edits_.find(edit_id);
+        if (it == edits_.end()) return NotFound();
+        edit = it->second;
+      }
+      std::lock_guard<std::mutex> lock(edit->mutex);
+      if (edit->model == nullptr) return NotFound();
+      return body(*edit);
+    });
+  }
+
+  // The gauges follow every change of edits_ and used_.
+  void PublishLocked() { state_->metrics.SetEdits(int(edits_.size()), used_); }
+
+  absl::Status DoClose(const std::string& edit_id) {
     std::shared_ptr<Edit> edit;
     {
       std::lock_guard<std::mutex> lock(mutex_);
       auto it = edits_.find(edit_id);
-      if (it == edits_.end()) return NotFound(edit_id);
-      edit = it->second;
+      if (it == edits_.end()) return NotFound();
+      edit = std::move(it->second);
+      edits_.erase(it);
+      used_ -= edit->memory_bytes;
+      PublishLocked();
     }
-    std::lock_guard<std::mutex> lock(edit->mutex);
-    if (edit->model == nullptr) return NotFound(edit_id);
-    return body(*edit);
+    FreeModel(*edit);
+    return absl::OkStatus();
+  }
+
+  // Waits for a call in flight on `edit` (it holds the shared_ptr), then frees the model; later
+  // calls that still hold `edit` find no model and answer NOT_FOUND.
+  static void FreeModel(Edit& edit) {
+    std::lock_guard<std::mutex> lock(edit.mutex);
+    edit.model.reset();
   }
 
   absl::Status DoOpen(const v1::OpenRequest& request, v1::OpenResponse* response) {
     if (request.edit_id().empty()) return absl::InvalidArgumentError("edit_id: empty");
     EditConfig config;
     RETURN_IF_ERROR(MergeEditConfig(request.model_config_json(), "model_config_json", config));
-    std::vector<int> resolutions(request.stage_resolutions().begin(), request.stage_resolutions().end());
+    std::vector<int> resolutions(request.stage_resolutions().begin(),
+                                 request.stage_resolutions().end());
     if (resolutions.empty()) resolutions = config.stage_resolutions;
-    if (resolutions.empty()) return absl::InvalidArgumentError("stage_resolutions: at least one stage");
+    if (resolutions.empty()) {
+      return absl::InvalidArgumentError("stage_resolutions: at least one stage");
+    }
     const ModelConfig model = ModelConfigFor(config, std::move(resolutions));
     const int64_t estimate = EstimateEditBytes(model, config.views);
 
     // Reserve the id and the memory first, so concurrent Opens cannot both pass the checks;
-    // the edit stays locked (and unusable) until its model exists.
+    // the edit stays locked (and unusable) until its model exists. A replaced edit's memory
+    // counts as free: it is released before the new model is built.
     auto edit = std::make_shared<Edit>();
     edit->memory_bytes = estimate;
     std::unique_lock<std::mutex> edit_lock(edit->mutex);
+    std::shared_ptr<Edit> replaced;
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      if (edits_.count(request.edit_id())) {
-        return absl::AlreadyExistsError("already open on this renderer; Close it first");
+      auto it = edits_.find(request.edit_id());
+      const bool open = it != edits_.end();
+      if (open && !request.replace()) {
+        return absl::AlreadyExistsError(
+            "already open on this renderer; Close it first or Open with replace");
       }
-      if (used_ + estimate > budget_) {
+      const int64_t in_use = used_ - (open ? it->second->memory_bytes : 0);
+      if (in_use + estimate > budget_) {
         return absl::ResourceExhaustedError(absl::StrCat(
-            "needs an estimated ", estimate, " bytes, but ", used_, " of the memory budget of ",
-            budget_, " bytes are in use by ", edits_.size(), " edits"));
+            "needs an estimated ", estimate, " bytes, but ", in_use, " of the memory budget of ",
+            budget_, " bytes are in use by ", edits_.size() - (open ? 1 : 0), " other edits"));
       }
+      if (open) replaced = std::move(it->second);
       edits_[request.edit_id()] = edit;
-      used_ += estimate;
+      used_ = in_use + estimate;
+      PublishLocked();
     }
+    if (replaced != nullptr) FreeModel(*replaced);
     absl::Status created = CreateModel(request, config, model, *edit);
     if (!created.ok()) {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -300,13 +436,21 @@ class RendererService final : public v1::Renderer::Service {
       if (it != edits_.end() && it->second == edit) {
         edits_.erase(it);
         used_ -= estimate;
+        PublishLocked();
       }
       return created;
     }
-    response->set_num_parameters(edit->model->num_parameters());
-    response->set_atlas_charts(edit->model->atlas_stats().charts);
-    response->set_step(edit->model->step());
+    const EditModel& created_model = *edit->model;
+    const Mesh& mesh = created_model.mesh();
+    response->set_num_parameters(created_model.num_parameters());
+    response->set_atlas_charts(created_model.atlas_stats().charts);
+    response->set_atlas_utilization(created_model.atlas_stats().utilization);
+    response->set_step(created_model.step());
     response->set_memory_bytes(estimate);
+    response->set_mesh_source(mesh.source);
+    response->set_vertices(int64_t(mesh.positions.size()));
+    response->set_faces(int64_t(mesh.faces.size()));
+    response->set_degenerate_skipped(mesh.degenerate_skipped);
     return absl::OkStatus();
   }
 
@@ -400,6 +544,7 @@ class RendererService final : public v1::Renderer::Service {
   }
 
   const int64_t budget_;
+  ServerState* const state_;
   mutable std::mutex mutex_;  // guards edits_ and used_
   std::map<std::string, std::shared_ptr<Edit>> edits_;
   int64_t used_ = 0;
@@ -409,8 +554,11 @@ class RendererService final : public v1::Renderer::Service {
 
 struct RendererServer::Impl {
   RendererServerOptions options;
+  // Declared before the server: calls cancelled by its shutdown still record into them.
+  std::unique_ptr<ServerState> state;
   std::unique_ptr<RendererService> service;
   std::unique_ptr<grpc::Server> server;
+  int metrics_port = 0;
   std::atomic<bool> shutdown_started{false};
   absl::Notification stopped;
 };
@@ -431,7 +579,12 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
         absl::StrCat("memory_budget_bytes: expected > 0, got ", options.memory_budget_bytes));
   }
   impl_->options = options;
-  impl_->service = std::make_unique<RendererService>(options.memory_budget_bytes);
+  impl_->state = std::make_unique<ServerState>(options.memory_budget_bytes);
+  impl_->service =
+      std::make_unique<RendererService>(options.memory_budget_bytes, impl_->state.get());
+  if (!options.metrics_address.empty()) {
+    ASSIGN_OR_RETURN(impl_->metrics_port, impl_->state->metrics.Expose(options.metrics_address));
+  }
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   int port = 0;
@@ -439,9 +592,13 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
   builder.RegisterService(impl_->service.get());
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> observers;
+  observers.push_back(std::make_unique<CallObserverFactory>(impl_->state.get()));
+  builder.experimental().SetInterceptorCreators(std::move(observers));
   impl_->server = builder.BuildAndStart();
   if (impl_->server == nullptr || port == 0) {
     impl_->server.reset();
+    impl_->state->metrics.StopExposer();
     return absl::UnavailableError(absl::StrCat("address: cannot listen on ", address));
   }
   if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
@@ -451,15 +608,22 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
   return port;
 }
 
+// gRPC's own Server::Shutdown(deadline) also waits, up to the deadline, for every client to
+// close its connection, which a hung or partitioned one never does. So the drain refuses new
+// calls and waits for the calls in flight itself, then closes the server at once.
 void RendererServer::Shutdown() {
   if (impl_->shutdown_started.exchange(true)) return Wait();
   if (impl_->server != nullptr) {
     if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
-      health->Shutdown();  // NOT_SERVING for every name
+      health->Shutdown();  // NOT_SERVING for every name, and no later changes
     }
-    impl_->server->Shutdown(absl::ToChronoTime(absl::Now() + impl_->options.drain_grace));
+    impl_->state->gate.BeginDrain();
+    impl_->state->gate.AwaitIdle(impl_->options.drain_grace);
+    // Cancels what is still running after the grace period; returns once its handlers have.
+    impl_->server->Shutdown(absl::ToChronoTime(absl::Now()));
     impl_->server->Wait();
   }
+  if (impl_->state != nullptr) impl_->state->metrics.StopExposer();
   impl_->stopped.Notify();
 }
 
@@ -472,5 +636,9 @@ int RendererServer::num_edits() const {
 int64_t RendererServer::memory_bytes() const {
   return impl_->service == nullptr ? 0 : impl_->service->memory_bytes();
 }
+
+int RendererServer::metrics_port() const { return impl_->metrics_port; }
+
+const RendererMetrics& RendererServer::metrics() const { return impl_->state->metrics; }
 
 }  // namespace pb

@@ -1,7 +1,7 @@
 /** @file renderer_service.h
  *  @brief The gRPC renderer (paintbrush.v1.Renderer): one process holds several edits'
  *  EditModels, keyed by edit id, within a memory budget; Render and Apply are tied to the
- *  model's step so a retried call is never applied twice. */
+ *  model's step so a retried call is never applied twice. Prometheus metrics, graceful drain. */
 #pragma once
 
 #include <cstdint>
@@ -10,6 +10,7 @@
 
 #include "absl/time/time.h"
 #include "common/status.h"
+#include "renderer/renderer_metrics.h"
 
 namespace pb {
 
@@ -19,8 +20,10 @@ struct RendererServerOptions {
   int64_t memory_budget_bytes = int64_t(8) << 30;
   /// Largest message received or sent. 8 views x 3 branches at 256^2 float32 are ~19 MB.
   int max_message_bytes = 256 << 20;
-  /// After the listener closes, how long in-flight calls may take before they are cancelled.
+  /// On Shutdown, how long calls in flight may take before they are cancelled.
   absl::Duration drain_grace = absl::Seconds(25);
+  /// "host:port" for GET /metrics; empty serves no metrics endpoint.
+  std::string metrics_address;
 };
 
 class RendererServer {
@@ -34,8 +37,10 @@ class RendererServer {
   /// Listens on `address` ("host:port"; port 0 picks a free one) and returns the bound port;
   /// health ("" and "paintbrush.v1.Renderer") is SERVING from then on. At most once.
   absl::StatusOr<int> Start(const std::string& address, const RendererServerOptions& options);
-  /// Health NOT_SERVING, close the listener, let in-flight calls finish within drain_grace.
-  /// Idempotent and safe from any thread.
+  /// Graceful drain: health NOT_SERVING, calls arriving from now on are refused (UNAVAILABLE),
+  /// calls that arrived before get drain_grace to finish and send their answers, then the
+  /// server closes at once (idle client connections do not hold it open) and the metrics
+  /// endpoint stops. Idempotent and safe from any thread.
   void Shutdown();
   /// Blocks until Shutdown() has finished.
   void Wait();
@@ -43,6 +48,10 @@ class RendererServer {
   /// Open edits and the memory charged for them, for metrics and tests.
   int num_edits() const;
   int64_t memory_bytes() const;
+  /// The /metrics port, 0 when not exposed.
+  int metrics_port() const;
+  /// Valid after Start().
+  const RendererMetrics& metrics() const;
 
  private:
   struct Impl;

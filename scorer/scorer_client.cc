@@ -17,9 +17,8 @@ namespace {
 
 namespace v1 = paintbrush::v1;
 
-// Pings keep long forward passes' connections alive through NATs and proxies; the server
-// allows one every 10 s (scorer_service.cc).
-constexpr int kKeepaliveTimeMs = 30 * 1000;
+// Pings keep long forward passes' connections alive through NATs and proxies, and find dead
+// ones; the server allows one every 10 s (scorer_service.cc).
 constexpr int kKeepaliveTimeoutMs = 10 * 1000;
 constexpr absl::Duration kMaxConnectBackoff = absl::Seconds(1);
 
@@ -83,10 +82,8 @@ class RemoteStage final : public CascadeStage {
   absl::StatusOr<ImageBatch> Score(const ScoreRequest& request) override {
     v1::ScoreRequest message;
     RETURN_IF_ERROR(Encode(request, &message));
-    grpc::ClientContext context;
-    context.set_deadline(absl::ToChronoTime(absl::Now() + options_.timeout));
     v1::ScoreResponse response;
-    RETURN_IF_ERROR(FromGrpcStatus(stub_->Score(&context, message, &response), target_));
+    RETURN_IF_ERROR(CallWithRetries(message, &response, absl::OkStatus(), 0));
     return Decode(request, response);
   }
 
@@ -120,6 +117,9 @@ class RemoteStage final : public CascadeStage {
     std::vector<absl::StatusOr<ImageBatch>> results;
     results.reserve(requests.size());
     for (size_t i = 0; i < requests.size(); ++i) {
+      // The first attempts went out together; the few that failed retry one by one.
+      if (Retryable(calls[i].status))
+        calls[i].status = CallWithRetries(calls[i].message, &calls[i].response, calls[i].status, 1);
       if (!calls[i].status.ok()) {
         results.push_back(calls[i].status);
       } else {
@@ -130,6 +130,24 @@ class RemoteStage final : public CascadeStage {
   }
 
  private:
+  static bool Retryable(const absl::Status& status) {
+    return absl::IsUnavailable(status) || absl::IsDeadlineExceeded(status);
+  }
+
+  // Attempts `done`.. of one call; `last` is the status of attempt done - 1 (if any).
+  absl::Status CallWithRetries(const v1::ScoreRequest& message, v1::ScoreResponse* response,
+                               absl::Status last, int done) {
+    for (int attempt = done; attempt < std::max(1, options_.attempts); ++attempt) {
+      if (attempt > 0 && options_.on_retry) options_.on_retry(last);
+      grpc::ClientContext context;
+      context.set_deadline(absl::ToChronoTime(absl::Now() + options_.timeout));
+      last = FromGrpcStatus(stub_->Score(&context, message, response), target_);
+      if (!Retryable(last)) return last;
+    }
+    return absl::Status(last.code(), absl::StrCat(last.message(), " (after ", std::max(1, options_.attempts),
+                                                  " attempts)"));
+  }
+
   absl::Status Encode(const ScoreRequest& request, v1::ScoreRequest* message) const {
     RETURN_IF_ERROR(
         EncodeScoreRequest(request, options_.float16_images ? v1::FLOAT16 : v1::FLOAT32, message));
@@ -171,6 +189,13 @@ class RemoteStage final : public CascadeStage {
 
 }  // namespace
 
+std::string ScorerTarget(const std::string& addresses) {
+  if (addresses.find(":///") != std::string::npos || absl::StartsWith(addresses, "ipv4:") ||
+      absl::StartsWith(addresses, "ipv6:") || absl::StartsWith(addresses, "unix:"))
+    return addresses;
+  return addresses.find(',') == std::string::npos ? addresses : absl::StrCat("ipv4:", addresses);
+}
+
 absl::StatusOr<std::unique_ptr<CascadeStage>> ConnectScorer(const std::string& target,
                                                             const ClientOptions& options) {
   if (options.max_message_bytes < 1) {
@@ -183,7 +208,7 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> ConnectScorer(const std::string& t
   // gRPC stops retrying a call once it has sent more than this (256 KiB by default), and one
   // 256^2 render alone is 768 KiB.
   args.SetInt(GRPC_ARG_PER_RPC_RETRY_BUFFER_SIZE, options.max_message_bytes);
-  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, kKeepaliveTimeMs);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, int(absl::ToInt64Milliseconds(options.keepalive_time)));
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, kKeepaliveTimeoutMs);
   args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);  // a forward pass may take minutes
   // Several replicas (a dns: name, or an ipv4:/ipv6: address list): balance and health-check.

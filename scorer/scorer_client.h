@@ -3,6 +3,7 @@
  *  interchangeable with the in-process backends. */
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -16,8 +17,16 @@ struct ClientOptions {
   /// Budget for reaching a ready scorer and fetching its Info; UNAVAILABLE answers (a scorer
   /// still loading its model) are retried until then.
   absl::Duration connect_timeout = absl::Seconds(30);
-  /// Deadline of each Score call, retries included.
+  /// Deadline of each attempt of a Score call.
   absl::Duration timeout = absl::Seconds(60);
+  /// Attempts per Score call: one that ends UNAVAILABLE or DEADLINE_EXCEEDED (a replica gone,
+  /// or cut off) is sent again, and round robin sends it to the next replica. Safe because
+  /// scoring is a pure function of the request.
+  int attempts = 3;
+  /// Called before each retry with the failed attempt's status (metrics, logs).
+  std::function<void(const absl::Status&)> on_retry;
+  /// HTTP/2 keepalive ping interval; a silent connection is dropped 10 s after an unanswered ping.
+  absl::Duration keepalive_time = absl::Seconds(30);
   /// Largest message sent or received; match the server's (ScorerServerOptions).
   int max_message_bytes = 64 << 20;
   /// Send renders as float16 (half the bytes; the backend sees pixels rounded to 11 bits).
@@ -32,6 +41,10 @@ struct ClientOptions {
 /// Errors carry the server's status code and message, prefixed with the target. dns: targets
 /// get round_robin load balancing with client-side health checking, so replicas that are not
 /// SERVING are skipped.
+/// A replica list as the user writes it, "host:port[,host:port...]", as a gRPC target
+/// ("ipv4:a:1,b:2" for several); names with a scheme (dns:///, ipv4:, unix:) pass through.
+std::string ScorerTarget(const std::string& addresses);
+
 absl::StatusOr<std::unique_ptr<CascadeStage>> ConnectScorer(const std::string& target,
                                                             const ClientOptions& options);
 

@@ -28,8 +28,12 @@ pb_test_suite(scorer_tests scorer pb_scorer)
 pb_test_suite(torchscript_tests torchscript pb_scorer_torch torch)
 pb_test_suite(model_tests model pb_model torch)
 pb_test_suite(coordinator_tests coordinator pb_coordinator torch nlohmann_json::nlohmann_json)
+pb_test_suite(job_store_tests job_store pb_job_store)
 # The renderer service over loopback, against an in-process EditModel.
-pb_test_suite(renderer_service_tests renderer_service pb_renderer_service)
+pb_test_suite(renderer_service_tests renderer_service pb_renderer_service pb_thread_stack_fix)
+if(TARGET renderer_service_tests)
+  add_dependencies(renderer_service_tests paintbrush)
+endif()
 # Scorer service over loopback sockets; some tests run the real `paintbrush scorer`,
 # a Python client and promtool against it.
 pb_test_suite(service_tests service pb_scorer_service pb_thread_stack_fix nlohmann_json::nlohmann_json)
@@ -41,3 +45,17 @@ pb_test_suite(cli_tests cli pb_common pb_geometry nlohmann_json::nlohmann_json)
 if(TARGET cli_tests)
   add_dependencies(cli_tests paintbrush)
 endif()
+# The distributed trainer as real processes (scorers, renderers, coordinator) on loopback.
+pb_test_suite(distributed_tests distributed pb_proto gRPC::grpc++ nlohmann_json::nlohmann_json)
+if(TARGET distributed_tests)
+  add_dependencies(distributed_tests paintbrush)
+endif()
+# The Kubernetes manifests (k8s/) and the Dockerfile, rendered with `kubectl kustomize` and
+# checked against the schemas and the real binary; the self-test mutates copies to prove the
+# checker fails on each kind of breakage. Both exit 77 (skipped) without kubectl or PyYAML/jsonschema.
+set(pb_k8s_check /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/k8s/check_manifests.py
+  --binary $<TARGET_FILE:paintbrush> --shared ${PROJECT_SOURCE_DIR}/../shared)
+add_test(NAME k8s_manifests COMMAND ${pb_k8s_check})
+add_test(NAME k8s_manifests_self_test COMMAND ${pb_k8s_check} --self-test)
+set_tests_properties(k8s_manifests k8s_manifests_self_test PROPERTIES
+  LABELS k8s SKIP_RETURN_CODE 77 TIMEOUT 120)

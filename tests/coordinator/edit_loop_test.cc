@@ -53,9 +53,9 @@ struct Regions {
 
 Regions Measure(EditLoop& loop) {
   const int R = 64;
-  auto maps = loop.model().BakeMaps(R);
+  auto maps = loop.local_model()->BakeMaps(R);
   EXPECT_TRUE(maps.ok());
-  const TexelMap tm = BuildTexelMap(loop.model().mesh(), R);
+  const TexelMap tm = BuildTexelMap(loop.local_model()->mesh(), R);
   Regions r;
   int high = 0, low = 0, inside = 0;
   for (int i = 0; i < tm.size(); ++i) {

@@ -1,5 +1,6 @@
-// The renderer service over loopback: bitwise agreement with an in-process EditModel, step
-// discipline, the memory budget, checkpoints, export and Close.
+// The renderer service over loopback: bitwise agreement with an in-process EditModel, the
+// mesh facts Open reports, step discipline, the memory budget, replace, checkpoints, export,
+// Close and error messages.
 #include "renderer/renderer_service.h"
 
 #include <grpcpp/grpcpp.h>
@@ -19,38 +20,13 @@
 #include "renderer/edit_model.h"
 #include "renderer/mesh.h"
 #include "renderer/renderer_client.h"
+#include "tests/renderer_service/renderer_test_util.h"
+#include "tests/support/scratch_dir.h"
 
 namespace pb {
 namespace {
 
 namespace v1 = paintbrush::v1;
-
-EditConfig TinyConfig(uint64_t seed = 7) {
-  EditConfig config;
-  config.mesh = "builtin:creature";
-  config.seed = seed;
-  config.views = 2;
-  config.stage_resolutions = {16, 32};
-  for (FieldConfig* field :
-       {&config.model.localization, &config.model.texture, &config.model.background}) {
-    field->width = 16;
-    field->fourier_features = 16;
-    field->depth = 1;
-  }
-  config.model.threads = 1;
-  return config;
-}
-
-std::unique_ptr<EditModel> LocalModel(const EditConfig& config) {
-  ModelConfig model = config.model;
-  model.seed = config.seed;
-  model.stage_resolutions = config.stage_resolutions;
-  absl::StatusOr<Mesh> mesh = LoadMesh(config.mesh, config.mesh_limits);
-  EXPECT_TRUE(mesh.ok()) << mesh.status();
-  absl::StatusOr<std::unique_ptr<EditModel>> created = EditModel::Create(*std::move(mesh), model);
-  EXPECT_TRUE(created.ok()) << created.status();
-  return created.ok() ? *std::move(created) : nullptr;
-}
 
 // d loss / d image that depends on the image, so Apply moves every field.
 BranchImages GradientsFor(const BranchImages& images) {
@@ -61,6 +37,13 @@ BranchImages GradientsFor(const BranchImages& images) {
     }
   }
   return gradients;
+}
+
+// A server message names the edit once, in front: `edit "ID": what is wrong`.
+void ExpectNamesEdit(const grpc::Status& status, const std::string& edit_id) {
+  const std::string prefix = absl::StrCat("edit \"", edit_id, "\": ");
+  EXPECT_EQ(status.error_message().rfind(prefix, 0), 0u) << status.error_message();
+  EXPECT_EQ(status.error_message().find(prefix, 1), std::string::npos) << status.error_message();
 }
 
 void ExpectSameImages(const BranchImages& a, const BranchImages& b) {
@@ -90,11 +73,11 @@ class RendererServiceTest : public ::testing::Test {
   absl::StatusOr<std::unique_ptr<RemoteRenderer>> OpenRemote(const std::string& target,
                                                              const std::string& id,
                                                              const EditConfig& config,
-                                                             const std::string& checkpoint = "") {
-    RemoteEditSpec spec;
-    spec.edit_id = id;
-    spec.config_json = EditConfigToJson(config);
+                                                             const std::string& checkpoint = "",
+                                                             bool replace = false) {
+    RemoteEditSpec spec = test::SpecFor(id, config);
     spec.checkpoint = checkpoint;
+    spec.replace = replace;
     return RemoteRenderer::Open(target, spec, RendererClientOptions());
   }
 
@@ -108,10 +91,10 @@ class RendererServiceTest : public ::testing::Test {
 };
 
 TEST_F(RendererServiceTest, RenderAndApplyMatchInProcessBitwise) {
-  const EditConfig config = TinyConfig();
+  const EditConfig config = test::TinyConfig();
   auto remote = OpenRemote(target_, "a", config);
   ASSERT_TRUE(remote.ok()) << remote.status();
-  std::unique_ptr<EditModel> local = LocalModel(config);
+  std::unique_ptr<EditModel> local = test::LocalModel(config);
   ASSERT_NE(local, nullptr);
   EXPECT_EQ((*remote)->num_parameters(), local->num_parameters());
   EXPECT_EQ((*remote)->atlas_charts(), local->atlas_stats().charts);
@@ -142,7 +125,7 @@ TEST_F(RendererServiceTest, RenderAndApplyMatchInProcessBitwise) {
 }
 
 TEST_F(RendererServiceTest, TwoEditsInOneServerAreIndependent) {
-  const EditConfig config = TinyConfig();
+  const EditConfig config = test::TinyConfig();
   auto a = OpenRemote(target_, "a", config);
   auto b = OpenRemote(target_, "b", config);
   ASSERT_TRUE(a.ok()) << a.status();
@@ -165,7 +148,7 @@ TEST_F(RendererServiceTest, TwoEditsInOneServerAreIndependent) {
 TEST_F(RendererServiceTest, OpenOverTheMemoryBudgetIsRefused) {
   RendererServer small;
   const std::string target = StartServer(small, /*budget=*/1000);
-  auto refused = OpenRemote(target, "a", TinyConfig());
+  auto refused = OpenRemote(target, "a", test::TinyConfig());
   ASSERT_FALSE(refused.ok());
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted);
   EXPECT_NE(refused.status().message().find("budget of 1000 bytes"), std::string::npos)
@@ -174,24 +157,24 @@ TEST_F(RendererServiceTest, OpenOverTheMemoryBudgetIsRefused) {
   EXPECT_EQ(small.memory_bytes(), 0);
 
   // A budget for one edit and a half: the second is refused until the first is closed.
-  auto first = OpenRemote(target_, "probe", TinyConfig());
+  auto first = OpenRemote(target_, "probe", test::TinyConfig());
   ASSERT_TRUE(first.ok()) << first.status();
   const int64_t one = server_.memory_bytes();
   ASSERT_GT(one, 0);
   RendererServer sized;
   const std::string sized_target = StartServer(sized, one + one / 2);
-  auto a = OpenRemote(sized_target, "a", TinyConfig());
+  auto a = OpenRemote(sized_target, "a", test::TinyConfig());
   ASSERT_TRUE(a.ok()) << a.status();
-  auto b = OpenRemote(sized_target, "b", TinyConfig());
+  auto b = OpenRemote(sized_target, "b", test::TinyConfig());
   ASSERT_FALSE(b.ok());
   EXPECT_EQ(b.status().code(), absl::StatusCode::kResourceExhausted);
   ASSERT_TRUE((*a)->Close().ok());
   EXPECT_EQ(sized.memory_bytes(), 0);
-  EXPECT_TRUE(OpenRemote(sized_target, "b", TinyConfig()).ok());
+  EXPECT_TRUE(OpenRemote(sized_target, "b", test::TinyConfig()).ok());
 }
 
 TEST_F(RendererServiceTest, BadCallsGetTheRightCodes) {
-  const EditConfig config = TinyConfig();
+  const EditConfig config = test::TinyConfig();
   auto remote = OpenRemote(target_, "a", config);
   ASSERT_TRUE(remote.ok()) << remote.status();
   auto again = OpenRemote(target_, "a", config);
@@ -225,29 +208,198 @@ TEST_F(RendererServiceTest, BadCallsGetTheRightCodes) {
     return stub->Apply(&context, request, &response);
   };
 
-  EXPECT_EQ(call_render("nope", 0).first.error_code(), grpc::StatusCode::NOT_FOUND);
+  const grpc::Status not_found = call_render("nope", 0).first;
+  EXPECT_EQ(not_found.error_code(), grpc::StatusCode::NOT_FOUND);
+  ExpectNamesEdit(not_found, "nope");
   const auto wrong_step = call_render("a", 3).first;
   EXPECT_EQ(wrong_step.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_NE(wrong_step.error_message().find("step 3"), std::string::npos)
       << wrong_step.error_message();
-  EXPECT_EQ(call_apply(0, {}).error_code(), grpc::StatusCode::FAILED_PRECONDITION)
+  ExpectNamesEdit(wrong_step, "a");
+  const grpc::Status unrendered = call_apply(0, {});
+  EXPECT_EQ(unrendered.error_code(), grpc::StatusCode::FAILED_PRECONDITION)
       << "Apply without a Render";
+  ExpectNamesEdit(unrendered, "a");
 
   auto [rendered, images] = call_render("a", 0);
   ASSERT_TRUE(rendered.ok()) << rendered.error_message();
   v1::RenderResponse wrong_shape = images;
   wrong_shape.mutable_branches(0)->mutable_stages(0)->set_shape(2, 8);
   wrong_shape.mutable_branches(0)->mutable_stages(0)->set_shape(3, 8);
-  EXPECT_EQ(call_apply(0, wrong_shape).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  const grpc::Status bad_gradient = call_apply(0, wrong_shape);
+  EXPECT_EQ(bad_gradient.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(bad_gradient.error_message().find("gradients[0].stages[0]"), std::string::npos)
+      << bad_gradient.error_message();
+  ExpectNamesEdit(bad_gradient, "a");
   ASSERT_TRUE(call_apply(0, images).ok());
   const grpc::Status twice = call_apply(0, images);
   EXPECT_EQ(twice.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_NE(twice.error_message().find("already applied"), std::string::npos)
       << twice.error_message();
+
+  grpc::ClientContext close_context;
+  v1::CloseRequest close;
+  close.set_edit_id("nope");
+  v1::CloseResponse closed;
+  const grpc::Status close_missing = stub->Close(&close_context, close, &closed);
+  EXPECT_EQ(close_missing.error_code(), grpc::StatusCode::NOT_FOUND);
+  ExpectNamesEdit(close_missing, "nope");
+}
+
+TEST_F(RendererServiceTest, ClientErrorsNameTheTargetTheCallAndTheEdit) {
+  auto remote = OpenRemote(target_, "a", test::TinyConfig());
+  ASSERT_TRUE(remote.ok()) << remote.status();
+  auto again = OpenRemote(target_, "a", test::TinyConfig());
+  ASSERT_FALSE(again.ok());
+  EXPECT_EQ(again.status().message(),
+            absl::StrCat("renderer ", target_,
+                         ": Open of edit \"a\": already open on this renderer; Close it first or "
+                         "Open with replace"));
+
+  ASSERT_TRUE((*remote)->Close().ok());
+  const absl::StatusOr<BranchImages> gone = (*remote)->Render(cameras_);
+  ASSERT_FALSE(gone.ok());
+  EXPECT_EQ(gone.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(gone.status().message(), absl::StrCat("renderer ", target_,
+                                                  ": Render of edit \"a\": not open on this "
+                                                  "renderer"));
+
+  // Errors of the channel itself (nothing listens there) name the edit too.
+  RendererServer stopped;
+  const std::string stopped_target = StartServer(stopped);
+  stopped.Shutdown();
+  RendererClientOptions options;
+  options.open_timeout = absl::Seconds(5);
+  auto unreachable =
+      RemoteRenderer::Open(stopped_target, test::SpecFor("b", test::TinyConfig()), options);
+  ASSERT_FALSE(unreachable.ok());
+  EXPECT_EQ(unreachable.status().code(), absl::StatusCode::kUnavailable) << unreachable.status();
+  EXPECT_EQ(unreachable.status().message().rfind(
+                absl::StrCat("renderer ", stopped_target, ": Open of edit \"b\": "), 0),
+            0u)
+      << unreachable.status();
+}
+
+TEST_F(RendererServiceTest, OpenReportsTheMeshFactsOfTheInProcessModel) {
+  const EditConfig config = test::TinyConfig();
+  auto remote = OpenRemote(target_, "a", config);
+  ASSERT_TRUE(remote.ok()) << remote.status();
+  std::unique_ptr<EditModel> local = test::LocalModel(config);
+  ASSERT_NE(local, nullptr);
+  const RemoteEditInfo& info = (*remote)->info();
+  EXPECT_EQ(info.mesh_source, config.mesh);
+  EXPECT_EQ(info.mesh_source, local->mesh().source);
+  EXPECT_EQ(info.vertices, int64_t(local->mesh().positions.size()));
+  EXPECT_EQ(info.faces, int64_t(local->mesh().faces.size()));
+  EXPECT_EQ(info.degenerate_skipped, local->mesh().degenerate_skipped);
+  EXPECT_EQ(info.atlas_charts, local->atlas_stats().charts);
+  EXPECT_EQ(info.atlas_utilization, double(local->atlas_stats().utilization));
+  EXPECT_GT(info.atlas_utilization, 0);
+  EXPECT_EQ(info.num_parameters, local->num_parameters());
+  EXPECT_EQ(info.step, 0);
+  EXPECT_EQ((*remote)->num_parameters(), info.num_parameters);
+  EXPECT_EQ((*remote)->atlas_charts(), info.atlas_charts);
+
+  absl::StatusOr<BranchImages> images = (*remote)->Render(cameras_);
+  ASSERT_TRUE(images.ok()) << images.status();
+  ASSERT_TRUE((*remote)->Apply(GradientsFor(*images)).ok());
+  EXPECT_EQ((*remote)->info().step, 1);
+  EXPECT_EQ((*remote)->step(), 1);
+}
+
+TEST_F(RendererServiceTest, OpenWithMeshBytesReportsTheirNameAndTheSkippedFaces) {
+  // A tetrahedron (4 faces) and one face with a repeated index, which the loader drops.
+  const std::string obj =
+      "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+      "f 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\nf 1 1 2\n";
+  test_support::ScratchDir dir;
+  EditConfig config = test::TinyConfig();
+  config.mesh = dir.Write("tetrahedron.obj", obj);
+  std::unique_ptr<EditModel> local = test::LocalModel(config);
+  ASSERT_NE(local, nullptr);
+
+  RemoteEditSpec spec = test::SpecFor("bytes", test::TinyConfig());
+  spec.mesh_bytes = obj;
+  spec.mesh_name = "tetrahedron.obj";
+  auto remote = RemoteRenderer::Open(target_, spec, RendererClientOptions());
+  ASSERT_TRUE(remote.ok()) << remote.status();
+  const RemoteEditInfo& info = (*remote)->info();
+  EXPECT_EQ(info.mesh_source, "tetrahedron.obj");
+  EXPECT_EQ(info.faces, 4);
+  EXPECT_EQ(info.degenerate_skipped, 1);
+  EXPECT_EQ(info.faces, int64_t(local->mesh().faces.size()));
+  EXPECT_EQ(info.vertices, int64_t(local->mesh().positions.size()));
+  EXPECT_EQ(info.degenerate_skipped, local->mesh().degenerate_skipped);
+  EXPECT_EQ(info.atlas_charts, local->atlas_stats().charts);
+  EXPECT_EQ(info.atlas_utilization, double(local->atlas_stats().utilization));
+}
+
+TEST_F(RendererServiceTest, OpenWithReplaceSwapsTheEditAndFreesItsMemory) {
+  const EditConfig config = test::TinyConfig();
+  auto first = OpenRemote(target_, "a", config);
+  ASSERT_TRUE(first.ok()) << first.status();
+  const int64_t one = server_.memory_bytes();
+  absl::StatusOr<BranchImages> images = (*first)->Render(cameras_);
+  ASSERT_TRUE(images.ok()) << images.status();
+  ASSERT_TRUE((*first)->Apply(GradientsFor(*images)).ok());
+  absl::StatusOr<std::string> checkpoint = (*first)->SaveCheckpoint();
+  ASSERT_TRUE(checkpoint.ok()) << checkpoint.status();
+  absl::StatusOr<BranchImages> trained = (*first)->Render(cameras_);
+  ASSERT_TRUE(trained.ok()) << trained.status();
+
+  auto refused = OpenRemote(target_, "a", config);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kAlreadyExists);
+
+  // A restarted coordinator re-opens its edit from the last checkpoint.
+  auto resumed = OpenRemote(target_, "a", config, *checkpoint, /*replace=*/true);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  EXPECT_EQ(server_.num_edits(), 1);
+  EXPECT_EQ(server_.memory_bytes(), one);
+  EXPECT_EQ((*resumed)->step(), 1);
+  absl::StatusOr<BranchImages> resumed_images = (*resumed)->Render(cameras_);
+  ASSERT_TRUE(resumed_images.ok()) << resumed_images.status();
+  ExpectSameImages(*resumed_images, *trained);
+
+  // Fresh fields of another seed replace it too; replace of an id not open is a plain Open.
+  auto fresh = OpenRemote(target_, "a", test::TinyConfig(/*seed=*/8), "", /*replace=*/true);
+  ASSERT_TRUE(fresh.ok()) << fresh.status();
+  EXPECT_EQ((*fresh)->step(), 0);
+  std::unique_ptr<EditModel> local = test::LocalModel(test::TinyConfig(/*seed=*/8));
+  ASSERT_NE(local, nullptr);
+  absl::StatusOr<BranchImages> local_images = local->Render(cameras_);
+  absl::StatusOr<BranchImages> fresh_images = (*fresh)->Render(cameras_);
+  ASSERT_TRUE(local_images.ok()) << local_images.status();
+  ASSERT_TRUE(fresh_images.ok()) << fresh_images.status();
+  ExpectSameImages(*fresh_images, *local_images);
+  EXPECT_TRUE(OpenRemote(target_, "new", config, "", /*replace=*/true).ok());
+  EXPECT_EQ(server_.num_edits(), 2);
+}
+
+TEST_F(RendererServiceTest, ReplaceCountsTheReplacedEditsMemoryAsFree) {
+  auto probe = OpenRemote(target_, "probe", test::TinyConfig());
+  ASSERT_TRUE(probe.ok()) << probe.status();
+  const int64_t one = server_.memory_bytes();
+  RendererServer full;
+  const std::string target = StartServer(full, one + one / 2);
+  auto a = OpenRemote(target, "a", test::TinyConfig());
+  ASSERT_TRUE(a.ok()) << a.status();
+  auto replaced = OpenRemote(target, "a", test::TinyConfig(/*seed=*/9), "", /*replace=*/true);
+  ASSERT_TRUE(replaced.ok()) << replaced.status();
+  EXPECT_EQ(full.memory_bytes(), one);
+  EXPECT_EQ(full.num_edits(), 1);
+
+  // A replace that cannot be built (a bad checkpoint) leaves the edit closed, memory freed.
+  auto broken = OpenRemote(target, "a", test::TinyConfig(), "not a checkpoint", /*replace=*/true);
+  ASSERT_FALSE(broken.ok());
+  EXPECT_NE(broken.status().message().find("checkpoint"), std::string::npos) << broken.status();
+  EXPECT_EQ(full.num_edits(), 0);
+  EXPECT_EQ(full.memory_bytes(), 0);
+  EXPECT_EQ((*replaced)->Render(cameras_).status().code(), absl::StatusCode::kNotFound);
 }
 
 TEST_F(RendererServiceTest, CheckpointResumesOnAnotherServer) {
-  const EditConfig config = TinyConfig();
+  const EditConfig config = test::TinyConfig();
   auto remote = OpenRemote(target_, "a", config);
   ASSERT_TRUE(remote.ok()) << remote.status();
   absl::StatusOr<BranchImages> images = (*remote)->Render(cameras_);
@@ -269,7 +421,7 @@ TEST_F(RendererServiceTest, CheckpointResumesOnAnotherServer) {
 }
 
 TEST_F(RendererServiceTest, ExportReturnsTheFilesAndCloseFreesTheEdit) {
-  auto remote = OpenRemote(target_, "a", TinyConfig());
+  auto remote = OpenRemote(target_, "a", test::TinyConfig());
   ASSERT_TRUE(remote.ok()) << remote.status();
   RemoteExportOptions options;
   options.resolution = 32;

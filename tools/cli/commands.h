@@ -8,5 +8,10 @@ int EditCommand(int argc, char** argv);
 int PreviewCommand(int argc, char** argv);
 int ScorerCommand(int argc, char** argv);
 int RendererCommand(int argc, char** argv);
+int CoordinatorCommand(int argc, char** argv);
+int SubmitCommand(int argc, char** argv);
+int WatchCommand(int argc, char** argv);
+int EditsCommand(int argc, char** argv);
+int CancelCommand(int argc, char** argv);
 
 }  // namespace pb::cli

@@ -10,88 +10,10 @@
 #include "scorer/torchscript_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
+#include "tools/cli/edit_flags.h"
 
 namespace pb::cli {
 namespace {
-
-absl::Status ParseRamp(const std::string& flag, const std::string& text, LambdaRamp& out) {
-  const std::vector<std::string> parts = absl::StrSplit(text, ',');
-  double a = 0, b = 0;
-  if (parts.empty() || parts.size() > 2 || !absl::SimpleAtod(parts[0], &a) ||
-      (parts.size() == 2 && !absl::SimpleAtod(parts[1], &b)))
-    return absl::InvalidArgumentError(absl::StrCat("--", flag, ": expected a number or START,END, got \"", text, "\""));
-  out = {a, parts.size() == 2 ? b : a};
-  return absl::OkStatus();
-}
-
-// Flags override the config file, which overrides the preset.
-absl::Status ApplyFlags(const Args& args, EditConfig& c) {
-  if (args.Has("mesh")) c.mesh = args.Get("mesh");
-  if (args.Has("object")) c.prompt.object = args.Get("object");
-  if (args.Has("edit")) c.prompt.edit = args.Get("edit");
-  if (args.Has("style")) c.prompt.style = args.Get("style");
-  if (args.Has("prefix")) c.prompt.prefix = args.Get("prefix");
-  if (args.Has("steps")) {
-    ASSIGN_OR_RETURN(c.steps, args.GetInt("steps"));
-  }
-  if (args.Has("seed")) {
-    uint64_t seed = 0;
-    if (!absl::SimpleAtoi(args.Get("seed"), &seed))
-      return absl::InvalidArgumentError(absl::StrCat("--seed: expected a non-negative integer, got \"", args.Get("seed"), "\""));
-    c.seed = seed;
-  }
-  if (args.Has("views")) {
-    ASSIGN_OR_RETURN(c.views, args.GetInt("views"));
-  }
-  if (args.Has("texture-res")) {
-    ASSIGN_OR_RETURN(c.model.texture_resolution, args.GetInt("texture-res"));
-    c.export_resolution = c.model.texture_resolution;
-  }
-  if (args.Has("export-res")) {
-    ASSIGN_OR_RETURN(c.export_resolution, args.GetInt("export-res"));
-  }
-  if (args.Has("checkpoint-every")) {
-    ASSIGN_OR_RETURN(c.checkpoint_every, args.GetInt("checkpoint-every"));
-  }
-  if (args.Has("threads")) {
-    ASSIGN_OR_RETURN(c.model.threads, args.GetInt("threads"));
-  }
-  if (args.Has("scorer")) c.scorer = args.Get("scorer");
-  for (int i = 1; i <= 4; ++i) {
-    const std::string flag = absl::StrCat("stage", i);
-    if (!args.Has(flag)) continue;
-    if (int(c.stage_addresses.size()) < i) c.stage_addresses.resize(i);
-    c.stage_addresses[i - 1] = args.Get(flag);
-  }
-  if (args.Has("sampling")) {
-    const std::string s = args.Get("sampling");
-    if (s != "surface" && s != "texel") return absl::InvalidArgumentError("--sampling: expected surface or texel");
-    c.model.sampling = s == "surface" ? SamplingMode::kSurface : SamplingMode::kTexel;
-  }
-  if (args.Has("stages")) {
-    const std::string s = args.Get("stages");
-    if (s == "csd") c.stages = StageSelection::kCascade;
-    else if (s == "stage1" || s == "sds") c.stages = StageSelection::kStage1Only;
-    else if (s == "stage2") c.stages = StageSelection::kStage2Only;
-    else return absl::InvalidArgumentError(absl::StrCat("--stages: expected csd, stage1 (sds) or stage2, got \"", s, "\""));
-  }
-  for (int i = 1; i <= 2; ++i) {
-    const std::string flag = absl::StrCat("lambda", i);
-    if (!args.Has(flag)) continue;
-    if (int(c.lambdas.size()) < i) return absl::InvalidArgumentError(absl::StrCat("--", flag, ": no stage ", i));
-    RETURN_IF_ERROR(ParseRamp(flag, args.Get(flag), c.lambdas[i - 1]));
-  }
-  if (args.Has("composition")) {
-    const std::string s = args.Get("composition");
-    if (s == "simultaneous") c.composition = Composition::kSimultaneous;
-    else if (s == "in_series" || s == "in-series") c.composition = Composition::kInSeries;
-    else if (s == "independent") c.composition = Composition::kIndependent;
-    else return absl::InvalidArgumentError(absl::StrCat("--composition: expected simultaneous, in_series or independent"));
-  }
-  if (args.On("no-background")) c.model.background_branch = false;
-  if (args.On("background-from-texture")) c.model.background_from_texture = true;
-  return absl::OkStatus();
-}
 
 int Fail(const absl::Status& st, int code = 1) {
   std::fprintf(stderr, "paintbrush edit: %s\n", std::string(st.message()).c_str());
@@ -104,32 +26,9 @@ int EditCommand(int argc, char** argv) {
   RegisterTorchScriptBackend();
   Args args("edit", "Runs one local edit (all three fields, every cascade stage) in this process and writes\n"
                     "localization.exr/.png, texture.png, background.png, result.glb, progress.png and edit.json.");
-  args.Value("mesh", "PATH", "OBJ, glTF/GLB file or builtin:NAME[?seed=N]", "builtin:creature")
-      .Value("object", "WORD", "what the mesh is (prompt)", "creature")
-      .Value("edit", "WORDS", "the region to paint (prompt)", "tail")
-      .Value("style", "WORDS", "how to paint it (prompt)", "blue")
-      .Value("prefix", "WORD", "article before the style, e.g. \"a\"")
-      .Value("out", "DIR", "output folder")
-      .Value("config", "FILE", "JSON or YAML config (see --print-config for every key)")
-      .Value("preset", "NAME", "paper (the authors' settings) or fast (CPU-friendly)", "paper")
-      .Value("steps", "N", "optimization steps")
-      .Value("seed", "N", "random seed (same seed, same outputs)")
-      .Value("views", "N", "views per step")
-      .Value("texture-res", "PX", "texel-mode map size and export size")
-      .Value("export-res", "PX", "export texture size (super-resolution queries the fields)")
-      .Value("sampling", "MODE", "surface (fields at visible pixels) or texel (bake maps, the paper's way)")
-      .Value("scorer", "TYPE", "scorer backend for every stage: mock, region, gaussian, zero, torchscript, or grpc")
-      .Value("stage1", "ADDRS", "with --scorer grpc: stage-1 scorers, host:port[,host:port...] or dns:///name:port")
-      .Value("stage2", "ADDRS", "with --scorer grpc: stage-2 scorers")
-      .Value("stages", "SEL", "csd (all stages), stage1 (plain SDS) or stage2 (stage 2 only)")
-      .Value("lambda1", "W[,END]", "stage-1 weight, or a linear ramp over the run")
-      .Value("lambda2", "W[,END]", "stage-2 weight, or a linear ramp over the run")
-      .Value("composition", "MODE", "simultaneous, in_series or independent localization/texture")
-      .Switch("no-background", "drop the background branch")
-      .Switch("background-from-texture", "learn the background through the texture field")
-      .Value("checkpoint-every", "N", "steps between checkpoints (0 = only at the end)")
+  AddEditFlags(args, /*local=*/true);
+  args.Value("out", "DIR", "output folder")
       .Value("resume", "DIR", "continue the run whose outputs are in DIR (its checkpoint and config)")
-      .Value("threads", "N", "CPU threads (0 = all)")
       .Switch("print-config", "print the full config (defaults + preset + file + flags) and exit")
       .Switch("quiet", "no progress bar");
   if (absl::Status st = args.Parse(argc, argv); !st.ok()) return Fail(st, 2);
@@ -142,9 +41,7 @@ int EditCommand(int argc, char** argv) {
   const std::string resume = args.Get("resume");
   if (!resume.empty()) {
     // The run continues exactly as it was configured; only where it writes and how it shows may change.
-    for (const char* f : {"mesh", "object", "edit", "style", "prefix", "config", "preset", "steps", "seed", "views",
-                          "texture-res", "export-res", "sampling", "scorer", "stages", "lambda1", "lambda2",
-                          "composition", "no-background", "background-from-texture", "checkpoint-every", "threads"})
+    for (const std::string& f : EditFlagNames())
       if (args.Has(f))
         return Fail(absl::InvalidArgumentError(absl::StrCat("--", f, " cannot be combined with --resume: a resumed "
                                                             "run keeps the config stored in its checkpoint")), 2);
@@ -156,10 +53,7 @@ int EditCommand(int argc, char** argv) {
       if (args.Has(absl::StrCat("stage", i)) && int(config.stage_addresses.size()) >= i)
         config.stage_addresses[i - 1] = args.Get(absl::StrCat("stage", i));
   } else {
-    if (absl::Status st = ApplyPreset(args.Get("preset"), config); !st.ok()) return Fail(st, 2);
-    if (args.Has("config"))
-      if (absl::Status st = LoadEditConfigFile(args.Get("config"), config); !st.ok()) return Fail(st, 2);
-    if (absl::Status st = ApplyFlags(args, config); !st.ok()) return Fail(st, 2);
+    if (absl::Status st = BuildEditConfig(args, config); !st.ok()) return Fail(st, 2);
   }
   if (absl::Status st = ValidateEditConfig(config); !st.ok()) return Fail(st, 2);
   if (args.On("print-config")) {

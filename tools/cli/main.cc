@@ -19,6 +19,11 @@ constexpr Command kCommands[] = {
     {"preview", pb::cli::PreviewCommand, "turntable contact sheet of a mesh (or an edit's result.glb)"},
     {"scorer", pb::cli::ScorerCommand, "serve one cascade stage over gRPC (batching, health, metrics)"},
     {"renderer", pb::cli::RendererCommand, "serve edits' renderers/optimizers over gRPC (several per process)"},
+    {"coordinator", pb::cli::CoordinatorCommand, "serve EditService: many edits over renderer and scorer pools"},
+    {"submit", pb::cli::SubmitCommand, "send an edit to a coordinator (--wait --out DIR: follow it, fetch results)"},
+    {"watch", pb::cli::WatchCommand, "follow an edit on a coordinator with a progress bar"},
+    {"edits", pb::cli::EditsCommand, "list a coordinator's edits"},
+    {"cancel", pb::cli::CancelCommand, "cancel an edit on a coordinator"},
 };
 
 void PrintHelp() {

@@ -21,8 +21,10 @@ int Fail(int code, const absl::Status& status) {
   return code;
 }
 
-absl::Status ReadFlags(const Args& args, RendererServerOptions& options, int& port) {
+absl::Status ReadFlags(const Args& args, RendererServerOptions& options, int& port,
+                       int& metrics_port) {
   ASSIGN_OR_RETURN(port, args.GetInt("port", 0, 65535));
+  ASSIGN_OR_RETURN(metrics_port, args.GetInt("metrics-port", -1, 65535));
   ASSIGN_OR_RETURN(const int budget_mb, args.GetInt("memory-budget-mb", 1, 1 << 24));
   options.memory_budget_bytes = int64_t(budget_mb) << 20;
   ASSIGN_OR_RETURN(options.max_message_bytes,
@@ -46,10 +48,12 @@ int RendererCommand(int argc, char** argv) {
   Args args("renderer",
             "Serves edits' renderers/optimizers over gRPC (paintbrush.v1.Renderer): Open,\n"
             "Render, Apply, Checkpoint, Export, Close; several edits per process within a\n"
-            "memory budget. grpc.health.v1 is SERVING once listening; reflection; graceful\n"
-            "drain on SIGTERM. Prints \"renderer listening on HOST:PORT\" once bound.");
+            "memory budget. grpc.health.v1 is SERVING once listening; reflection; Prometheus\n"
+            "/metrics; graceful drain on SIGTERM. Prints\n"
+            "\"renderer listening on HOST:PORT metrics HOST:MPORT\" once bound.");
   args.Value("host", "ADDR", "address to listen on", "0.0.0.0")
       .Value("port", "P", "gRPC port; 0 picks a free one", "0")
+      .Value("metrics-port", "Q", "/metrics port; 0 picks a free one, -1 serves none", "0")
       .Value("memory-budget-mb", "N", "estimated memory all open edits may take", "8192")
       .Value("max-message-bytes", "B", "largest request or response", std::to_string(256 << 20))
       .Value("grace-seconds", "S", "on SIGTERM, time in-flight calls get to finish", "25");
@@ -59,15 +63,20 @@ int RendererCommand(int argc, char** argv) {
     return 0;
   }
   RendererServerOptions options;
-  int port = 0;
-  if (absl::Status st = ReadFlags(args, options, port); !st.ok()) return Fail(2, st);
+  int port = 0, metrics_port = 0;
+  if (absl::Status st = ReadFlags(args, options, port, metrics_port); !st.ok()) {
+    return Fail(2, st);
+  }
   const std::string host = args.Get("host");
+  if (metrics_port >= 0) options.metrics_address = absl::StrCat(host, ":", metrics_port);
 
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   RendererServer server;
   absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), options);
   if (!bound.ok()) return Fail(1, bound.status());
-  std::printf("renderer listening on %s:%d\n", host.c_str(), *bound);
+  const std::string metrics =
+      metrics_port >= 0 ? absl::StrCat(host, ":", server.metrics_port()) : "none";
+  std::printf("renderer listening on %s:%d metrics %s\n", host.c_str(), *bound, metrics.c_str());
   std::fflush(stdout);
 
   std::thread waiter([&] {

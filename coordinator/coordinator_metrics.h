@@ -1,0 +1,45 @@
+/** @file coordinator_metrics.h
+ *  @brief The coordinator's Prometheus metrics (prometheus-cpp), in base units:
+ *  paintbrush_coordinator_steps_total, _step_duration_seconds histogram,
+ *  _edits{state} and _queue_length / _running_edits gauges, _edits_submitted_total,
+ *  _stage_fanout_duration_seconds{stage} histogram, _stage_retries_total{stage},
+ *  _renderer_failovers_total, and paintbrush_build_info. */
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "common/status.h"
+#include "coordinator/job_store.h"
+
+namespace pb {
+
+class CoordinatorMetrics {
+ public:
+  /// `stages`: the number of cascade stages (one series per stage label).
+  explicit CoordinatorMetrics(int stages);
+  ~CoordinatorMetrics();
+  CoordinatorMetrics(const CoordinatorMetrics&) = delete;
+  CoordinatorMetrics& operator=(const CoordinatorMetrics&) = delete;
+
+  /// Serves GET /metrics on `address` ("host:port", port 0 picks one); returns the port.
+  absl::StatusOr<int> Expose(const std::string& address);
+  void StopExposer();
+
+  void RecordStep(double seconds);
+  void RecordFanout(int stage, double seconds);
+  void RecordRetry(int stage);
+  void RecordFailover();
+  void RecordSubmit();
+  /// Snapshot of the job table and the scheduler (called periodically).
+  void SetEdits(const std::map<EditState, int>& by_state, int queue_length, int running);
+
+  std::string Text() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace pb

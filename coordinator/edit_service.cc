@@ -1,0 +1,246 @@
+#include "coordinator/edit_service.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <mutex>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/notification.h"
+#include "paintbrush/v1/coordinator.grpc.pb.h"
+
+namespace pb {
+namespace {
+
+namespace v1 = paintbrush::v1;
+
+constexpr int kDefaultPageSize = 100, kMaxPageSize = 1000;
+
+grpc::Status ToGrpc(const absl::Status& s) {
+  if (s.ok()) return grpc::Status::OK;
+  return grpc::Status(grpc::StatusCode(int(s.code())), std::string(s.message()));
+}
+
+v1::EditState ToProto(EditState s) {
+  switch (s) {
+    case EditState::kQueued: return v1::QUEUED;
+    case EditState::kRunning: return v1::RUNNING;
+    case EditState::kSucceeded: return v1::SUCCEEDED;
+    case EditState::kFailed: return v1::FAILED;
+    case EditState::kCancelled: return v1::CANCELLED;
+  }
+  return v1::EDIT_STATE_UNSPECIFIED;
+}
+
+void ToProto(const EditView& v, v1::EditStatus* out) {
+  out->set_edit_id(v.record.id);
+  out->set_state(ToProto(v.record.state));
+  out->set_step(v.record.step);
+  out->set_total_steps(v.record.total_steps);
+  for (double l : v.losses) out->add_losses(l);
+  out->set_eta_seconds(v.eta_seconds);
+  out->set_steps_per_second(v.steps_per_second);
+  out->set_error(v.record.error);
+  out->set_renderer(v.record.renderer);
+  out->set_attempts(v.record.attempts);
+  out->set_created_unix_ms(v.record.created_ms);
+  out->set_updated_unix_ms(v.record.updated_ms);
+  out->set_prompt(v.prompt);
+  out->set_queue_position(v.queue_position);
+}
+
+// Counts calls in flight so a drain can wait for them, not for idle connections.
+class CallTracker {
+ public:
+  bool Enter() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (draining_) return false;
+    ++calls_;
+    return true;
+  }
+  void Exit() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (--calls_ == 0) idle_.notify_all();
+  }
+  void Drain(absl::Duration grace) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    draining_ = true;
+    idle_.wait_for(lock, absl::ToChronoMilliseconds(grace), [&] { return calls_ == 0; });
+  }
+  bool draining() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return draining_;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable idle_;
+  int calls_ = 0;
+  bool draining_ = false;
+};
+
+class EditServiceImpl final : public v1::EditService::Service {
+ public:
+  EditServiceImpl(EditScheduler* scheduler, CallTracker* calls) : scheduler_(scheduler), calls_(calls) {}
+
+  grpc::Status Submit(grpc::ServerContext*, const v1::SubmitRequest* request, v1::SubmitResponse* response) override {
+    return Guard([&]() -> absl::Status {
+      SubmitSpec spec;
+      spec.edit_id = request->edit_id();
+      spec.config_json = request->spec().config_json();
+      spec.mesh_bytes = request->spec().mesh();
+      spec.mesh_name = request->spec().mesh_name();
+      spec.output_name = request->output_name();
+      ASSIGN_OR_RETURN(const EditView view, scheduler_->Submit(spec));
+      ToProto(view, response->mutable_status());
+      std::fprintf(stderr, "coordinator: submitted %s (%d steps)\n", view.record.id.c_str(), view.record.total_steps);
+      return absl::OkStatus();
+    });
+  }
+
+  grpc::Status Get(grpc::ServerContext*, const v1::GetRequest* request, v1::GetResponse* response) override {
+    return Guard([&]() -> absl::Status {
+      ASSIGN_OR_RETURN(const EditView view, scheduler_->Get(request->edit_id()));
+      ToProto(view, response->mutable_status());
+      if (request->include_files() && view.record.state == EditState::kSucceeded) {
+        ASSIGN_OR_RETURN(const auto files, scheduler_->Files(request->edit_id()));
+        for (const auto& [name, data] : files) {
+          v1::File* f = response->add_files();
+          f->set_name(name);
+          f->set_data(data);
+        }
+      }
+      return absl::OkStatus();
+    });
+  }
+
+  grpc::Status Watch(grpc::ServerContext* context, const v1::WatchRequest* request,
+                     grpc::ServerWriter<v1::EditStatus>* writer) override {
+    // Not tracked as in flight: a stream lasts as long as its edit, and a drain ends it.
+    absl::StatusOr<EditView> view = scheduler_->Get(request->edit_id());
+    if (!view.ok()) return ToGrpc(view.status());
+    while (true) {
+      v1::EditStatus message;
+      ToProto(*view, &message);
+      if (!writer->Write(message)) return grpc::Status::OK;  // the client went away
+      if (IsTerminal(view->record.state)) return grpc::Status::OK;
+      uint64_t seen = view->version;
+      while (true) {
+        if (context->IsCancelled()) return grpc::Status::CANCELLED;
+        if (calls_->draining())
+          return grpc::Status(grpc::StatusCode::UNAVAILABLE, "coordinator is shutting down; watch again");
+        view = scheduler_->WaitForChange(request->edit_id(), seen, absl::Milliseconds(500));
+        if (!view.ok()) return ToGrpc(view.status());
+        if (view->version > seen) break;
+      }
+    }
+  }
+
+  grpc::Status Cancel(grpc::ServerContext*, const v1::CancelRequest* request, v1::CancelResponse* response) override {
+    return Guard([&]() -> absl::Status {
+      ASSIGN_OR_RETURN(const EditView view, scheduler_->Cancel(request->edit_id()));
+      ToProto(view, response->mutable_status());
+      std::fprintf(stderr, "coordinator: cancel %s: %s\n", request->edit_id().c_str(),
+                   EditStateName(view.record.state));
+      return absl::OkStatus();
+    });
+  }
+
+  grpc::Status List(grpc::ServerContext*, const v1::ListRequest* request, v1::ListResponse* response) override {
+    return Guard([&]() -> absl::Status {
+      const int size = request->page_size() == 0 ? kDefaultPageSize : request->page_size();
+      if (size < 0 || size > kMaxPageSize)
+        return absl::InvalidArgumentError(absl::StrCat("page_size: expected 0 to ", kMaxPageSize, ", got ", size));
+      std::optional<EditState> state;
+      switch (request->state()) {
+        case v1::EDIT_STATE_UNSPECIFIED: break;
+        case v1::QUEUED: state = EditState::kQueued; break;
+        case v1::RUNNING: state = EditState::kRunning; break;
+        case v1::SUCCEEDED: state = EditState::kSucceeded; break;
+        case v1::FAILED: state = EditState::kFailed; break;
+        case v1::CANCELLED: state = EditState::kCancelled; break;
+        default: return absl::InvalidArgumentError(absl::StrCat("state: unknown value ", request->state()));
+      }
+      // One more than asked tells whether another page follows.
+      ASSIGN_OR_RETURN(std::vector<EditView> views, scheduler_->List(state, size + 1, request->page_token()));
+      const bool more = int(views.size()) > size;
+      if (more) views.resize(size);
+      for (const EditView& v : views) ToProto(v, response->add_edits());
+      if (more) response->set_next_page_token(views.back().record.id);
+      return absl::OkStatus();
+    });
+  }
+
+ private:
+  template <typename F>
+  grpc::Status Guard(F&& body) {
+    if (!calls_->Enter()) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "coordinator is shutting down");
+    const absl::Status status = body();
+    calls_->Exit();
+    return ToGrpc(status);
+  }
+
+  EditScheduler* scheduler_;
+  CallTracker* calls_;
+};
+
+}  // namespace
+
+struct CoordinatorServer::Impl {
+  EditScheduler* scheduler;
+  CoordinatorServerOptions options;
+  CallTracker calls;
+  std::unique_ptr<EditServiceImpl> service;
+  std::unique_ptr<grpc::Server> server;
+  std::atomic<bool> shutdown_started{false};
+  absl::Notification stopped;
+};
+
+CoordinatorServer::CoordinatorServer(EditScheduler* scheduler) : impl_(std::make_unique<Impl>()) {
+  impl_->scheduler = scheduler;
+}
+
+CoordinatorServer::~CoordinatorServer() { Shutdown(); }
+
+absl::StatusOr<int> CoordinatorServer::Start(const std::string& address, const CoordinatorServerOptions& options) {
+  if (impl_->server != nullptr) return absl::FailedPreconditionError("coordinator: already started");
+  impl_->options = options;
+  impl_->service = std::make_unique<EditServiceImpl>(impl_->scheduler, &impl_->calls);
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(impl_->service.get());
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_message_bytes);
+  impl_->server = builder.BuildAndStart();
+  if (impl_->server == nullptr || port == 0)
+    return absl::UnavailableError(absl::StrCat("coordinator: cannot listen on ", address));
+  if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
+    health->SetServingStatus("", true);
+    health->SetServingStatus(paintbrush::v1::EditService::service_full_name(), true);
+  }
+  return port;
+}
+
+// As in the renderer: Server::Shutdown(deadline) would also wait for idle client connections,
+// so the drain waits for the calls in flight itself and then closes at once.
+void CoordinatorServer::Shutdown() {
+  if (impl_->shutdown_started.exchange(true)) return Wait();
+  if (impl_->server != nullptr) {
+    if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) health->Shutdown();
+    impl_->calls.Drain(impl_->options.drain_grace);
+    impl_->server->Shutdown(absl::ToChronoTime(absl::Now()));
+    impl_->server->Wait();
+  }
+  impl_->stopped.Notify();
+}
+
+void CoordinatorServer::Wait() { impl_->stopped.WaitForNotification(); }
+
+}  // namespace pb

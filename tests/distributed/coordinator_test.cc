@@ -1,0 +1,395 @@
+// The distributed trainer as separate processes on loopback: scorer replicas per stage,
+// renderers, a coordinator. An edit run through them gives the files of the same edit run in one
+// process, also when a scorer replica, the renderer or the coordinator is SIGKILLed mid-edit;
+// many edits run at once, Cancel stops one, bad specs are refused at Submit.
+#include <gtest/gtest.h>
+#include <grpcpp/grpcpp.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "tests/distributed/cluster_util.h"
+#include "tests/support/run_command.h"
+#include "tests/support/scratch_dir.h"
+
+namespace pb::test {
+namespace {
+
+namespace fs = std::filesystem;
+namespace v1 = paintbrush::v1;
+using test_support::RunCommand;
+using test_support::ScratchDir;
+
+constexpr int kSteps = 60, kCheckpointEvery = 10;
+
+std::string Binary() { return PB_BINARY_DIR "/paintbrush"; }
+
+// The reference: the same edit in one process (`paintbrush edit`), made once.
+class Distributed : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    reference_ = new ScratchDir();
+    reference_->Write("tiny.json", TinyEditConfig(kSteps, kCheckpointEvery));
+    int status = -1;
+    const std::string out = RunCommand(absl::StrCat(Binary(), " edit --preset fast --config ", *reference_ / "tiny.json",
+                                                    " --threads 1 --quiet --out ", *reference_ / "local"),
+                                       &status);
+    ASSERT_EQ(status, 0) << out;
+  }
+  static void TearDownTestSuite() {
+    delete reference_;
+    reference_ = nullptr;
+  }
+
+  static std::map<std::string, std::string> Reference() { return ResultFiles(*reference_ / "local"); }
+
+  // Submits the reference edit through the gRPC API; returns its id.
+  static std::string Submit(v1::EditService::Stub& stub, const std::string& config_json, const std::string& id = "") {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    v1::SubmitRequest request;
+    request.set_edit_id(id);
+    request.mutable_spec()->set_config_json(config_json);
+    v1::SubmitResponse response;
+    const grpc::Status st = stub.Submit(&context, request, &response);
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return response.status().edit_id();
+  }
+
+  // The reference config as `paintbrush submit` sends it (preset fast + file + --threads 1).
+  std::string ReferenceConfigJson() {
+    int status = -1;
+    const std::string json = RunCommand(absl::StrCat(Binary(), " edit --preset fast --config ",
+                                                     *reference_ / "tiny.json", " --threads 1 --print-config"),
+                                        &status);
+    EXPECT_EQ(status, 0) << json;
+    return json;
+  }
+
+  void ExpectReferenceResult(const std::string& dir) {
+    const auto want = Reference(), got = ResultFiles(dir);
+    ASSERT_EQ(want.size(), 7u);
+    for (const auto& [name, bytes] : want) {
+      auto it = got.find(name);
+      ASSERT_NE(it, got.end()) << name << " missing in " << dir;
+      EXPECT_TRUE(it->second == bytes) << name << " differs from the in-process run";
+    }
+  }
+
+  std::string EditDir(const Cluster& c, const std::string& id) { return c.data_dir() + "/edits/" + id; }
+
+  static ScratchDir* reference_;
+  ScratchDir dir_;
+};
+
+ScratchDir* Distributed::reference_ = nullptr;
+
+TEST_F(Distributed, SubmitWaitWritesTheFilesOfTheInProcessEdit) {
+  Cluster cluster(dir_.path(), {});
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string coordinator = cluster.coordinator().address();
+  int status = -1;
+  const std::string out =
+      RunCommand(absl::StrCat(Binary(), " submit --coordinator ", coordinator, " --preset fast --config ",
+                              *reference_ / "tiny.json", " --threads 1 --edit-id first --wait --quiet --out ",
+                              dir_ / "remote"),
+                 &status);
+  ASSERT_EQ(status, 0) << out << cluster.coordinator().Log();
+  EXPECT_NE(out.find("first succeeded: 60/60 steps"), std::string::npos) << out;
+  ExpectReferenceResult(dir_ / "remote");
+
+  // The other clients see it too: the listing, and watch / Get of an ended edit.
+  const std::string list = RunCommand(absl::StrCat(Binary(), " edits --coordinator ", coordinator), &status);
+  EXPECT_EQ(status, 0);
+  EXPECT_NE(list.find("first"), std::string::npos) << list;
+  EXPECT_NE(list.find("succeeded"), std::string::npos) << list;
+  RunCommand(absl::StrCat(Binary(), " watch first --quiet --coordinator ", coordinator, " --out ", dir_ / "watched"),
+             &status);
+  EXPECT_EQ(status, 0);
+  ExpectReferenceResult(dir_ / "watched");
+  RunCommand(absl::StrCat(Binary(), " watch nosuch --quiet --coordinator ", coordinator), &status);
+  EXPECT_EQ(status, 2);
+}
+
+TEST_F(Distributed, WatchStreamsEveryStepUntilTheEditEnds) {
+  Cluster cluster(dir_.path(), {});
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string id = Submit(cluster.client(), ReferenceConfigJson());
+  grpc::ClientContext context;
+  v1::WatchRequest request;
+  request.set_edit_id(id);
+  auto reader = cluster.client().Watch(&context, request);
+  v1::EditStatus s;
+  int last_step = -1, messages = 0;
+  bool saw_eta = false;
+  while (reader->Read(&s)) {
+    ++messages;
+    EXPECT_GE(s.step(), last_step);
+    last_step = s.step();
+    EXPECT_EQ(s.total_steps(), kSteps);
+    if (s.state() == v1::RUNNING && s.step() > 0) {
+      EXPECT_EQ(s.losses_size(), 2);
+      saw_eta = saw_eta || s.eta_seconds() >= 0;
+    }
+  }
+  EXPECT_TRUE(reader->Finish().ok());
+  EXPECT_EQ(s.state(), v1::SUCCEEDED);
+  EXPECT_EQ(last_step, kSteps);
+  EXPECT_GT(messages, 10);
+  EXPECT_TRUE(saw_eta);
+  ExpectReferenceResult(EditDir(cluster, id));
+}
+
+TEST_F(Distributed, EditSurvivesScorerReplicaKills) {
+  Cluster cluster(dir_.path(), {});
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string id = Submit(cluster.client(), ReferenceConfigJson());
+  const v1::EditStatus mid = AwaitStatus(cluster.client(), id, [](const v1::EditStatus& s) {
+    return s.step() >= 15 || IsTerminal(s);
+  }, absl::Seconds(120));
+  ASSERT_FALSE(IsTerminal(mid)) << "the edit ended before the fault";
+  cluster.stage(1)[0]->Signal(SIGKILL);
+  cluster.stage(2)[1]->Signal(SIGKILL);
+  const v1::EditStatus end = AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(180));
+  ASSERT_EQ(end.state(), v1::SUCCEEDED) << end.error() << cluster.coordinator().Log();
+  ExpectReferenceResult(EditDir(cluster, id));
+}
+
+TEST_F(Distributed, EditMovesToAnotherRendererWhenItsRendererIsKilled) {
+  Cluster::Options options;
+  options.renderers = 2;
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string id = Submit(cluster.client(), ReferenceConfigJson());
+  const v1::EditStatus mid = AwaitStatus(cluster.client(), id, [](const v1::EditStatus& s) {
+    return s.step() >= 15 || IsTerminal(s);
+  }, absl::Seconds(120));
+  ASSERT_FALSE(IsTerminal(mid)) << "the edit ended before the fault";
+  int victim = -1;
+  for (int r = 0; r < 2; ++r)
+    if (cluster.renderers()[r]->address() == mid.renderer()) victim = r;
+  ASSERT_GE(victim, 0) << "edit runs on " << mid.renderer();
+  cluster.renderers()[victim]->Signal(SIGKILL);
+  const v1::EditStatus end = AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(180));
+  ASSERT_EQ(end.state(), v1::SUCCEEDED) << end.error() << cluster.coordinator().Log();
+  EXPECT_EQ(end.renderer(), cluster.renderers()[1 - victim]->address());
+  EXPECT_GE(end.attempts(), 2);
+  ExpectReferenceResult(EditDir(cluster, id));
+}
+
+TEST_F(Distributed, KilledCoordinatorResumesItsEditsOnRestart) {
+  Cluster cluster(dir_.path(), {});
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string config = ReferenceConfigJson();
+  const std::string running = Submit(cluster.client(), config, "running");
+  // Past its second checkpoint, so the restart resumes rather than starts over.
+  const v1::EditStatus mid = AwaitStatus(cluster.client(), running, [](const v1::EditStatus& s) {
+    return s.step() >= 2 * kCheckpointEvery + 3 || IsTerminal(s);
+  }, absl::Seconds(120));
+  ASSERT_FALSE(IsTerminal(mid)) << "the edit ended before the fault";
+  cluster.coordinator().Signal(SIGKILL);
+  ASSERT_EQ(cluster.coordinator().AwaitExit(absl::Seconds(10)), -1);  // killed, not exited
+  ASSERT_TRUE(cluster.StartCoordinator());
+  EXPECT_NE(cluster.coordinator().Log().find("resuming 1 unfinished edits"), std::string::npos)
+      << cluster.coordinator().Log();
+  const v1::EditStatus end = AwaitStatus(cluster.client(), running, IsTerminal, absl::Seconds(180));
+  ASSERT_EQ(end.state(), v1::SUCCEEDED) << end.error() << cluster.coordinator().Log();
+  EXPECT_EQ(end.attempts(), 2);
+  ExpectReferenceResult(EditDir(cluster, running));
+}
+
+// A host cut off by the network (not a dead process: no RST, calls just hang) must cost
+// deadlines and retries on the other replica, not the edit. The stage-1 replica lives in its own
+// network namespace behind a veth pair whose link goes down mid-edit and comes back.
+TEST_F(Distributed, EditSurvivesANetworkCutToOneScorerHost) {
+  const std::string tag = std::to_string(getpid() % 100000);
+  const std::string ns = "pbns" + tag, host_if = "pbh" + tag, ns_if = "pbn" + tag;
+  const std::string subnet = absl::StrCat("10.213.", getpid() % 250, ".");
+  int status = -1;
+  const std::string setup = RunCommand(
+      absl::StrCat("ip netns add ", ns, " && ip link add ", host_if, " type veth peer name ", ns_if, " && ip link set ",
+                   ns_if, " netns ", ns, " && ip addr add ", subnet, "1/30 dev ", host_if, " && ip link set ", host_if,
+                   " up && ip netns exec ", ns, " ip addr add ", subnet, "2/30 dev ", ns_if, " && ip netns exec ", ns,
+                   " ip link set ", ns_if, " up && ip netns exec ", ns, " ip link set lo up"),
+      &status);
+  struct Cleanup {
+    std::string ns, host_if;
+    ~Cleanup() {
+      int ignored;
+      RunCommand("ip link del " + host_if + " 2>/dev/null; ip netns del " + ns + " 2>/dev/null", &ignored);
+    }
+  } cleanup{ns, host_if};
+  if (status != 0) GTEST_SKIP() << "needs root and iproute2 network namespaces: " << setup;
+
+  ServiceProcess remote({"scorer", "--host", subnet + "2", "--stage", "1", "--resolution", "16"},
+                        dir_ / "stage1-netns.log", {"ip", "netns", "exec", ns});
+  ASSERT_TRUE(remote.AwaitListening(absl::Seconds(60))) << remote.Log();
+  Cluster::Options options;
+  options.replicas_per_stage = 1;
+  // Short attempt deadlines: a call stuck on the cut link is retried on the loopback replica.
+  options.coordinator_flags = {"--score-timeout-ms", "1500", "--score-attempts", "8", "--keepalive-seconds", "10"};
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  cluster.AddStage1Address(remote.address());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string id = Submit(cluster.client(), ReferenceConfigJson());
+  const v1::EditStatus mid = AwaitStatus(cluster.client(), id, [](const v1::EditStatus& s) {
+    return s.step() >= 15 || IsTerminal(s);
+  }, absl::Seconds(120));
+  ASSERT_FALSE(IsTerminal(mid)) << "the edit ended before the fault";
+  RunCommand("ip link set " + host_if + " down", &status);
+  ASSERT_EQ(status, 0);
+  absl::SleepFor(absl::Seconds(4));
+  const int during = GetStatus(cluster.client(), id).step();
+  RunCommand("ip link set " + host_if + " up", &status);
+  ASSERT_EQ(status, 0);
+  const v1::EditStatus end = AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(300));
+  ASSERT_EQ(end.state(), v1::SUCCEEDED) << end.error() << cluster.coordinator().Log();
+  EXPECT_GT(during, mid.step()) << "the edit stalled while the link was down";
+  ExpectReferenceResult(EditDir(cluster, id));
+  // The cut cost retries on stage 1, and they were counted.
+  const std::string metrics = RunCommand(
+      absl::StrCat("curl -s http://127.0.0.1:", cluster.coordinator().metrics_port(), "/metrics"), &status);
+  const size_t at = metrics.find("paintbrush_coordinator_stage_retries_total{stage=\"1\"} ");
+  ASSERT_NE(at, std::string::npos) << metrics;
+  EXPECT_GT(std::atof(metrics.c_str() + at + 54), 0) << metrics.substr(at, 80);
+}
+
+TEST_F(Distributed, EightEditsAtOnceAndCancellingOneLeavesTheOthers) {
+  Cluster::Options options;
+  options.renderers = 2;
+  options.coordinator_flags = {"--max-running", "8"};
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string config = ReferenceConfigJson();
+  std::vector<std::string> ids;
+  for (int i = 0; i < 8; ++i) {
+    // Same edit, other seeds (edit 0 is the reference itself).
+    std::string c = config;
+    const size_t at = c.find("\"seed\": 0");
+    ASSERT_NE(at, std::string::npos);
+    c.replace(at, 9, absl::StrCat("\"seed\": ", i));
+    ids.push_back(Submit(cluster.client(), c, absl::StrCat("many-", i)));
+  }
+  const v1::EditStatus mid = AwaitStatus(cluster.client(), ids[3], [](const v1::EditStatus& s) {
+    return s.step() >= 5 || IsTerminal(s);
+  }, absl::Seconds(120));
+  ASSERT_FALSE(IsTerminal(mid));
+  {
+    grpc::ClientContext context;
+    v1::CancelRequest request;
+    request.set_edit_id(ids[3]);
+    v1::CancelResponse response;
+    ASSERT_TRUE(cluster.client().Cancel(&context, request, &response).ok());
+  }
+  for (int i = 0; i < 8; ++i) {
+    const v1::EditStatus end = AwaitStatus(cluster.client(), ids[i], IsTerminal, absl::Seconds(300));
+    if (i == 3) {
+      EXPECT_EQ(end.state(), v1::CANCELLED);
+      EXPECT_LT(end.step(), kSteps);
+      EXPECT_FALSE(fs::exists(EditDir(cluster, ids[i]) + "/edit.json"));
+    } else {
+      EXPECT_EQ(end.state(), v1::SUCCEEDED) << ids[i] << ": " << end.error();
+      EXPECT_EQ(end.step(), kSteps);
+      EXPECT_TRUE(fs::exists(EditDir(cluster, ids[i]) + "/result.glb"));
+    }
+  }
+  ExpectReferenceResult(EditDir(cluster, ids[0]));
+  // Different seeds, different results: the edits did not share state.
+  EXPECT_NE(ResultFiles(EditDir(cluster, ids[1]))["texture.png"], ResultFiles(EditDir(cluster, ids[0]))["texture.png"]);
+
+  // List pages through all of them, newest first, and filters by state.
+  std::vector<std::string> listed;
+  v1::ListRequest request;
+  request.set_page_size(3);
+  while (true) {
+    grpc::ClientContext context;
+    v1::ListResponse response;
+    ASSERT_TRUE(cluster.client().List(&context, request, &response).ok());
+    for (const auto& e : response.edits()) listed.push_back(e.edit_id());
+    if (response.next_page_token().empty()) break;
+    request.set_page_token(response.next_page_token());
+  }
+  EXPECT_EQ(listed, std::vector<std::string>(ids.rbegin(), ids.rend()));
+  grpc::ClientContext context;
+  v1::ListRequest cancelled;
+  cancelled.set_state(v1::CANCELLED);
+  v1::ListResponse response;
+  ASSERT_TRUE(cluster.client().List(&context, cancelled, &response).ok());
+  ASSERT_EQ(response.edits_size(), 1);
+  EXPECT_EQ(response.edits(0).edit_id(), ids[3]);
+}
+
+TEST_F(Distributed, BadSpecsAreRefusedAtSubmitAndLeaveNothing) {
+  Cluster::Options options;
+  options.replicas_per_stage = 1;
+  options.coordinator_flags = {"--max-steps", "1000"};
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string good = ReferenceConfigJson();
+  auto submit = [&](const std::string& config, const std::string& mesh, const std::string& mesh_name,
+                    const std::string& id, const std::string& output_name = "") {
+    grpc::ClientContext context;
+    v1::SubmitRequest request;
+    request.set_edit_id(id);
+    request.set_output_name(output_name);
+    request.mutable_spec()->set_config_json(config);
+    request.mutable_spec()->set_mesh(mesh);
+    request.mutable_spec()->set_mesh_name(mesh_name);
+    v1::SubmitResponse response;
+    return cluster.client().Submit(&context, request, &response);
+  };
+  struct Case {
+    std::string config, mesh, mesh_name, id, output_name, want;
+  };
+  const std::string tiny = TinyEditConfig(10, 5);
+  const std::vector<Case> cases = {
+      {R"({"stepz": 3})", "", "", "", "", "stepz"},
+      {R"({"steps": "many"})", "", "", "", "", "steps"},
+      {"{not json", "", "", "", "", "spec.config_json"},
+      {R"({"steps": 5000, "guidance": {"stage_resolutions": [16, 32]}})", "", "", "", "", "limit of 1000"},
+      {tiny, "v 0 0 0\nv 1 0 0\nf 1 2 7\n", "bad.obj", "", "", "bad.obj"},
+      {tiny, "glTF garbage", "thing.glb", "", "", "thing.glb"},
+      {tiny, "v 0 0 0\n", "mesh.stl", "", "", "mesh_name"},
+      {R"({"steps": 10, "mesh": "/etc/passwd", "guidance": {"stage_resolutions": [16, 32]}})", "", "", "", "", "/etc/passwd"},
+      {R"({"steps": 10})", "", "", "", "", "stage_resolutions[0] = 64"},
+      {tiny, "", "", "Bad_Id", "", "edit_id"},
+      {tiny, "", "", "", "../../escape", "output_name"},
+      {tiny, "", "", "", "/abs/path", "output_name"},
+  };
+  for (const Case& c : cases) {
+    const grpc::Status st = submit(c.config, c.mesh, c.mesh_name, c.id, c.output_name);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << c.want << ": " << st.error_message();
+    EXPECT_NE(st.error_message().find(c.want), std::string::npos) << st.error_message();
+  }
+  // Nothing was kept of them.
+  EXPECT_TRUE(fs::is_empty(cluster.data_dir() + "/edits"));
+
+  // A retried Submit returns the same edit; another spec under that id is refused.
+  ASSERT_TRUE(submit(tiny, "", "", "same").ok());
+  ASSERT_TRUE(submit(tiny, "", "", "same").ok());
+  EXPECT_EQ(submit(TinyEditConfig(11, 5), "", "", "same").error_code(), grpc::StatusCode::ALREADY_EXISTS);
+  // An uploaded mesh is accepted and the results also land in the named output folder.
+  const std::string cube = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+                           "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\n"
+                           "f 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+  ASSERT_TRUE(submit(tiny, cube, "cube.obj", "upload", "team/cube-1").ok());
+  const v1::EditStatus end = AwaitStatus(cluster.client(), "upload", IsTerminal, absl::Seconds(120));
+  EXPECT_EQ(end.state(), v1::SUCCEEDED) << end.error();
+  EXPECT_TRUE(fs::exists(cluster.data_dir() + "/outputs/team/cube-1/result.glb"));
+  EXPECT_EQ(AwaitStatus(cluster.client(), "same", IsTerminal, absl::Seconds(120)).state(), v1::SUCCEEDED);
+}
+
+}  // namespace
+}  // namespace pb::test
