@@ -15,3 +15,21 @@ add_library(pb_thread_stack_fix OBJECT thread_stack_fix.cc)
 target_link_libraries(pb_thread_stack_fix PUBLIC ${CMAKE_DL_LIBS})
 target_link_options(pb_thread_stack_fix INTERFACE
   "LINKER:--export-dynamic-symbol=pthread_attr_setstacksize")
+
+# TLS / mutual-TLS credentials and bearer tokens for every gRPC server and client.
+add_library(pb_grpc_security STATIC grpc_security.cc)
+target_link_libraries(pb_grpc_security PUBLIC pb_common gRPC::grpc++ PRIVATE absl::strings)
+
+# The /metrics endpoint of every process (scorer, renderer, coordinator): Exposer, process_*
+# metrics and paintbrush_build_info{version,git_sha}, the sha being the one at configure time.
+add_library(pb_metrics STATIC metrics_endpoint.cc)
+target_link_libraries(pb_metrics PUBLIC pb_common PRIVATE prometheus-cpp::pull prometheus-cpp::core
+  absl::strings)
+execute_process(COMMAND git rev-parse --short=12 HEAD
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+  OUTPUT_VARIABLE pb_git_sha OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT pb_git_sha)
+  set(pb_git_sha unknown)
+endif()
+set_source_files_properties(metrics_endpoint.cc PROPERTIES COMPILE_DEFINITIONS
+  "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_git_sha}\"")

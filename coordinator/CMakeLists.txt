@@ -22,6 +22,4 @@ add_library(pb_coordinator_service STATIC
   coordinator_metrics.cc
 )
 target_link_libraries(pb_coordinator_service PUBLIC pb_coordinator pb_renderer_service pb_job_store pb_proto
-  gRPC::grpc++ gRPC::grpc++_reflection prometheus-cpp::pull prometheus-cpp::core)
-set_source_files_properties(coordinator_metrics.cc PROPERTIES COMPILE_DEFINITIONS
-  "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_git_sha}\"")
+  gRPC::grpc++ gRPC::grpc++_reflection pb_metrics prometheus-cpp::core)

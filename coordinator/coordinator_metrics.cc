@@ -1,30 +1,20 @@
 #include "coordinator/coordinator_metrics.h"
 
 #include <prometheus/counter.h>
-#include <prometheus/exposer.h>
 #include <prometheus/gauge.h>
 #include <prometheus/histogram.h>
 #include <prometheus/registry.h>
-#include <prometheus/text_serializer.h>
 
-#include <exception>
-#include <mutex>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-
-#ifndef PB_VERSION
-#define PB_VERSION "unknown"
-#endif
-#ifndef PB_GIT_SHA
-#define PB_GIT_SHA "unknown"
-#endif
+#include "common/metrics_endpoint.h"
 
 namespace pb {
 namespace {
 
-constexpr EditState kStates[] = {EditState::kQueued, EditState::kRunning, EditState::kSucceeded, EditState::kFailed,
-                                 EditState::kCancelled};
+constexpr EditState kStates[] = {EditState::kQueued, EditState::kRunning, EditState::kSucceeded,
+                                 EditState::kFailed, EditState::kCancelled};
 
 // From a mock-scored toy step (ms) to a paper-sized CPU step (tens of seconds).
 prometheus::Histogram::BucketBoundaries DurationBuckets() {
@@ -44,8 +34,7 @@ struct CoordinatorMetrics::Impl {
   std::map<EditState, prometheus::Gauge*> edits;
   prometheus::Gauge* queue = nullptr;
   prometheus::Gauge* running = nullptr;
-  std::mutex exposer_mutex;
-  std::unique_ptr<prometheus::Exposer> exposer;
+  MetricsEndpoint endpoint;  // last: stops serving before the metrics go
 };
 
 CoordinatorMetrics::CoordinatorMetrics(int stages) : impl_(std::make_unique<Impl>()) {
@@ -55,28 +44,33 @@ CoordinatorMetrics::CoordinatorMetrics(int stages) : impl_(std::make_unique<Impl
                       .Help("Optimization steps completed, all edits.")
                       .Register(r)
                       .Add({});
-  impl_->step_duration = &prometheus::BuildHistogram()
-                              .Name("paintbrush_coordinator_step_duration_seconds")
-                              .Help("One step of one edit: render, scoring fan-out, apply (and checkpoints).")
-                              .Register(r)
-                              .Add({}, DurationBuckets());
+  impl_->step_duration =
+      &prometheus::BuildHistogram()
+           .Name("paintbrush_coordinator_step_duration_seconds")
+           .Help("One step of one edit: render, scoring fan-out, apply (and checkpoints).")
+           .Register(r)
+           .Add({}, DurationBuckets());
   auto& fanout = prometheus::BuildHistogram()
                      .Name("paintbrush_coordinator_stage_fanout_duration_seconds")
-                     .Help("One step's scoring requests to one stage pool, sent together, until the last answer.")
+                     .Help(
+                         "One step's scoring requests to one stage pool, sent together, until the "
+                         "last answer.")
                      .Register(r);
-  auto& retries = prometheus::BuildCounter()
-                      .Name("paintbrush_coordinator_stage_retries_total")
-                      .Help("Score calls sent again after UNAVAILABLE or DEADLINE_EXCEEDED (another replica).")
-                      .Register(r);
+  auto& retries =
+      prometheus::BuildCounter()
+          .Name("paintbrush_coordinator_stage_retries_total")
+          .Help("Score calls sent again after UNAVAILABLE or DEADLINE_EXCEEDED (another replica).")
+          .Register(r);
   for (int s = 1; s <= stages; ++s) {
     impl_->fanout.push_back(&fanout.Add({{"stage", absl::StrCat(s)}}, DurationBuckets()));
     impl_->retries.push_back(&retries.Add({{"stage", absl::StrCat(s)}}));
   }
-  impl_->failovers = &prometheus::BuildCounter()
-                          .Name("paintbrush_coordinator_renderer_failovers_total")
-                          .Help("Edits moved to another renderer from their checkpoint after a renderer failed.")
-                          .Register(r)
-                          .Add({});
+  impl_->failovers =
+      &prometheus::BuildCounter()
+           .Name("paintbrush_coordinator_renderer_failovers_total")
+           .Help("Edits moved to another renderer from their checkpoint after a renderer failed.")
+           .Register(r)
+           .Add({});
   impl_->submitted = &prometheus::BuildCounter()
                           .Name("paintbrush_coordinator_edits_submitted_total")
                           .Help("Edits accepted by Submit.")
@@ -97,35 +91,16 @@ CoordinatorMetrics::CoordinatorMetrics(int stages) : impl_(std::make_unique<Impl
                         .Help("Edits being optimized now.")
                         .Register(r)
                         .Add({});
-  prometheus::BuildGauge()
-      .Name("paintbrush_build_info")
-      .Help("Build of this binary; the value is always 1.")
-      .Register(r)
-      .Add({{"version", PB_VERSION}, {"git_sha", PB_GIT_SHA}})
-      .Set(1);
+  RegisterBuildInfo(r);
 }
 
-CoordinatorMetrics::~CoordinatorMetrics() { StopExposer(); }
+CoordinatorMetrics::~CoordinatorMetrics() = default;
 
 absl::StatusOr<int> CoordinatorMetrics::Expose(const std::string& address) {
-  std::lock_guard<std::mutex> lock(impl_->exposer_mutex);
-  if (impl_->exposer != nullptr) return absl::FailedPreconditionError("metrics: already exposed");
-  try {  // civetweb reports a bind failure by throwing
-    impl_->exposer = std::make_unique<prometheus::Exposer>(address, /*num_threads=*/2);
-  } catch (const std::exception& e) {
-    return absl::UnavailableError(absl::StrCat("metrics: cannot serve on ", address, ": ", e.what()));
-  }
-  impl_->exposer->RegisterCollectable(impl_->registry);
-  const std::vector<int> ports = impl_->exposer->GetListeningPorts();
-  if (ports.empty()) return absl::InternalError(absl::StrCat("metrics: no port bound on ", address));
-  return ports.front();
+  return impl_->endpoint.Expose(address, impl_->registry);
 }
 
-void CoordinatorMetrics::StopExposer() {
-  std::unique_ptr<prometheus::Exposer> exposer;
-  std::lock_guard<std::mutex> lock(impl_->exposer_mutex);
-  exposer = std::move(impl_->exposer);
-}
+void CoordinatorMetrics::StopExposer() { impl_->endpoint.Stop(); }
 
 void CoordinatorMetrics::RecordStep(double seconds) {
   impl_->steps->Increment();
@@ -143,7 +118,8 @@ void CoordinatorMetrics::RecordRetry(int stage) {
 void CoordinatorMetrics::RecordFailover() { impl_->failovers->Increment(); }
 void CoordinatorMetrics::RecordSubmit() { impl_->submitted->Increment(); }
 
-void CoordinatorMetrics::SetEdits(const std::map<EditState, int>& by_state, int queue_length, int running) {
+void CoordinatorMetrics::SetEdits(const std::map<EditState, int>& by_state, int queue_length,
+                                  int running) {
   for (EditState s : kStates) {
     auto it = by_state.find(s);
     impl_->edits[s]->Set(it == by_state.end() ? 0 : it->second);
@@ -152,8 +128,6 @@ void CoordinatorMetrics::SetEdits(const std::map<EditState, int>& by_state, int 
   impl_->running->Set(running);
 }
 
-std::string CoordinatorMetrics::Text() const {
-  return prometheus::TextSerializer().Serialize(impl_->registry->Collect());
-}
+std::string CoordinatorMetrics::Text() const { return MetricsText(*impl_->registry); }
 
 }  // namespace pb

@@ -494,6 +494,7 @@ absl::StatusOr<EditView> EditScheduler::Submit(const SubmitSpec& spec) {
   m.Track(stored, spec.output_name);
   m.queue.push_back(id);
   m.changed.notify_all();
+  if (m.options.on_submit) m.options.on_submit();
   return m.ViewOf(m.live[id]);
 }
 

@@ -47,6 +47,7 @@ struct SchedulerOptions {
   std::function<void(double seconds)> on_step;
   std::function<void(int stage, double seconds)> on_fanout;
   std::function<void()> on_failover;
+  std::function<void()> on_submit;  // a new edit accepted (not a repeated Submit)
 };
 
 struct SubmitSpec {

@@ -7,6 +7,8 @@
 #include <atomic>
 #include <condition_variable>
 #include <mutex>
+#include <utility>
+#include <vector>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -27,11 +29,16 @@ grpc::Status ToGrpc(const absl::Status& s) {
 
 v1::EditState ToProto(EditState s) {
   switch (s) {
-    case EditState::kQueued: return v1::QUEUED;
-    case EditState::kRunning: return v1::RUNNING;
-    case EditState::kSucceeded: return v1::SUCCEEDED;
-    case EditState::kFailed: return v1::FAILED;
-    case EditState::kCancelled: return v1::CANCELLED;
+    case EditState::kQueued:
+      return v1::QUEUED;
+    case EditState::kRunning:
+      return v1::RUNNING;
+    case EditState::kSucceeded:
+      return v1::SUCCEEDED;
+    case EditState::kFailed:
+      return v1::FAILED;
+    case EditState::kCancelled:
+      return v1::CANCELLED;
   }
   return v1::EDIT_STATE_UNSPECIFIED;
 }
@@ -85,10 +92,12 @@ class CallTracker {
 
 class EditServiceImpl final : public v1::EditService::Service {
  public:
-  EditServiceImpl(EditScheduler* scheduler, CallTracker* calls) : scheduler_(scheduler), calls_(calls) {}
+  EditServiceImpl(EditScheduler* scheduler, CallTracker* calls, std::vector<std::string> tokens)
+      : scheduler_(scheduler), calls_(calls), tokens_(std::move(tokens)) {}
 
-  grpc::Status Submit(grpc::ServerContext*, const v1::SubmitRequest* request, v1::SubmitResponse* response) override {
-    return Guard([&]() -> absl::Status {
+  grpc::Status Submit(grpc::ServerContext* context, const v1::SubmitRequest* request,
+                      v1::SubmitResponse* response) override {
+    return Guard(*context, "Submit", [&]() -> absl::Status {
       SubmitSpec spec;
       spec.edit_id = request->edit_id();
       spec.config_json = request->spec().config_json();
@@ -97,13 +106,15 @@ class EditServiceImpl final : public v1::EditService::Service {
       spec.output_name = request->output_name();
       ASSIGN_OR_RETURN(const EditView view, scheduler_->Submit(spec));
       ToProto(view, response->mutable_status());
-      std::fprintf(stderr, "coordinator: submitted %s (%d steps)\n", view.record.id.c_str(), view.record.total_steps);
+      std::fprintf(stderr, "coordinator: submitted %s (%d steps)\n", view.record.id.c_str(),
+                   view.record.total_steps);
       return absl::OkStatus();
     });
   }
 
-  grpc::Status Get(grpc::ServerContext*, const v1::GetRequest* request, v1::GetResponse* response) override {
-    return Guard([&]() -> absl::Status {
+  grpc::Status Get(grpc::ServerContext* context, const v1::GetRequest* request,
+                   v1::GetResponse* response) override {
+    return Guard(*context, "Get", [&]() -> absl::Status {
       ASSIGN_OR_RETURN(const EditView view, scheduler_->Get(request->edit_id()));
       ToProto(view, response->mutable_status());
       if (request->include_files() && view.record.state == EditState::kSucceeded) {
@@ -120,6 +131,9 @@ class EditServiceImpl final : public v1::EditService::Service {
 
   grpc::Status Watch(grpc::ServerContext* context, const v1::WatchRequest* request,
                      grpc::ServerWriter<v1::EditStatus>* writer) override {
+    if (absl::Status auth = CheckBearerToken(*context, tokens_, "Watch"); !auth.ok()) {
+      return ToGrpc(auth);
+    }
     // Not tracked as in flight: a stream lasts as long as its edit, and a drain ends it.
     absl::StatusOr<EditView> view = scheduler_->Get(request->edit_id());
     if (!view.ok()) return ToGrpc(view.status());
@@ -132,7 +146,8 @@ class EditServiceImpl final : public v1::EditService::Service {
       while (true) {
         if (context->IsCancelled()) return grpc::Status::CANCELLED;
         if (calls_->draining())
-          return grpc::Status(grpc::StatusCode::UNAVAILABLE, "coordinator is shutting down; watch again");
+          return grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                              "coordinator is shutting down; watch again");
         view = scheduler_->WaitForChange(request->edit_id(), seen, absl::Milliseconds(500));
         if (!view.ok()) return ToGrpc(view.status());
         if (view->version > seen) break;
@@ -140,8 +155,9 @@ class EditServiceImpl final : public v1::EditService::Service {
     }
   }
 
-  grpc::Status Cancel(grpc::ServerContext*, const v1::CancelRequest* request, v1::CancelResponse* response) override {
-    return Guard([&]() -> absl::Status {
+  grpc::Status Cancel(grpc::ServerContext* context, const v1::CancelRequest* request,
+                      v1::CancelResponse* response) override {
+    return Guard(*context, "Cancel", [&]() -> absl::Status {
       ASSIGN_OR_RETURN(const EditView view, scheduler_->Cancel(request->edit_id()));
       ToProto(view, response->mutable_status());
       std::fprintf(stderr, "coordinator: cancel %s: %s\n", request->edit_id().c_str(),
@@ -150,23 +166,39 @@ class EditServiceImpl final : public v1::EditService::Service {
     });
   }
 
-  grpc::Status List(grpc::ServerContext*, const v1::ListRequest* request, v1::ListResponse* response) override {
-    return Guard([&]() -> absl::Status {
+  grpc::Status List(grpc::ServerContext* context, const v1::ListRequest* request,
+                    v1::ListResponse* response) override {
+    return Guard(*context, "List", [&]() -> absl::Status {
       const int size = request->page_size() == 0 ? kDefaultPageSize : request->page_size();
       if (size < 0 || size > kMaxPageSize)
-        return absl::InvalidArgumentError(absl::StrCat("page_size: expected 0 to ", kMaxPageSize, ", got ", size));
+        return absl::InvalidArgumentError(
+            absl::StrCat("page_size: expected 0 to ", kMaxPageSize, ", got ", size));
       std::optional<EditState> state;
       switch (request->state()) {
-        case v1::EDIT_STATE_UNSPECIFIED: break;
-        case v1::QUEUED: state = EditState::kQueued; break;
-        case v1::RUNNING: state = EditState::kRunning; break;
-        case v1::SUCCEEDED: state = EditState::kSucceeded; break;
-        case v1::FAILED: state = EditState::kFailed; break;
-        case v1::CANCELLED: state = EditState::kCancelled; break;
-        default: return absl::InvalidArgumentError(absl::StrCat("state: unknown value ", request->state()));
+        case v1::EDIT_STATE_UNSPECIFIED:
+          break;
+        case v1::QUEUED:
+          state = EditState::kQueued;
+          break;
+        case v1::RUNNING:
+          state = EditState::kRunning;
+          break;
+        case v1::SUCCEEDED:
+          state = EditState::kSucceeded;
+          break;
+        case v1::FAILED:
+          state = EditState::kFailed;
+          break;
+        case v1::CANCELLED:
+          state = EditState::kCancelled;
+          break;
+        default:
+          return absl::InvalidArgumentError(
+              absl::StrCat("state: unknown value ", request->state()));
       }
       // One more than asked tells whether another page follows.
-      ASSIGN_OR_RETURN(std::vector<EditView> views, scheduler_->List(state, size + 1, request->page_token()));
+      ASSIGN_OR_RETURN(std::vector<EditView> views,
+                       scheduler_->List(state, size + 1, request->page_token()));
       const bool more = int(views.size()) > size;
       if (more) views.resize(size);
       for (const EditView& v : views) ToProto(v, response->add_edits());
@@ -176,9 +208,14 @@ class EditServiceImpl final : public v1::EditService::Service {
   }
 
  private:
+  // Authenticates the call, then runs it as in flight unless the server is draining.
   template <typename F>
-  grpc::Status Guard(F&& body) {
-    if (!calls_->Enter()) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "coordinator is shutting down");
+  grpc::Status Guard(const grpc::ServerContext& context, const char* method, F&& body) {
+    if (absl::Status auth = CheckBearerToken(context, tokens_, method); !auth.ok()) {
+      return ToGrpc(auth);
+    }
+    if (!calls_->Enter())
+      return grpc::Status(grpc::StatusCode::UNAVAILABLE, "coordinator is shutting down");
     const absl::Status status = body();
     calls_->Exit();
     return ToGrpc(status);
@@ -186,6 +223,7 @@ class EditServiceImpl final : public v1::EditService::Service {
 
   EditScheduler* scheduler_;
   CallTracker* calls_;
+  const std::vector<std::string> tokens_;
 };
 
 }  // namespace
@@ -206,21 +244,27 @@ CoordinatorServer::CoordinatorServer(EditScheduler* scheduler) : impl_(std::make
 
 CoordinatorServer::~CoordinatorServer() { Shutdown(); }
 
-absl::StatusOr<int> CoordinatorServer::Start(const std::string& address, const CoordinatorServerOptions& options) {
-  if (impl_->server != nullptr) return absl::FailedPreconditionError("coordinator: already started");
+absl::StatusOr<int> CoordinatorServer::Start(const std::string& address,
+                                             const CoordinatorServerOptions& options) {
+  if (impl_->server != nullptr)
+    return absl::FailedPreconditionError("coordinator: already started");
+  ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials,
+                   ServerCredentials(options.tls));
   impl_->options = options;
-  impl_->service = std::make_unique<EditServiceImpl>(impl_->scheduler, &impl_->calls);
+  impl_->service =
+      std::make_unique<EditServiceImpl>(impl_->scheduler, &impl_->calls, options.bearer_tokens);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(address, credentials, &port);
   builder.RegisterService(impl_->service.get());
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
   impl_->server = builder.BuildAndStart();
   if (impl_->server == nullptr || port == 0)
-    return absl::UnavailableError(absl::StrCat("coordinator: cannot listen on ", address));
+    return absl::UnavailableError(absl::StrCat("coordinator: cannot listen on ", address,
+                                               options.tls.enabled() ? kTlsListenHint : ""));
   if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
     health->SetServingStatus("", true);
     health->SetServingStatus(paintbrush::v1::EditService::service_full_name(), true);
@@ -233,7 +277,8 @@ absl::StatusOr<int> CoordinatorServer::Start(const std::string& address, const C
 void CoordinatorServer::Shutdown() {
   if (impl_->shutdown_started.exchange(true)) return Wait();
   if (impl_->server != nullptr) {
-    if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) health->Shutdown();
+    if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService())
+      health->Shutdown();
     impl_->calls.Drain(impl_->options.drain_grace);
     impl_->server->Shutdown(absl::ToChronoTime(absl::Now()));
     impl_->server->Wait();

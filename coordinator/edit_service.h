@@ -1,12 +1,14 @@
 /** @file edit_service.h
  *  @brief The coordinator's gRPC front (paintbrush.v1.EditService: Submit, Get, Watch, Cancel,
- *  List) over an EditScheduler, with grpc.health.v1. */
+ *  List) over an EditScheduler, with grpc.health.v1; optionally TLS and bearer tokens. */
 #pragma once
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "absl/time/time.h"
+#include "common/grpc_security.h"
 #include "common/status.h"
 #include "coordinator/edit_scheduler.h"
 
@@ -17,12 +19,18 @@ struct CoordinatorServerOptions {
   int max_message_bytes = 512 << 20;
   /// After the listener closes, how long in-flight calls may take before they are cancelled.
   absl::Duration drain_grace = absl::Seconds(10);
+  /// Certificate and key of the listener (empty: plaintext); with ca_file and
+  /// require_client_cert, only clients with a certificate from that CA get in (mutual TLS).
+  TlsOptions tls;
+  /// EditService calls must carry "authorization: Bearer T" with T one of these (empty: no
+  /// check). Health and reflection stay open.
+  std::vector<std::string> bearer_tokens;
 };
 
 class CoordinatorServer {
  public:
   explicit CoordinatorServer(EditScheduler* scheduler);  // not owned
-  ~CoordinatorServer();  // Shutdown()
+  ~CoordinatorServer();                                  // Shutdown()
   CoordinatorServer(const CoordinatorServer&) = delete;
   CoordinatorServer& operator=(const CoordinatorServer&) = delete;
 

@@ -30,13 +30,4 @@ add_library(pb_renderer_service STATIC
   renderer_client.cc
 )
 target_link_libraries(pb_renderer_service PUBLIC pb_model pb_coordinator pb_scorer_service pb_proto
-  gRPC::grpc++ PRIVATE prometheus-cpp::pull prometheus-cpp::core)
-# paintbrush_build_info{version,git_sha}, as the scorer's (the sha is the one at configure time).
-execute_process(COMMAND git rev-parse --short=12 HEAD
-  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-  OUTPUT_VARIABLE pb_renderer_git_sha OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT pb_renderer_git_sha)
-  set(pb_renderer_git_sha unknown)
-endif()
-set_source_files_properties(renderer_metrics.cc PROPERTIES COMPILE_DEFINITIONS
-  "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_renderer_git_sha}\"")
+  gRPC::grpc++ PRIVATE pb_metrics prometheus-cpp::core)

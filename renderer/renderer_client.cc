@@ -97,12 +97,17 @@ absl::StatusOr<std::unique_ptr<RemoteRenderer>> RemoteRenderer::Open(
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(options.max_message_bytes);
   args.SetMaxSendMessageSize(options.max_message_bytes);
+  absl::StatusOr<std::shared_ptr<grpc::Channel>> channel =
+      MakeChannel(target, options.tls, std::move(args));
+  if (!channel.ok()) {
+    return CallError(channel.status().code(), target, "Open", spec.edit_id,
+                     channel.status().message());
+  }
   auto impl = std::make_unique<Impl>();
   impl->target = target;
   impl->edit_id = spec.edit_id;
   impl->options = options;
-  impl->stub = v1::Renderer::NewStub(
-      grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args));
+  impl->stub = v1::Renderer::NewStub(*std::move(channel));
 
   v1::OpenRequest request;
   request.set_edit_id(spec.edit_id);

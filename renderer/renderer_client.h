@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "absl/time/time.h"
+#include "common/grpc_security.h"
 #include "common/status.h"
 #include "renderer/camera.h"
 #include "renderer/edit_model.h"
@@ -25,6 +26,9 @@ struct RendererClientOptions {
   absl::Duration export_timeout = absl::Seconds(300);
   /// Largest message sent or received; match the server's (RendererServerOptions).
   int max_message_bytes = 256 << 20;
+  /// CA that verifies the renderer (empty: plaintext), and this client's own certificate and
+  /// key for renderers that require mutual TLS. The files are read at each Open.
+  TlsOptions tls;
 };
 
 /// What Open sends: the EditConfig JSON and, optionally, the mesh file and a checkpoint.

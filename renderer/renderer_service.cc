@@ -578,6 +578,8 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
     return absl::InvalidArgumentError(
         absl::StrCat("memory_budget_bytes: expected > 0, got ", options.memory_budget_bytes));
   }
+  ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials,
+                   ServerCredentials(options.tls));
   impl_->options = options;
   impl_->state = std::make_unique<ServerState>(options.memory_budget_bytes);
   impl_->service =
@@ -588,7 +590,7 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(address, credentials, &port);
   builder.RegisterService(impl_->service.get());
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
@@ -599,7 +601,8 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
   if (impl_->server == nullptr || port == 0) {
     impl_->server.reset();
     impl_->state->metrics.StopExposer();
-    return absl::UnavailableError(absl::StrCat("address: cannot listen on ", address));
+    return absl::UnavailableError(absl::StrCat("address: cannot listen on ", address,
+                                               options.tls.enabled() ? kTlsListenHint : ""));
   }
   if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
     health->SetServingStatus("", true);

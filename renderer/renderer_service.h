@@ -9,6 +9,7 @@
 #include <string>
 
 #include "absl/time/time.h"
+#include "common/grpc_security.h"
 #include "common/status.h"
 #include "renderer/renderer_metrics.h"
 
@@ -24,6 +25,9 @@ struct RendererServerOptions {
   absl::Duration drain_grace = absl::Seconds(25);
   /// "host:port" for GET /metrics; empty serves no metrics endpoint.
   std::string metrics_address;
+  /// Certificate and key of the listener (empty: plaintext); with ca_file and
+  /// require_client_cert, only clients with a certificate from that CA get in (mutual TLS).
+  TlsOptions tls;
 };
 
 class RendererServer {

@@ -31,14 +31,5 @@ add_library(pb_scorer_service STATIC
   scorer_metrics.cc
   scorer_client.cc
 )
-target_link_libraries(pb_scorer_service PUBLIC pb_scorer pb_proto gRPC::grpc++
-  prometheus-cpp::pull prometheus-cpp::core absl::synchronization absl::time)
-# paintbrush_build_info{version,git_sha}; the sha is the one at configure time.
-execute_process(COMMAND git rev-parse --short=12 HEAD
-  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-  OUTPUT_VARIABLE pb_git_sha OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT pb_git_sha)
-  set(pb_git_sha unknown)
-endif()
-set_source_files_properties(scorer_metrics.cc PROPERTIES COMPILE_DEFINITIONS
-  "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_git_sha}\"")
+target_link_libraries(pb_scorer_service PUBLIC pb_scorer pb_proto pb_grpc_security gRPC::grpc++
+  pb_metrics prometheus-cpp::core absl::synchronization absl::time)

@@ -41,6 +41,17 @@ absl::Status FromGrpcStatus(const grpc::Status& status, const std::string& targe
                       absl::StrCat("scorer ", target, ": ", status.error_message()));
 }
 
+// Calls wait for a connection (waitForReady), so one that never came ends in a bare "Deadline
+// Exceeded"; say what usually keeps it from coming.
+std::string NoConnectionHint(grpc::Channel& channel, const ClientOptions& options) {
+  if (channel.GetState(/*try_to_connect=*/false) != GRPC_CHANNEL_TRANSIENT_FAILURE) return "";
+  return options.tls.enabled()
+             ? " (no connection: the scorer is down or unreachable, or the TLS handshake failed; "
+               "check --tls-ca and the client certificate)"
+             : " (no connection: the scorer is down or unreachable, or it serves TLS to this "
+               "plaintext client)";
+}
+
 absl::StatusOr<StageInfo> InfoFromMessage(const v1::InfoResponse& message,
                                           const std::string& target) {
   StageInfo info;
@@ -144,8 +155,8 @@ class RemoteStage final : public CascadeStage {
       last = FromGrpcStatus(stub_->Score(&context, message, response), target_);
       if (!Retryable(last)) return last;
     }
-    return absl::Status(last.code(), absl::StrCat(last.message(), " (after ", std::max(1, options_.attempts),
-                                                  " attempts)"));
+    return absl::Status(last.code(), absl::StrCat(last.message(), " (after ",
+                                                  std::max(1, options_.attempts), " attempts)"));
   }
 
   absl::Status Encode(const ScoreRequest& request, v1::ScoreRequest* message) const {
@@ -216,8 +227,8 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> ConnectScorer(const std::string& t
                         absl::StartsWith(target, "ipv6:");
   args.SetServiceConfigJSON(
       absl::StrCat("{", balanced ? kBalancingConfig : "", kMethodConfig, "}"));
-  std::shared_ptr<grpc::Channel> channel =
-      grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  ASSIGN_OR_RETURN(std::shared_ptr<grpc::Channel> channel,
+                   MakeChannel(target, options.tls, std::move(args)));
   std::unique_ptr<v1::Scorer::Stub> stub = v1::Scorer::NewStub(channel);
 
   const absl::Time deadline = absl::Now() + options.connect_timeout;
@@ -230,10 +241,11 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> ConnectScorer(const std::string& t
     if (status.ok()) break;
     // UNAVAILABLE: still loading (or no replica yet); anything else will not get better.
     if (status.error_code() != grpc::StatusCode::UNAVAILABLE || absl::Now() + backoff >= deadline) {
-      return absl::Status(absl::StatusCode(int(status.error_code())),
-                          absl::StrCat("scorer ", target, ": no ready scorer within ",
-                                       absl::FormatDuration(options.connect_timeout), ": ",
-                                       status.error_message()));
+      return absl::Status(
+          absl::StatusCode(int(status.error_code())),
+          absl::StrCat("scorer ", target, ": no ready scorer within ",
+                       absl::FormatDuration(options.connect_timeout), ": ", status.error_message(),
+                       NoConnectionHint(*channel, options)));
     }
     absl::SleepFor(backoff);
     backoff = std::min(2 * backoff, kMaxConnectBackoff);

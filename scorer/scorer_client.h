@@ -8,6 +8,7 @@
 #include <string>
 
 #include "absl/time/time.h"
+#include "common/grpc_security.h"
 #include "common/status.h"
 #include "scorer/cascade_stage.h"
 
@@ -33,6 +34,9 @@ struct ClientOptions {
   bool float16_images = false;
   /// Ask for float16 residuals.
   bool float16_residuals = false;
+  /// CA that verifies the scorers (empty: plaintext), and this client's own certificate and key
+  /// for scorers that require mutual TLS.
+  TlsOptions tls;
 };
 
 /// Connects to the scorer at `target` (a gRPC target: "host:port", "dns:///name:port", ...)

@@ -1,24 +1,14 @@
 #include "scorer/scorer_metrics.h"
 
 #include <prometheus/counter.h>
-#include <prometheus/exposer.h>
 #include <prometheus/gauge.h>
 #include <prometheus/histogram.h>
 #include <prometheus/registry.h>
-#include <prometheus/text_serializer.h>
 
 #include <array>
-#include <exception>
-#include <mutex>
 
 #include "absl/strings/str_cat.h"
-
-#ifndef PB_VERSION
-#define PB_VERSION "unknown"
-#endif
-#ifndef PB_GIT_SHA
-#define PB_GIT_SHA "unknown"
-#endif
+#include "common/metrics_endpoint.h"
 
 namespace pb {
 namespace {
@@ -49,8 +39,7 @@ struct ScorerMetrics::Impl {
   prometheus::Histogram* compute_duration = nullptr;
   prometheus::Histogram* batch_size = nullptr;
   prometheus::Gauge* pending = nullptr;
-  std::mutex exposer_mutex;
-  std::unique_ptr<prometheus::Exposer> exposer;
+  MetricsEndpoint endpoint;  // last: stops serving before the metrics go
 };
 
 ScorerMetrics::ScorerMetrics(int stage) : impl_(std::make_unique<Impl>()) {
@@ -86,43 +75,16 @@ ScorerMetrics::ScorerMetrics(int stage) : impl_(std::make_unique<Impl>()) {
                         .Help("Score calls accepted and not yet answered.")
                         .Register(registry)
                         .Add(labels);
-  prometheus::BuildGauge()
-      .Name("paintbrush_build_info")
-      .Help("Build of this binary; the value is always 1.")
-      .Register(registry)
-      .Add({{"version", PB_VERSION}, {"git_sha", PB_GIT_SHA}})
-      .Set(1);
+  RegisterBuildInfo(registry);
 }
 
-ScorerMetrics::~ScorerMetrics() { StopExposer(); }
+ScorerMetrics::~ScorerMetrics() = default;
 
 absl::StatusOr<int> ScorerMetrics::Expose(const std::string& address) {
-  std::lock_guard<std::mutex> lock(impl_->exposer_mutex);
-  if (impl_->exposer != nullptr) {
-    return absl::FailedPreconditionError("metrics: already exposed");
-  }
-  // civetweb reports a bind failure by throwing from the Exposer's constructor.
-  try {
-    impl_->exposer = std::make_unique<prometheus::Exposer>(address, /*num_threads=*/2);
-  } catch (const std::exception& e) {
-    return absl::UnavailableError(
-        absl::StrCat("metrics: cannot serve on ", address, ": ", e.what()));
-  }
-  impl_->exposer->RegisterCollectable(impl_->registry);
-  const std::vector<int> ports = impl_->exposer->GetListeningPorts();
-  if (ports.empty()) {
-    return absl::InternalError(absl::StrCat("metrics: no port bound on ", address));
-  }
-  return ports.front();
+  return impl_->endpoint.Expose(address, impl_->registry);
 }
 
-void ScorerMetrics::StopExposer() {
-  std::unique_ptr<prometheus::Exposer> exposer;
-  {
-    std::lock_guard<std::mutex> lock(impl_->exposer_mutex);
-    exposer = std::move(impl_->exposer);
-  }
-}
+void ScorerMetrics::StopExposer() { impl_->endpoint.Stop(); }
 
 void ScorerMetrics::RecordRequest(absl::StatusCode code, absl::Duration duration) {
   const int index =
@@ -140,8 +102,6 @@ void ScorerMetrics::RecordBatch(int views) { impl_->batch_size->Observe(views); 
 
 void ScorerMetrics::AddPending(int delta) { impl_->pending->Increment(delta); }
 
-std::string ScorerMetrics::Text() const {
-  return prometheus::TextSerializer().Serialize(impl_->registry->Collect());
-}
+std::string ScorerMetrics::Text() const { return MetricsText(*impl_->registry); }
 
 }  // namespace pb

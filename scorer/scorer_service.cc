@@ -306,6 +306,8 @@ absl::StatusOr<int> ScorerServer::Start(const std::string& address,
     return absl::InvalidArgumentError(
         absl::StrCat("max_message_bytes: expected > 0, got ", options.max_message_bytes));
   }
+  ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials,
+                   ServerCredentials(options.tls));
   impl_->options = options;
   impl_->metrics = std::make_unique<ScorerMetrics>(options.stage);
   impl_->state.metrics = impl_->metrics.get();
@@ -318,7 +320,7 @@ absl::StatusOr<int> ScorerServer::Start(const std::string& address,
   impl_->service = std::make_unique<ScorerService>(&impl_->state);
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(address, credentials, &port);
   builder.RegisterService(impl_->service.get());
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
@@ -330,7 +332,8 @@ absl::StatusOr<int> ScorerServer::Start(const std::string& address,
   impl_->server = builder.BuildAndStart();
   if (impl_->server == nullptr || port == 0) {
     impl_->server.reset();
-    return absl::UnavailableError(absl::StrCat("address: cannot listen on ", address));
+    return absl::UnavailableError(absl::StrCat("address: cannot listen on ", address,
+                                               options.tls.enabled() ? kTlsListenHint : ""));
   }
   impl_->SetHealth(false);
   impl_->load_thread = std::thread([impl = impl_.get()] { impl->Load(); });

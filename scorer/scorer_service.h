@@ -9,6 +9,7 @@
 #include <string>
 
 #include "absl/time/time.h"
+#include "common/grpc_security.h"
 #include "common/status.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/dynamic_batcher.h"
@@ -30,6 +31,9 @@ struct ScorerServerOptions {
   absl::Duration drain_notice = absl::ZeroDuration();
   /// After the listener closes, how long in-flight calls may take before they are cancelled.
   absl::Duration drain_grace = absl::Seconds(25);
+  /// Certificate and key of the listener (empty: plaintext); with ca_file and
+  /// require_client_cert, only clients with a certificate from that CA get in (mutual TLS).
+  TlsOptions tls;
 };
 
 /// Creates the backend; runs on a background thread so the server answers health checks

@@ -1,9 +1,20 @@
 include(GoogleTest)
 
-# Helpers shared by several suites (running real peer tools).
-add_library(pb_test_support STATIC support/run_command.cc support/scratch_dir.cc)
+# Helpers shared by several suites: scratch folders, real peer tools, `paintbrush` service
+# children, loopback HTTP scrapes; the gRPC health probes apart, for the suites with gRPC.
+add_library(pb_test_support STATIC
+  support/run_command.cc
+  support/scratch_dir.cc
+  support/child_process.cc
+  support/loopback.cc
+  support/prometheus_text.cc
+)
 target_include_directories(pb_test_support PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(pb_test_support PUBLIC GTest::gtest)
+target_link_libraries(pb_test_support PUBLIC GTest::gtest absl::strings absl::time)
+target_compile_definitions(pb_test_support PRIVATE PB_BINARY_DIR="${PROJECT_BINARY_DIR}")
+add_library(pb_test_support_grpc STATIC support/health_check.cc)
+target_link_libraries(pb_test_support_grpc PUBLIC pb_test_support absl::time
+  PRIVATE pb_proto gRPC::grpc++ absl::status)
 
 # One test executable per folder; each folder links the library it tests.
 function(pb_test_suite name folder)
@@ -22,7 +33,7 @@ function(pb_test_suite name folder)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES LABELS ${folder})
 endfunction()
 
-pb_test_suite(common_tests common pb_common)
+pb_test_suite(common_tests common pb_common pb_metrics prometheus-cpp::core)
 pb_test_suite(geometry_tests geometry pb_geometry)
 pb_test_suite(scorer_tests scorer pb_scorer)
 pb_test_suite(torchscript_tests torchscript pb_scorer_torch torch)
@@ -30,13 +41,15 @@ pb_test_suite(model_tests model pb_model torch)
 pb_test_suite(coordinator_tests coordinator pb_coordinator torch nlohmann_json::nlohmann_json)
 pb_test_suite(job_store_tests job_store pb_job_store)
 # The renderer service over loopback, against an in-process EditModel.
-pb_test_suite(renderer_service_tests renderer_service pb_renderer_service pb_thread_stack_fix)
+pb_test_suite(renderer_service_tests renderer_service pb_renderer_service pb_thread_stack_fix
+  pb_test_support_grpc)
 if(TARGET renderer_service_tests)
   add_dependencies(renderer_service_tests paintbrush)
 endif()
 # Scorer service over loopback sockets; some tests run the real `paintbrush scorer`,
 # a Python client and promtool against it.
-pb_test_suite(service_tests service pb_scorer_service pb_thread_stack_fix nlohmann_json::nlohmann_json)
+pb_test_suite(service_tests service pb_scorer_service pb_thread_stack_fix nlohmann_json::nlohmann_json
+  pb_test_support_grpc)
 if(TARGET service_tests)
   add_dependencies(service_tests paintbrush)
 endif()
@@ -50,6 +63,12 @@ pb_test_suite(distributed_tests distributed pb_proto gRPC::grpc++ nlohmann_json:
 if(TARGET distributed_tests)
   add_dependencies(distributed_tests paintbrush)
 endif()
+# TLS, mutual TLS and bearer tokens on every link: in-process servers on loopback with
+# certificates the tests make with the openssl CLI, and the real processes.
+pb_test_suite(security_tests security pb_coordinator_service pb_proto gRPC::grpc++)
+if(TARGET security_tests)
+  add_dependencies(security_tests paintbrush)
+endif()
 # The Kubernetes manifests (k8s/) and the Dockerfile, rendered with `kubectl kustomize` and
 # checked against the schemas and the real binary; the self-test mutates copies to prove the
 # checker fails on each kind of breakage. Both exit 77 (skipped) without kubectl or PyYAML/jsonschema.
@@ -59,3 +78,13 @@ add_test(NAME k8s_manifests COMMAND ${pb_k8s_check})
 add_test(NAME k8s_manifests_self_test COMMAND ${pb_k8s_check} --self-test)
 set_tests_properties(k8s_manifests k8s_manifests_self_test PROPERTIES
   LABELS k8s SKIP_RETURN_CODE 77 TIMEOUT 120)
+# The Grafana dashboard and the Prometheus scrape config (k8s/dashboards/) against the real
+# processes, Debian's prometheus and promtool; the self-test proves the checker catches a misspelt
+# metric, a wrong label, broken relabel rules and more. Both exit 77 (skipped) without
+# prometheus or PyYAML.
+set(pb_dashboards_check /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/dashboards/check_dashboards.py
+  --binary $<TARGET_FILE:paintbrush> --shared ${PROJECT_SOURCE_DIR}/../shared)
+add_test(NAME dashboards COMMAND ${pb_dashboards_check})
+add_test(NAME dashboards_self_test COMMAND ${pb_dashboards_check} --self-test)
+set_tests_properties(dashboards dashboards_self_test PROPERTIES
+  LABELS dashboards SKIP_RETURN_CODE 77 TIMEOUT 300)

@@ -40,12 +40,16 @@ scrape_configs:
         target_label: __metrics_path__
       # Role pod yields one target per declared container port; all of them are rewritten to
       # the annotated port here, and Prometheus merges the identical targets into one.
-      - source_labels: [__meta_kubernetes_pod_annotation_prometheus_io_port, __meta_kubernetes_pod_ip]
+      - source_labels:
+          - __meta_kubernetes_pod_annotation_prometheus_io_port
+          - __meta_kubernetes_pod_ip
         action: replace
         regex: (\d+);(\d+\.\d+\.\d+\.\d+)
         replacement: $2:$1
         target_label: __address__
-      - source_labels: [__meta_kubernetes_pod_annotation_prometheus_io_port, __meta_kubernetes_pod_ip]
+      - source_labels:
+          - __meta_kubernetes_pod_annotation_prometheus_io_port
+          - __meta_kubernetes_pod_ip
         action: replace
         regex: (\d+);([0-9A-Fa-f]*:[0-9A-Fa-f:.]*)
         replacement: "[$2]:$1"

@@ -2,8 +2,6 @@
 // on loopback (or in a network namespace), and a gRPC client of the coordinator.
 #pragma once
 
-#include <sys/types.h>
-
 #include <map>
 #include <memory>
 #include <string>
@@ -11,37 +9,9 @@
 
 #include "absl/time/time.h"
 #include "paintbrush/v1/coordinator.grpc.pb.h"
+#include "tests/support/child_process.h"
 
 namespace pb::test {
-
-/// A `paintbrush <argv...>` child whose first stdout line is "<what> listening on HOST:PORT
-/// metrics HOST:MPORT"; stderr goes to `log_path`. Killed (SIGKILL) with the object.
-class ServiceProcess {
- public:
-  /// `prefix`: words before the binary (e.g. {"ip", "netns", "exec", "ns1"}).
-  ServiceProcess(const std::vector<std::string>& args, const std::string& log_path,
-                 const std::vector<std::string>& prefix = {});
-  ~ServiceProcess();
-  ServiceProcess(const ServiceProcess&) = delete;
-  ServiceProcess& operator=(const ServiceProcess&) = delete;
-
-  /// Waits for the listening line; false (and the log in the failure message) otherwise.
-  bool AwaitListening(absl::Duration timeout);
-  /// "HOST:PORT" of the gRPC listener, and the metrics port.
-  const std::string& address() const { return address_; }
-  int metrics_port() const { return metrics_port_; }
-  void Signal(int signal);
-  /// The exit code, or -1 when it did not exit within `timeout` (or died of a signal).
-  int AwaitExit(absl::Duration timeout);
-  std::string Log() const;
-
- private:
-  pid_t pid_ = -1;
-  int stdout_fd_ = -1;
-  bool exited_ = false;
-  std::string address_, log_path_;
-  int metrics_port_ = -1;
-};
 
 /// The flags of a tiny, fast edit (16/32 px stages, width-16 fields) with `steps` steps; the
 /// scorers must serve 16 and 32 px.
@@ -60,9 +30,11 @@ class Cluster {
 
   /// Starts (or restarts) the coordinator over the same data folder.
   bool StartCoordinator();
-  ServiceProcess& coordinator() { return *coordinator_; }
-  std::vector<std::unique_ptr<ServiceProcess>>& stage(int s) { return s == 1 ? stage1_ : stage2_; }
-  std::vector<std::unique_ptr<ServiceProcess>>& renderers() { return renderers_; }
+  test_support::ChildProcess& coordinator() { return *coordinator_; }
+  std::vector<std::unique_ptr<test_support::ChildProcess>>& stage(int s) {
+    return s == 1 ? stage1_ : stage2_;
+  }
+  std::vector<std::unique_ptr<test_support::ChildProcess>>& renderers() { return renderers_; }
   /// Extra stage-1 address (e.g. a replica in a namespace) given to the next StartCoordinator.
   void AddStage1Address(const std::string& address) { extra_stage1_.push_back(address); }
   std::string data_dir() const { return dir_ + "/data"; }
@@ -70,23 +42,24 @@ class Cluster {
   paintbrush::v1::EditService::Stub& client();
 
  private:
-  std::string Addresses(const std::vector<std::unique_ptr<ServiceProcess>>& ps) const;
+  std::string Addresses(const std::vector<std::unique_ptr<test_support::ChildProcess>>& ps) const;
   std::string dir_;
   Options options_;
   bool ok_ = false;
   int coordinator_starts_ = 0;
-  std::vector<std::unique_ptr<ServiceProcess>> stage1_, stage2_, renderers_;
+  std::vector<std::unique_ptr<test_support::ChildProcess>> stage1_, stage2_, renderers_;
   std::vector<std::string> extra_stage1_;
-  std::unique_ptr<ServiceProcess> coordinator_;
+  std::unique_ptr<test_support::ChildProcess> coordinator_;
   std::unique_ptr<paintbrush::v1::EditService::Stub> stub_;
 };
 
 /// Get of `id` (deadline 10 s); the status, or a default one with state UNSPECIFIED.
-paintbrush::v1::EditStatus GetStatus(paintbrush::v1::EditService::Stub& stub, const std::string& id);
+paintbrush::v1::EditStatus GetStatus(paintbrush::v1::EditService::Stub& stub,
+                                     const std::string& id);
 /// Polls Get until `done(status)` or `timeout`; returns the last status.
 template <typename F>
-paintbrush::v1::EditStatus AwaitStatus(paintbrush::v1::EditService::Stub& stub, const std::string& id, F done,
-                                       absl::Duration timeout) {
+paintbrush::v1::EditStatus AwaitStatus(paintbrush::v1::EditService::Stub& stub,
+                                       const std::string& id, F done, absl::Duration timeout) {
   const absl::Time deadline = absl::Now() + timeout;
   paintbrush::v1::EditStatus s = GetStatus(stub, id);
   while (!done(s) && absl::Now() < deadline) {

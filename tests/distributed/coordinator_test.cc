@@ -7,7 +7,9 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -230,7 +232,7 @@ TEST_F(Distributed, EditSurvivesANetworkCutToOneScorerHost) {
   } cleanup{ns, host_if};
   if (status != 0) GTEST_SKIP() << "needs root and iproute2 network namespaces: " << setup;
 
-  ServiceProcess remote({"scorer", "--host", subnet + "2", "--stage", "1", "--resolution", "16"},
+  test_support::ChildProcess remote({"scorer", "--host", subnet + "2", "--stage", "1", "--resolution", "16"},
                         dir_ / "stage1-netns.log", {"ip", "netns", "exec", ns});
   ASSERT_TRUE(remote.AwaitListening(absl::Seconds(60))) << remote.Log();
   Cluster::Options options;
@@ -328,6 +330,41 @@ TEST_F(Distributed, EightEditsAtOnceAndCancellingOneLeavesTheOthers) {
   ASSERT_TRUE(cluster.client().List(&context, cancelled, &response).ok());
   ASSERT_EQ(response.edits_size(), 1);
   EXPECT_EQ(response.edits(0).edit_id(), ids[3]);
+}
+
+// An independent client (Python grpcio, messages generated from the .proto files at run time)
+// submits an uploaded mesh, watches, fetches the files and lists the edits.
+TEST_F(Distributed, PythonGrpcClientDrivesTheEditService) {
+  Cluster::Options options;
+  options.replicas_per_stage = 1;
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string config = dir_.Write("tiny.json", TinyEditConfig(12, 4));
+  int status = -1;
+  const std::string out =
+      RunCommand(absl::StrCat("/usr/bin/python3 " PB_SOURCE_DIR "/tests/distributed/python_edit_client.py --target ",
+                              cluster.coordinator().address(), " --proto-root " PB_SOURCE_DIR "/proto --config ", config),
+                 &status);
+  ASSERT_EQ(status, 0) << out;
+  const nlohmann::json seen = nlohmann::json::parse(out.substr(out.find('{')), nullptr, false);
+  ASSERT_TRUE(seen.is_object()) << out;
+  EXPECT_EQ(seen["submitted"], "from-python");
+  EXPECT_EQ(seen["state"], "SUCCEEDED");
+  EXPECT_EQ(seen["watch_last_state"], "SUCCEEDED");
+  const std::vector<int> steps = seen["watch_steps"];
+  ASSERT_FALSE(steps.empty());
+  EXPECT_TRUE(std::is_sorted(steps.begin(), steps.end()));
+  EXPECT_EQ(steps.back(), 12);
+  EXPECT_EQ(seen["glb_magic"], "glTF");
+  for (const char* name : {"localization.exr", "texture.png", "result.glb", "edit.json"})
+    EXPECT_GT(seen["files"].value(name, 0), 0) << name;
+  EXPECT_EQ(seen["files"]["result.glb"].get<int64_t>(),
+            int64_t(fs::file_size(EditDir(cluster, "from-python") + "/result.glb")));
+  EXPECT_EQ(seen["listed"], nlohmann::json::array({"from-python"}));
+  EXPECT_EQ(seen["missing"], "NOT_FOUND");
+  EXPECT_EQ(seen["bad_submit"], "INVALID_ARGUMENT");
+  EXPECT_NE(seen["bad_submit_message"].get<std::string>().find("stepz"), std::string::npos);
 }
 
 TEST_F(Distributed, BadSpecsAreRefusedAtSubmitAndLeaveNothing) {

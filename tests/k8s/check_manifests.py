@@ -3,7 +3,8 @@
 
     check_manifests.py --binary build/paintbrush --shared ../shared [--k8s DIR] [--self-test]
 
-For each kustomization (base, overlays/cpu, overlays/gpu, batch, monitoring):
+For each kustomization (base, overlays/cpu, overlays/gpu, batch, monitoring, and both overlays
+with the optional components/tls applied on top):
   * `kubectl kustomize` renders it;
   * every object validates against the vendored Kubernetes 1.32 schemas, strict
     (../shared/k8s-schemas/validate.py, unknown kinds fail);
@@ -16,6 +17,9 @@ For each kustomization (base, overlays/cpu, overlays/gpu, batch, monitoring):
     exist, HPAs target a Deployment that leaves replicas to them and scale on a metric the
     adapter rules derive from a series the scorer really exports, PDBs and NetworkPolicies
     select existing pods;
+  * TLS (components/tls): a client of a TLS server trusts a CA (--tls-ca), a client of a server
+    that wants client certificates has one, certificate, key and token files are in mounted
+    Secrets, and TLS servers have no kubelet gRPC probes (those speak plaintext);
   * the network policies allow exactly the intended paths (coordinator -> renderer and scorer
     gRPC, batch edits -> scorer gRPC, Prometheus -> metrics, anyone -> coordinator gRPC);
   * pods meet the restricted Pod Security Standard, run as the Dockerfile's uid and have
@@ -28,6 +32,7 @@ Exit status: 0 all good, 1 problems (each printed as "FAIL ..."), 77 skipped (a 
 """
 
 import argparse
+import atexit
 import concurrent.futures
 import glob
 import hashlib
@@ -52,7 +57,13 @@ except ImportError:
     yaml = None
 
 SKIP = 77
-TREES = ["base", "overlays/cpu", "overlays/gpu", "batch", "monitoring"]
+# An overlay with components applied on top of it, rendered through a temporary kustomization:
+# name -> (overlay, components), all relative to k8s/.
+COMPOSED = {
+    "overlays/cpu+components/tls": ("overlays/cpu", ["components/tls"]),
+    "overlays/gpu+components/tls": ("overlays/gpu", ["components/tls"]),
+}
+TREES = ["base", "overlays/cpu", "overlays/gpu", "batch", "monitoring"] + list(COMPOSED)
 # The batch Job runs next to a deployed stack; its peers are checked against this tree.
 BATCH_COMPANION = "overlays/cpu"
 WORKLOAD_KINDS = {"Deployment", "StatefulSet", "DaemonSet", "Job"}
@@ -64,6 +75,9 @@ PEER_FLAGS = {
     "renderers": ("renderer", None),
 }
 SHELLS = {"sh", "bash", "dash"}
+# Flags naming a certificate, key or token file: they belong in a mounted Secret.
+SECRET_FILE_FLAGS = {"tls-cert", "tls-key", "tls-client-ca", "tls-ca", "tls-client-cert",
+                     "tls-client-key", "token-file"}
 # Libraries of debian:bookworm-slim itself (Essential or apt's own dependencies).
 BASE_IMAGE_PACKAGES = {"libc6", "libc6-i386", "libstdc++6", "libgcc-s1", "zlib1g"}
 PROMETHEUS = {"namespace": "monitoring", "labels": {"app.kubernetes.io/name": "prometheus"}}
@@ -230,6 +244,28 @@ class Schemas:
                 problems.add(tree, "schema: " + " ".join(lines))
 
 
+_COMPOSED_DIRS = {}
+
+
+def tree_dir(k8s_dir, tree):
+    """The kustomization directory of a tree; composed trees get a temporary one (kustomize
+    takes only relative paths, so it points back into k8s_dir relatively)."""
+    if tree not in COMPOSED:
+        return os.path.join(k8s_dir, tree)
+    key = (os.path.realpath(k8s_dir), tree)
+    if key not in _COMPOSED_DIRS:
+        directory = tempfile.mkdtemp(prefix="k8s-composed-")
+        atexit.register(shutil.rmtree, directory, True)
+        overlay, components = COMPOSED[tree]
+        relative = lambda path: os.path.relpath(os.path.join(key[0], path), directory)
+        with open(os.path.join(directory, "kustomization.yaml"), "w", encoding="utf-8") as fh:
+            yaml.safe_dump({"apiVersion": "kustomize.config.k8s.io/v1beta1",
+                            "kind": "Kustomization", "resources": [relative(overlay)],
+                            "components": [relative(c) for c in components]}, fh)
+        _COMPOSED_DIRS[key] = directory
+    return _COMPOSED_DIRS[key]
+
+
 class Renderer:
     """`kubectl kustomize` plus schema validation, cached by the content of the files a
     kustomization reads (the self-test re-renders only what a mutation touched)."""
@@ -262,14 +298,14 @@ class Renderer:
     def render(self, k8s_dir, tree):
         """(objects or None, problems) for one tree."""
         digest = hashlib.sha256()
-        for path in Renderer._inputs(os.path.join(k8s_dir, tree), set()):
+        for path in Renderer._inputs(tree_dir(k8s_dir, tree), set()):
             digest.update(os.path.relpath(path, k8s_dir).encode() + b"\0")
             with open(path, "rb") as fh:
                 digest.update(fh.read() + b"\0")
         key = (tree, digest.hexdigest())
         if key not in self._cache:
             problems = Problems()
-            run = subprocess.run(["kubectl", "kustomize", os.path.join(k8s_dir, tree)],
+            run = subprocess.run(["kubectl", "kustomize", tree_dir(k8s_dir, tree)],
                                  capture_output=True, text=True, timeout=60)
             docs = None
             if run.returncode != 0:
@@ -564,7 +600,7 @@ def check_commands(tree, binary, image_entrypoint, problems, peers):
                 if flag in PEER_FLAGS and value is not None:
                     if call.shell_script is not None:
                         value = shell_expand(value, shell_assignments(call.shell_script, env))
-                    check_peer(where, flag, expand_k8s(value, env), pod, peers, image_entrypoint,
+                    check_peer(where, flag, expand_k8s(value, env), call, peers, image_entrypoint,
                                problems)
 
 
@@ -584,8 +620,10 @@ def check_listen_ports(where, pod, call, env, problems):
                      % (scrape_port, metrics.get("containerPort")))
 
 
-def check_peer(where, flag, value, pod, peers, image_entrypoint, problems):
-    """An address list must name headless Services whose pods run the right process."""
+def check_peer(where, flag, value, call, peers, image_entrypoint, problems):
+    """An address list must name headless Services whose pods run the right process, speaking
+    the same TLS as the client `call`."""
+    pod = call.pod
     wanted_command, wanted_flag = PEER_FLAGS[flag]
     for address in value.split(","):
         target = re.sub(r"^dns:(//[^/]*)?/", "", address)
@@ -610,14 +648,57 @@ def check_peer(where, flag, value, pod, peers, image_entrypoint, problems):
             problems.add(where, "--%s %s: Service %s has no port %s" % (flag, address, name, port))
         tree = next(t for t in peers if t.get("Service", name) is service)
         for peer in tree.pods_matching(spec.get("selector")):
-            calls = invocations(peer, image_entrypoint)
-            ok = any(c.subcommand == wanted_command and
-                     (wanted_flag is None or c.flag(wanted_flag[0]) == wanted_flag[1])
-                     for c in calls)
-            if not ok:
+            servers = [c for c in invocations(peer, image_entrypoint)
+                       if c.subcommand == wanted_command and
+                       (wanted_flag is None or c.flag(wanted_flag[0]) == wanted_flag[1])]
+            if not servers:
                 wanted = wanted_command + (" --%s=%s" % wanted_flag if wanted_flag else "")
                 problems.add(where, "--%s %s: Service %s selects %s, which does not run "
                              "`paintbrush %s`" % (flag, address, name, peer.where, wanted))
+            for server in servers:
+                check_tls_link(where, "--%s %s" % (flag, address), call, server, peer, problems)
+
+
+def has_flag(call, name):
+    return any(flag == name for flag, _ in call.flags())
+
+
+def check_tls_link(where, link, client, server, peer, problems):
+    """Both ends of a link agree on TLS: a CA to verify a TLS server, a certificate for a
+    server that requires one, no TLS towards a plaintext one."""
+    serves_tls, wants_cert = has_flag(server, "tls-cert"), has_flag(server, "tls-client-ca")
+    if serves_tls and not has_flag(client, "tls-ca"):
+        problems.add(where, "%s: %s serves TLS (--tls-cert) but this client has no --tls-ca"
+                     % (link, peer.where))
+    if not serves_tls and has_flag(client, "tls-ca"):
+        problems.add(where, "%s: this client speaks TLS (--tls-ca) but %s serves plaintext"
+                     % (link, peer.where))
+    if wants_cert and not has_flag(client, "tls-client-cert"):
+        problems.add(where, "%s: %s requires client certificates (--tls-client-ca) but this "
+                     "client has no --tls-client-cert" % (link, peer.where))
+
+
+def check_tls_files(tree, image_entrypoint, problems):
+    """Certificates, keys and tokens come from mounted Secrets; TLS servers have no kubelet
+    gRPC probes, which speak plaintext."""
+    for pod in tree.pods:
+        where = "%s %s" % (tree.name, pod.where)
+        secrets = {v["name"] for v in pod.spec.get("volumes") or [] if "secret" in v}
+        for call in invocations(pod, image_entrypoint):
+            mounts = [m for m in call.container.get("volumeMounts") or []
+                      if m.get("name") in secrets]
+            for flag, value in call.flags():
+                if flag not in SECRET_FILE_FLAGS or value is None:
+                    continue
+                inside = [m for m in mounts
+                          if value.startswith(m["mountPath"].rstrip("/") + "/")]
+                if not inside:
+                    problems.add(where, "--%s %s: not in a mounted Secret volume" % (flag, value))
+            if call.subcommand in SERVER_COMMANDS and has_flag(call, "tls-cert"):
+                for kind in ("startupProbe", "readinessProbe", "livenessProbe"):
+                    if "grpc" in (call.container.get(kind) or {}):
+                        problems.add(where, "container %s serves TLS, but its %s is a gRPC probe, "
+                                     "which speaks plaintext" % (call.container["name"], kind))
 
 
 def check_variables(tree, image_entrypoint, problems):
@@ -1087,6 +1168,7 @@ def check_all(k8s_dir, dockerfile_path, binary, renderer, names=TREES):
         check_services(tree, problems)
         check_probes(tree, problems)
         check_commands(tree, binary, image_entrypoint, problems, peers)
+        check_tls_files(tree, image_entrypoint, problems)
         check_variables(tree, image_entrypoint, problems)
         check_references(tree, problems)
         check_security(tree, uid, problems)
@@ -1153,6 +1235,19 @@ MUTATIONS = [
     ("startup window", "k8s/overlays/gpu/coordinator.yaml", "failureThreshold: 370",
      "failureThreshold: 100", "wait 3600 s"),
     ("runtime library", "Dockerfile", "      libyaml-cpp0.7 \\\n", "", "libyaml-cpp"),
+    ("TLS flag", "k8s/components/tls/kustomization.yaml",
+     "value: --tls-client-ca=/etc/paintbrush/tls/ca.crt",
+     "value: --tls-client-cas=/etc/paintbrush/tls/ca.crt", "no flag(s) --tls-client-cas"),
+    ("client certificate", "k8s/components/tls/kustomization.yaml",
+     "      - op: add\n        path: /spec/template/spec/containers/0/args/-\n"
+     "        value: --tls-client-cert=/etc/paintbrush/tls/tls.crt\n", "",
+     "but this client has no --tls-client-cert"),
+    ("key outside Secret", "k8s/components/tls/kustomization.yaml",
+     "          mountPath: /etc/paintbrush/tls\n", "          mountPath: /etc/paintbrush/certs\n",
+     "not in a mounted Secret volume"),
+    ("gRPC probe on TLS", "k8s/components/tls/kustomization.yaml",
+     "      - op: remove\n        path: /spec/template/spec/containers/0/startupProbe/grpc\n", "",
+     "which speaks plaintext"),
 ]
 
 
@@ -1176,7 +1271,7 @@ def self_test(source_root, binary, renderer, baseline):
             # renders. Monitoring (adapter rules) and the batch's companion always take part.
             k8s_dir = os.path.join(root, "k8s")
             users = [t for t in TREES if os.path.realpath(path) in
-                     set(Renderer._inputs(os.path.join(k8s_dir, t), set()))]
+                     set(Renderer._inputs(tree_dir(k8s_dir, t), set()))]
             names = sorted(set(users[:1] + ["monitoring", "batch", BATCH_COMPANION]),
                            key=TREES.index)
             try:
@@ -1248,8 +1343,9 @@ def main():
     except (OSError, subprocess.SubprocessError) as exc:  # e.g. the binary is being relinked
         print("FAIL: cannot run %s or kubectl: %s" % (opts.binary, exc))
         return 1
+    width = max([len(name) for name in trees] + [0])
     for name, tree in trees.items():
-        print("rendered %-14s %3d objects" % (name, len(tree.docs)))
+        print("rendered %-*s %3d objects" % (width, name, len(tree.docs)))
     for line in problems:
         print("FAIL " + line)
     failures = []

@@ -14,6 +14,8 @@
 #include "renderer/renderer_client.h"
 #include "renderer/renderer_service.h"
 #include "tests/renderer_service/renderer_test_util.h"
+#include "tests/support/health_check.h"
+#include "tests/support/prometheus_text.h"
 
 namespace pb {
 namespace {
@@ -45,8 +47,8 @@ class RendererDrainTest : public ::testing::Test {
   // answered (a call is counted until just after its answer has left).
   bool AwaitInFlight(int calls) {
     const absl::Time deadline = absl::Now() + kPrompt;
-    while (test::MetricValue(server_.metrics().Text(), "paintbrush_renderer_in_flight_requests") !=
-           calls) {
+    while (test_support::MetricValue(server_.metrics().Text(),
+                                     "paintbrush_renderer_in_flight_requests") != calls) {
       if (absl::Now() > deadline) return false;
       absl::SleepFor(absl::Microseconds(500));
     }
@@ -79,7 +81,7 @@ TEST_F(RendererDrainTest, IdleConnectionsDoNotHoldShutdownUp) {
   test::IdleHttp2Peer peer(port_);
   ASSERT_TRUE(peer.connected());
   // A round trip after the peer connected, so the server holds both connections.
-  ASSERT_EQ(test::CheckHealth(target_, ""), "SERVING");
+  ASSERT_EQ(test_support::CheckHealth(target_, ""), "SERVING");
 
   StartShutdown();
   EXPECT_TRUE(stopped_.WaitForNotificationWithTimeout(kPrompt))
@@ -111,7 +113,7 @@ TEST_F(RendererDrainTest, CallsThatArrivedFinishAndLaterOnesAreRefused) {
   const absl::Time drain_start = absl::Now();
   StartShutdown();
 
-  EXPECT_EQ(test::AwaitHealth(target_, "", "NOT_SERVING", kPrompt), "NOT_SERVING");
+  EXPECT_EQ(test_support::AwaitHealth(target_, "", "NOT_SERVING", kPrompt), "NOT_SERVING");
   const absl::StatusOr<std::string> refused = other->SaveCheckpoint();
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kUnavailable) << refused.status();
   EXPECT_NE(refused.status().message().find("Checkpoint of edit \"other\": renderer is draining"),

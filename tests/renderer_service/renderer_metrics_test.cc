@@ -15,6 +15,8 @@
 #include "renderer/renderer_client.h"
 #include "renderer/renderer_service.h"
 #include "tests/renderer_service/renderer_test_util.h"
+#include "tests/support/loopback.h"
+#include "tests/support/prometheus_text.h"
 #include "tests/support/run_command.h"
 #include "tests/support/scratch_dir.h"
 
@@ -30,10 +32,10 @@ constexpr int64_t kBudget = int64_t(3) << 30;
 double AwaitMetric(int port, const std::string& name,
                    const std::map<std::string, std::string>& labels, double want) {
   const absl::Time deadline = absl::Now() + absl::Seconds(10);
-  double got = test::MetricValue(test::HttpGet(port, "/metrics"), name, labels);
+  double got = test_support::MetricValue(test_support::HttpGet(port, "/metrics"), name, labels);
   while (got != want && absl::Now() < deadline) {
     absl::SleepFor(absl::Milliseconds(5));
-    got = test::MetricValue(test::HttpGet(port, "/metrics"), name, labels);
+    got = test_support::MetricValue(test_support::HttpGet(port, "/metrics"), name, labels);
   }
   return got;
 }
@@ -69,13 +71,14 @@ class RendererMetricsTest : public ::testing::Test {
 
 // One test: every server with an endpoint takes civetweb ~2 s to stop.
 TEST_F(RendererMetricsTest, TheScrapeFollowsTheCallsAndPassesPromtool) {
-  const std::string before = test::HttpGet(metrics_port_, "/metrics");
+  const std::string before = test_support::HttpGet(metrics_port_, "/metrics");
   ASSERT_FALSE(before.empty());
-  EXPECT_EQ(test::MetricValue(before, "paintbrush_renderer_memory_budget_bytes"), double(kBudget));
-  EXPECT_EQ(test::MetricValue(before, "paintbrush_renderer_edits"), 0);
-  EXPECT_EQ(test::MetricValue(before, "paintbrush_renderer_memory_charged_bytes"), 0);
-  EXPECT_EQ(test::MetricValue(before, "paintbrush_renderer_requests_total",
-                              {{"method", "Export"}, {"code", "INTERNAL"}}),
+  EXPECT_EQ(test_support::MetricValue(before, "paintbrush_renderer_memory_budget_bytes"),
+            double(kBudget));
+  EXPECT_EQ(test_support::MetricValue(before, "paintbrush_renderer_edits"), 0);
+  EXPECT_EQ(test_support::MetricValue(before, "paintbrush_renderer_memory_charged_bytes"), 0);
+  EXPECT_EQ(test_support::MetricValue(before, "paintbrush_renderer_requests_total",
+                                      {{"method", "Export"}, {"code", "INTERNAL"}}),
             0)
       << "every method and code has a series from the start";
 
@@ -99,16 +102,19 @@ TEST_F(RendererMetricsTest, TheScrapeFollowsTheCallsAndPassesPromtool) {
   EXPECT_EQ(Requests(metrics_port_, "Checkpoint", "OK", 0), 0);
   EXPECT_EQ(AwaitMetric(metrics_port_, "paintbrush_renderer_in_flight_requests", {}, 0), 0);
 
-  const std::string text = test::HttpGet(metrics_port_, "/metrics");
+  const std::string text = test_support::HttpGet(metrics_port_, "/metrics");
   const std::map<std::string, std::string> open{{"method", "Open"}};
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_renderer_request_duration_seconds_count", open), 3);
-  EXPECT_GT(test::MetricValue(text, "paintbrush_renderer_request_duration_seconds_sum", open), 0);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_renderer_request_duration_seconds_bucket",
-                              {{"method", "Open"}, {"le", "+Inf"}}),
+  EXPECT_EQ(
+      test_support::MetricValue(text, "paintbrush_renderer_request_duration_seconds_count", open),
+      3);
+  EXPECT_GT(
+      test_support::MetricValue(text, "paintbrush_renderer_request_duration_seconds_sum", open), 0);
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_renderer_request_duration_seconds_bucket",
+                                      {{"method", "Open"}, {"le", "+Inf"}}),
             3);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_renderer_edits"), server_.num_edits());
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_renderer_edits"), server_.num_edits());
   EXPECT_EQ(server_.num_edits(), 1);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_renderer_memory_charged_bytes"),
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_renderer_memory_charged_bytes"),
             double(server_.memory_bytes()));
   EXPECT_GT(server_.memory_bytes(), 0);
 
@@ -136,12 +142,12 @@ TEST_F(RendererMetricsTest, TheScrapeFollowsTheCallsAndPassesPromtool) {
   EXPECT_THAT(text, HasSubstr("paintbrush_build_info{"));
   // The process_* families describe this test process: it has loaded LibTorch, run, and
   // started within the hour.
-  EXPECT_GT(test::MetricValue(text, "process_resident_memory_bytes"), 1 << 20);
-  EXPECT_GE(test::MetricValue(text, "process_virtual_memory_bytes"),
-            test::MetricValue(text, "process_resident_memory_bytes"));
-  EXPECT_GT(test::MetricValue(text, "process_cpu_seconds_total"), 0);
-  EXPECT_GT(test::MetricValue(text, "process_open_fds"), 2);
-  const double started = test::MetricValue(text, "process_start_time_seconds");
+  EXPECT_GT(test_support::MetricValue(text, "process_resident_memory_bytes"), 1 << 20);
+  EXPECT_GE(test_support::MetricValue(text, "process_virtual_memory_bytes"),
+            test_support::MetricValue(text, "process_resident_memory_bytes"));
+  EXPECT_GT(test_support::MetricValue(text, "process_cpu_seconds_total"), 0);
+  EXPECT_GT(test_support::MetricValue(text, "process_open_fds"), 2);
+  const double started = test_support::MetricValue(text, "process_start_time_seconds");
   EXPECT_LE(started, absl::ToDoubleSeconds(absl::Now() - absl::UnixEpoch()) + 1);
   EXPECT_GT(started, absl::ToDoubleSeconds(absl::Now() - absl::UnixEpoch()) - 3600);
 }
@@ -168,8 +174,9 @@ TEST(RendererMetricsEndpointTest, NoneWithoutAnAddressButTheValuesAreKept) {
   options.memory_budget_bytes = kBudget;
   ASSERT_TRUE(server.Start("127.0.0.1:0", options).ok());
   EXPECT_EQ(server.metrics_port(), 0);
-  EXPECT_EQ(test::MetricValue(server.metrics().Text(), "paintbrush_renderer_memory_budget_bytes"),
-            double(kBudget));
+  EXPECT_EQ(
+      test_support::MetricValue(server.metrics().Text(), "paintbrush_renderer_memory_budget_bytes"),
+      double(kBudget));
 }
 
 }  // namespace

@@ -10,6 +10,10 @@
 
 #include "renderer/renderer_client.h"
 #include "tests/renderer_service/renderer_test_util.h"
+#include "tests/support/child_process.h"
+#include "tests/support/health_check.h"
+#include "tests/support/loopback.h"
+#include "tests/support/prometheus_text.h"
 #include "tests/support/run_command.h"
 #include "tests/support/scratch_dir.h"
 
@@ -25,10 +29,10 @@ class RendererProcessTest : public ::testing::Test {
         << "build the paintbrush target first: these tests run " PB_BINARY_DIR "/paintbrush";
   }
 
-  std::unique_ptr<test::RendererProcess> Start(const std::vector<std::string>& args) {
-    auto process = std::make_unique<test::RendererProcess>(args);
+  std::unique_ptr<test_support::ChildProcess> Start(const std::vector<std::string>& flags) {
+    auto process = std::make_unique<test_support::ChildProcess>(test::LoopbackRendererArgs(flags));
     EXPECT_TRUE(process->AwaitListening(kStartup)) << process->listening_line();
-    EXPECT_EQ(test::AwaitHealth(process->target(), "", "SERVING", kStartup), "SERVING");
+    EXPECT_EQ(test_support::AwaitHealth(process->address(), "", "SERVING", kStartup), "SERVING");
     return process;
   }
 };
@@ -42,22 +46,22 @@ TEST_F(RendererProcessTest, PrintsBothAddressesAndServesMetricsThatPromtoolAccep
                 " metrics 127.0.0.1:" + std::to_string(renderer->metrics_port()));
 
   absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote = RemoteRenderer::Open(
-      renderer->target(), test::SpecFor("a", test::TinyConfig()), RendererClientOptions());
+      renderer->address(), test::SpecFor("a", test::TinyConfig()), RendererClientOptions());
   ASSERT_TRUE(remote.ok()) << remote.status();
-  std::string text = test::HttpGet(renderer->metrics_port(), "/metrics");
+  std::string text = test_support::HttpGet(renderer->metrics_port(), "/metrics");
   const absl::Time deadline = absl::Now() + absl::Seconds(10);
-  while (test::MetricValue(text, "paintbrush_renderer_requests_total",
-                           {{"method", "Open"}, {"code", "OK"}}) < 1 &&
+  while (test_support::MetricValue(text, "paintbrush_renderer_requests_total",
+                                   {{"method", "Open"}, {"code", "OK"}}) < 1 &&
          absl::Now() < deadline) {
     absl::SleepFor(absl::Milliseconds(10));
-    text = test::HttpGet(renderer->metrics_port(), "/metrics");
+    text = test_support::HttpGet(renderer->metrics_port(), "/metrics");
   }
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_renderer_requests_total",
-                              {{"method", "Open"}, {"code", "OK"}}),
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_renderer_requests_total",
+                                      {{"method", "Open"}, {"code", "OK"}}),
             1);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_renderer_edits"), 1);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_renderer_memory_budget_bytes"), 512 << 20);
-  EXPECT_GT(test::MetricValue(text, "process_resident_memory_bytes"), 0);
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_renderer_edits"), 1);
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_renderer_memory_budget_bytes"), 512 << 20);
+  EXPECT_GT(test_support::MetricValue(text, "process_resident_memory_bytes"), 0);
 
   test_support::ScratchDir dir;
   const std::string path = dir.Write("renderer_process_metrics.txt", text);
@@ -77,11 +81,11 @@ TEST_F(RendererProcessTest, SigtermExitsPromptlyWithIdleClientsConnected) {
   // A grace far longer than the test may take: only calls in flight may use it.
   auto renderer = Start({"--metrics-port", "-1", "--grace-seconds", "600"});
   absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote = RemoteRenderer::Open(
-      renderer->target(), test::SpecFor("a", test::TinyConfig()), RendererClientOptions());
+      renderer->address(), test::SpecFor("a", test::TinyConfig()), RendererClientOptions());
   ASSERT_TRUE(remote.ok()) << remote.status();
   test::IdleHttp2Peer peer(renderer->port());
   ASSERT_TRUE(peer.connected());
-  ASSERT_EQ(test::CheckHealth(renderer->target(), ""), "SERVING");
+  ASSERT_EQ(test_support::CheckHealth(renderer->address(), ""), "SERVING");
 
   renderer->Signal(SIGTERM);
   EXPECT_EQ(renderer->AwaitExit(absl::Seconds(30)), 0);

@@ -14,13 +14,13 @@
 #include "absl/strings/str_cat.h"
 #include "common/atomic_file.h"
 #include "coordinator/edit_config.h"
-#include "grpc/health/v1/health.grpc.pb.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
 #include "renderer/camera.h"
 #include "renderer/edit_model.h"
 #include "renderer/mesh.h"
 #include "renderer/renderer_client.h"
 #include "tests/renderer_service/renderer_test_util.h"
+#include "tests/support/health_check.h"
 #include "tests/support/scratch_dir.h"
 
 namespace pb {
@@ -450,15 +450,8 @@ TEST_F(RendererServiceTest, ExportReturnsTheFilesAndCloseFreesTheEdit) {
 }
 
 TEST_F(RendererServiceTest, HealthIsServingOnceStarted) {
-  auto health = grpc::health::v1::Health::NewStub(
-      grpc::CreateChannel(target_, grpc::InsecureChannelCredentials()));
   for (const char* service : {"", "paintbrush.v1.Renderer"}) {
-    grpc::health::v1::HealthCheckRequest request;
-    request.set_service(service);
-    grpc::health::v1::HealthCheckResponse response;
-    grpc::ClientContext context;
-    ASSERT_TRUE(health->Check(&context, request, &response).ok()) << service;
-    EXPECT_EQ(response.status(), grpc::health::v1::HealthCheckResponse::SERVING) << service;
+    EXPECT_EQ(test_support::CheckHealth(target_, service), "SERVING") << service;
   }
 }
 

@@ -14,6 +14,8 @@
 
 #include "absl/strings/str_join.h"
 #include "tests/service/service_test_util.h"
+#include "tests/support/child_process.h"
+#include "tests/support/run_command.h"
 
 extern char** environ;
 
@@ -22,8 +24,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const char* kOutputs[] = {"localization.exr", "localization.png", "texture.png", "background.png", "result.glb",
-                          "progress.png"};
+const char* kOutputs[] = {"localization.exr", "localization.png", "texture.png",
+                          "background.png",   "result.glb",       "progress.png"};
 
 std::string Slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
@@ -38,7 +40,8 @@ class DistributedEdit : public ::testing::Test {
     dir_ = fs::temp_directory_path() / ("pb_distributed_" + std::to_string(getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
-    std::ofstream(dir_ / "tiny.json") << R"({"steps": 10, "views": 2, "checkpoint_every": 5, "snapshots": 2,
+    std::ofstream(dir_ / "tiny.json")
+        << R"({"steps": 10, "views": 2, "checkpoint_every": 5, "snapshots": 2,
       "export": {"resolution": 64}, "mesh": "builtin:creature?seed=4",
       "guidance": {"stage_resolutions": [16, 32]},
       "fields": {"localization": {"width": 16, "fourier_features": 16},
@@ -48,8 +51,17 @@ class DistributedEdit : public ::testing::Test {
   void TearDown() override { fs::remove_all(dir_); }
 
   std::vector<std::string> EditArgs(const std::string& out) const {
-    return {PB_BINARY_DIR "/paintbrush", "edit", "--preset", "fast", "--config", (dir_ / "tiny.json").string(),
-            "--out", (dir_ / out).string(), "--quiet", "--threads", "1"};
+    return {PB_BINARY_DIR "/paintbrush",
+            "edit",
+            "--preset",
+            "fast",
+            "--config",
+            (dir_ / "tiny.json").string(),
+            "--out",
+            (dir_ / out).string(),
+            "--quiet",
+            "--threads",
+            "1"};
   }
 
   // Starts `argv`; returns the pid.
@@ -79,17 +91,17 @@ class DistributedEdit : public ::testing::Test {
 };
 
 TEST_F(DistributedEdit, RemoteScorersGiveTheLocalResultAndSurviveAReplicaKill) {
-  std::vector<std::unique_ptr<ScorerProcess>> s1, s2;
+  std::vector<std::unique_ptr<test_support::ChildProcess>> s1, s2;
   for (int r = 0; r < 2; ++r) {
-    s1.push_back(std::make_unique<ScorerProcess>(
-        std::vector<std::string>{"--stage", "1", "--backend", "mock", "--resolution", "16"}));
-    s2.push_back(std::make_unique<ScorerProcess>(std::vector<std::string>{
-        "--stage", "2", "--backend", "mock", "--resolution", "32", "--lower-resolution", "16"}));
+    s1.push_back(std::make_unique<test_support::ChildProcess>(
+        LoopbackScorerArgs({"--stage", "1", "--backend", "mock", "--resolution", "16"})));
+    s2.push_back(std::make_unique<test_support::ChildProcess>(LoopbackScorerArgs(
+        {"--stage", "2", "--backend", "mock", "--resolution", "32", "--lower-resolution", "16"})));
   }
   for (auto* pool : {&s1, &s2})
     for (auto& p : *pool) ASSERT_TRUE(p->AwaitListening(absl::Seconds(60)));
-  const std::string addrs1 = s1[0]->target() + "," + s1[1]->target();
-  const std::string addrs2 = s2[0]->target() + "," + s2[1]->target();
+  const std::string addrs1 = s1[0]->address() + "," + s1[1]->address();
+  const std::string addrs2 = s2[0]->address() + "," + s2[1]->address();
 
   std::vector<std::string> local = EditArgs("local");
   local.insert(local.end(), {"--scorer", "mock"});
@@ -105,7 +117,8 @@ TEST_F(DistributedEdit, RemoteScorersGiveTheLocalResultAndSurviveAReplicaKill) {
   faulty.insert(faulty.end(), {"--scorer", "grpc", "--stage1", addrs1, "--stage2", addrs2});
   const pid_t edit = Spawn(faulty);
   const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  while (!fs::exists(dir_ / "faulty" / "checkpoint" / "state.json") && std::chrono::steady_clock::now() < give_up)
+  while (!fs::exists(dir_ / "faulty" / "checkpoint" / "state.json") &&
+         std::chrono::steady_clock::now() < give_up)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   ASSERT_FALSE(fs::exists(dir_ / "faulty" / "edit.json")) << "the edit ended before the fault";
   s1[0]->Signal(SIGKILL);
@@ -115,19 +128,22 @@ TEST_F(DistributedEdit, RemoteScorersGiveTheLocalResultAndSurviveAReplicaKill) {
 }
 
 TEST_F(DistributedEdit, UnreachableOrWrongStageScorersAreClearErrors) {
-  ScorerProcess stage2({"--stage", "2", "--backend", "mock", "--resolution", "32", "--lower-resolution", "16"});
+  test_support::ChildProcess stage2(LoopbackScorerArgs(
+      {"--stage", "2", "--backend", "mock", "--resolution", "32", "--lower-resolution", "16"}));
   ASSERT_TRUE(stage2.AwaitListening(absl::Seconds(60)));
   std::vector<std::string> wrong = EditArgs("wrong");
-  wrong.insert(wrong.end(), {"--scorer", "grpc", "--stage1", stage2.target(), "--stage2", stage2.target()});
-  const CommandResult r = RunCommand(absl::StrJoin(wrong, " ") + " 2>&1");
-  EXPECT_NE(r.exit_code, 0);
-  EXPECT_NE(r.output.find("serves stage 2"), std::string::npos) << r.output;
+  wrong.insert(wrong.end(),
+               {"--scorer", "grpc", "--stage1", stage2.address(), "--stage2", stage2.address()});
+  int status = -1;
+  const std::string r = test_support::RunCommand(absl::StrJoin(wrong, " "), &status);
+  EXPECT_NE(status, 0);
+  EXPECT_NE(r.find("serves stage 2"), std::string::npos) << r;
 
   std::vector<std::string> missing = EditArgs("missing");
-  missing.insert(missing.end(), {"--scorer", "grpc", "--stage1", stage2.target()});
-  const CommandResult m = RunCommand(absl::StrJoin(missing, " ") + " 2>&1");
-  EXPECT_EQ(m.exit_code, 2);
-  EXPECT_NE(m.output.find("stage_addresses"), std::string::npos) << m.output;
+  missing.insert(missing.end(), {"--scorer", "grpc", "--stage1", stage2.address()});
+  const std::string m = test_support::RunCommand(absl::StrJoin(missing, " "), &status);
+  EXPECT_EQ(status, 2);
+  EXPECT_NE(m.find("stage_addresses"), std::string::npos) << m;
 }
 
 }  // namespace

@@ -12,6 +12,11 @@
 #include "nlohmann/json.hpp"
 #include "scorer/scorer_client.h"
 #include "tests/service/service_test_util.h"
+#include "tests/support/child_process.h"
+#include "tests/support/health_check.h"
+#include "tests/support/loopback.h"
+#include "tests/support/prometheus_text.h"
+#include "tests/support/run_command.h"
 
 namespace pb {
 namespace {
@@ -27,13 +32,13 @@ std::unique_ptr<CascadeStage> Reference() {
   return test::MakeMockStage("gaussian", 1, kResolution, 0);
 }
 
-std::unique_ptr<test::ScorerProcess> StartScorer(std::vector<std::string> extra = {}) {
-  std::vector<std::string> args = {"--backend", "gaussian", "--resolution",
-                                   std::to_string(kResolution)};
-  args.insert(args.end(), extra.begin(), extra.end());
-  auto process = std::make_unique<test::ScorerProcess>(args);
-  EXPECT_TRUE(process->AwaitListening(kStartup));
-  EXPECT_EQ(test::AwaitHealth(process->target(), "", "SERVING", kStartup), "SERVING");
+std::unique_ptr<test_support::ChildProcess> StartScorer(std::vector<std::string> extra = {}) {
+  std::vector<std::string> flags = {"--backend", "gaussian", "--resolution",
+                                    std::to_string(kResolution)};
+  flags.insert(flags.end(), extra.begin(), extra.end());
+  auto process = std::make_unique<test_support::ChildProcess>(test::LoopbackScorerArgs(flags));
+  EXPECT_TRUE(process->AwaitListening(kStartup)) << process->listening_line();
+  EXPECT_EQ(test_support::AwaitHealth(process->address(), "", "SERVING", kStartup), "SERVING");
   return process;
 }
 
@@ -43,20 +48,20 @@ TEST(ScorerProcessTest, SigtermDrainsTheCallInFlightAndExitsZero) {
       {"--max-queue-delay-ms", "5000", "--drain-notice-ms", "300", "--grace-seconds", "10"});
   ClientOptions options;
   options.connect_timeout = kStartup;
-  absl::StatusOr<std::unique_ptr<CascadeStage>> client = ConnectScorer(scorer->target(), options);
+  absl::StatusOr<std::unique_ptr<CascadeStage>> client = ConnectScorer(scorer->address(), options);
   ASSERT_TRUE(client.ok()) << client.status();
   const ScoreRequest request = test::MakeRequest(1, 1, kResolution, 0, kPrompt);
   absl::StatusOr<ImageBatch> in_flight;
   std::thread call([&] { in_flight = (*client)->Score(request); });
 
   const absl::Time deadline = absl::Now() + absl::Seconds(10);
-  while (test::MetricValue(test::HttpGet(scorer->metrics_port(), "/metrics"),
-                           "paintbrush_scorer_pending_requests", {}) < 1 &&
+  while (test_support::MetricValue(test_support::HttpGet(scorer->metrics_port(), "/metrics"),
+                                   "paintbrush_scorer_pending_requests", {}) < 1 &&
          absl::Now() < deadline) {
     absl::SleepFor(absl::Milliseconds(5));
   }
   scorer->Signal(SIGTERM);
-  EXPECT_EQ(test::AwaitHealth(scorer->target(), "", "NOT_SERVING", absl::Seconds(5)),
+  EXPECT_EQ(test_support::AwaitHealth(scorer->address(), "", "NOT_SERVING", absl::Seconds(5)),
             "NOT_SERVING");
   call.join();
   ASSERT_TRUE(in_flight.ok()) << in_flight.status();
@@ -65,20 +70,22 @@ TEST(ScorerProcessTest, SigtermDrainsTheCallInFlightAndExitsZero) {
 }
 
 TEST(ScorerProcessTest, UnknownBackendFailsTheLoadAndExitsOne) {
-  test::ScorerProcess scorer({"--backend", "no-such-backend"});
+  test_support::ChildProcess scorer(test::LoopbackScorerArgs({"--backend", "no-such-backend"}));
   ASSERT_TRUE(scorer.AwaitListening(kStartup));
   EXPECT_EQ(scorer.AwaitExit(absl::Seconds(15)), 1);
 }
 
 TEST(ScorerProcessTest, PythonGrpcClientSeesInfoScoreHealthAndReflection) {
   auto scorer = StartScorer();
-  const test::CommandResult run = test::RunCommand(
+  int status = -1;
+  const std::string output = test_support::RunCommand(
       absl::StrCat("/usr/bin/python3 " PB_SOURCE_DIR "/tests/service/python_client.py --target ",
-                   scorer->target(), " --proto-root " PB_SOURCE_DIR "/proto --views 2 --prompt '",
-                   kPrompt, "'"));
-  ASSERT_EQ(run.exit_code, 0) << run.output;
-  const nlohmann::json out = nlohmann::json::parse(run.output, nullptr, false);
-  ASSERT_FALSE(out.is_discarded()) << run.output;
+                   scorer->address(), " --proto-root " PB_SOURCE_DIR "/proto --views 2 --prompt '",
+                   kPrompt, "'"),
+      &status);
+  ASSERT_EQ(status, 0) << output;
+  const nlohmann::json out = nlohmann::json::parse(output, nullptr, false);
+  ASSERT_FALSE(out.is_discarded()) << output;
 
   EXPECT_EQ(out["health"][""], "SERVING");
   EXPECT_EQ(out["health"]["paintbrush.v1.Scorer"], "SERVING");
@@ -126,19 +133,21 @@ TEST(ScorerProcessTest, PromtoolAcceptsTheScrapedMetrics) {
   auto scorer = StartScorer();
   ClientOptions options;
   options.connect_timeout = kStartup;
-  absl::StatusOr<std::unique_ptr<CascadeStage>> client = ConnectScorer(scorer->target(), options);
+  absl::StatusOr<std::unique_ptr<CascadeStage>> client = ConnectScorer(scorer->address(), options);
   ASSERT_TRUE(client.ok()) << client.status();
   ScoreRequest request = test::MakeRequest(1, 2, kResolution, 0, kPrompt);
   ASSERT_TRUE((*client)->Score(request).ok());
   request.t[0] = -1;
   EXPECT_FALSE((*client)->Score(request).ok());
 
-  const std::string text = test::HttpGet(scorer->metrics_port(), "/metrics");
+  const std::string text = test_support::HttpGet(scorer->metrics_port(), "/metrics");
   ASSERT_FALSE(text.empty());
   const std::string path = ::testing::TempDir() + "/scorer_metrics.txt";
   std::ofstream(path) << text;
-  const test::CommandResult check = test::RunCommand("/usr/bin/promtool check metrics < " + path);
-  EXPECT_EQ(check.exit_code, 0) << check.output << "\n" << text;
+  int status = -1;
+  const std::string check =
+      test_support::RunCommand("/usr/bin/promtool check metrics < " + path, &status);
+  EXPECT_EQ(status, 0) << check << "\n" << text;
   std::remove(path.c_str());
 
   for (const auto& [name, type] : std::vector<std::pair<std::string, std::string>>{
@@ -148,17 +157,23 @@ TEST(ScorerProcessTest, PromtoolAcceptsTheScrapedMetrics) {
            {"paintbrush_scorer_compute_duration_seconds", "histogram"},
            {"paintbrush_scorer_batch_size", "histogram"},
            {"paintbrush_scorer_pending_requests", "gauge"},
-           {"paintbrush_build_info", "gauge"}}) {
+           {"paintbrush_build_info", "gauge"},
+           {"process_cpu_seconds_total", "counter"},
+           {"process_resident_memory_bytes", "gauge"},
+           {"process_open_fds", "gauge"}}) {
     EXPECT_THAT(text, HasSubstr(absl::StrCat("# TYPE ", name, " ", type, "\n")));
   }
-  EXPECT_EQ(
-      test::MetricValue(text, "paintbrush_scorer_requests_total", {{"code", "OK"}, {"stage", "1"}}),
-      1);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_scorer_requests_total",
-                              {{"code", "INVALID_ARGUMENT"}, {"stage", "1"}}),
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_scorer_requests_total",
+                                      {{"code", "OK"}, {"stage", "1"}}),
             1);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_scorer_batch_size_sum", {}), 2);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_build_info", {{"version", "0.1.0"}}), 1);
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_scorer_requests_total",
+                                      {{"code", "INVALID_ARGUMENT"}, {"stage", "1"}}),
+            1);
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_scorer_batch_size_sum", {}), 2);
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_build_info", {{"version", "0.1.0"}}), 1);
+  // The process_* families describe the scorer, not this test: it has run and holds its sockets.
+  EXPECT_GT(test_support::MetricValue(text, "process_resident_memory_bytes"), 1 << 20);
+  EXPECT_GT(test_support::MetricValue(text, "process_open_fds"), 2);
 }
 
 }  // namespace

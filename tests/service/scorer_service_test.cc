@@ -18,6 +18,8 @@
 #include "scorer/scorer_client.h"
 #include "scorer/tensor_codec.h"
 #include "tests/service/service_test_util.h"
+#include "tests/support/health_check.h"
+#include "tests/support/prometheus_text.h"
 
 namespace pb {
 namespace {
@@ -91,8 +93,8 @@ v1::ScoreRequest Encoded(const ScoreRequest& request) {
 }
 
 double RequestsWithCode(const ScorerServer& server, const std::string& code, int stage = 1) {
-  return test::MetricValue(server.metrics().Text(), "paintbrush_scorer_requests_total",
-                           {{"code", code}, {"stage", std::to_string(stage)}});
+  return test_support::MetricValue(server.metrics().Text(), "paintbrush_scorer_requests_total",
+                                   {{"code", code}, {"stage", std::to_string(stage)}});
 }
 
 // Polls the server's metrics until calls answered with any of `codes` reach `count`.
@@ -191,17 +193,17 @@ TEST(ScorerServiceTest, ConcurrentClientsAreBatchedWithUnchangedResidualsAndMetr
   }
 
   const std::string text = running.server->metrics().Text();
-  const double batches = test::MetricValue(text, "paintbrush_scorer_batch_size_count", {});
-  const double views = test::MetricValue(text, "paintbrush_scorer_batch_size_sum", {});
+  const double batches = test_support::MetricValue(text, "paintbrush_scorer_batch_size_count", {});
+  const double views = test_support::MetricValue(text, "paintbrush_scorer_batch_size_sum", {});
   const double single =
-      test::MetricValue(text, "paintbrush_scorer_batch_size_bucket", {{"le", "1"}});
+      test_support::MetricValue(text, "paintbrush_scorer_batch_size_bucket", {{"le", "1"}});
   EXPECT_EQ(views, kClients);
   EXPECT_GE(batches, 1);
   EXPECT_LT(single, batches) << "some forward pass served more than one request\n" << text;
   EXPECT_EQ(RequestsWithCode(*running.server, "OK", 2), kClients);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_scorer_request_duration_seconds_count", {}),
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_scorer_request_duration_seconds_count", {}),
             kClients);
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_scorer_pending_requests", {}), 0);
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_scorer_pending_requests", {}), 0);
 }
 
 TEST(ScorerServiceTest, ClientScoreManyIsBatchedByTheServer) {
@@ -220,7 +222,7 @@ TEST(ScorerServiceTest, ClientScoreManyIsBatchedByTheServer) {
     EXPECT_EQ(results[i]->data, reference->Score(requests[i])->data);
   }
   const std::string text = running.server->metrics().Text();
-  EXPECT_EQ(test::MetricValue(text, "paintbrush_scorer_batch_size_count", {}), 1) << text;
+  EXPECT_EQ(test_support::MetricValue(text, "paintbrush_scorer_batch_size_count", {}), 1) << text;
 }
 
 TEST(ScorerServiceTest, ExpiredDeadlineIsDeadlineExceededAndTheServerGoesOn) {
@@ -283,8 +285,8 @@ TEST_F(QueuedRequestTest, CancelledWhileQueuedIsNotComputed) {
   });
   // Cancel once the server holds it (pending: the occupant and this one).
   const absl::Time deadline = absl::Now() + kWait;
-  while (test::MetricValue(running_.server->metrics().Text(), "paintbrush_scorer_pending_requests",
-                           {}) < 2 &&
+  while (test_support::MetricValue(running_.server->metrics().Text(),
+                                   "paintbrush_scorer_pending_requests", {}) < 2 &&
          absl::Now() < deadline) {
     absl::SleepFor(absl::Milliseconds(2));
   }
@@ -311,7 +313,7 @@ TEST(ScorerShutdownTest, NotServingDuringTheNoticeThenInFlightCallsFinish) {
       [&] { in_flight = Connect(running.target)->Score(Request(kStage1, 1, "in flight")); });
   ASSERT_TRUE(gated->WaitEntered(kWait));
   std::thread stopper([&] { running.server->Shutdown(); });
-  EXPECT_EQ(test::AwaitHealth(running.target, "", "NOT_SERVING", kWait), "NOT_SERVING");
+  EXPECT_EQ(test_support::AwaitHealth(running.target, "", "NOT_SERVING", kWait), "NOT_SERVING");
   // After the notice new calls are refused while the call in flight is still computing.
   auto stub =
       v1::Scorer::NewStub(grpc::CreateChannel(running.target, grpc::InsecureChannelCredentials()));
@@ -345,8 +347,8 @@ TEST(ScorerHealthTest, ServingOnlyAfterTheBackendIsLoadedAndWarmedUp) {
   absl::StatusOr<int> port = server.Start("127.0.0.1:0", {});
   ASSERT_TRUE(port.ok()) << port.status();
   const std::string target = absl::StrCat("127.0.0.1:", *port);
-  EXPECT_EQ(test::CheckHealth(target, ""), "NOT_SERVING");
-  EXPECT_EQ(test::CheckHealth(target, "paintbrush.v1.Scorer"), "NOT_SERVING");
+  EXPECT_EQ(test_support::CheckHealth(target, ""), "NOT_SERVING");
+  EXPECT_EQ(test_support::CheckHealth(target, "paintbrush.v1.Scorer"), "NOT_SERVING");
   v1::ScoreResponse response;
   EXPECT_EQ(RawScore(target, Encoded(Request(kStage1, 1)), &response).error_code(),
             grpc::StatusCode::UNAVAILABLE);
@@ -361,9 +363,9 @@ TEST(ScorerHealthTest, ServingOnlyAfterTheBackendIsLoadedAndWarmedUp) {
   });
   release.Notify();
   ASSERT_TRUE(server.WaitUntilReady().ok());
-  EXPECT_EQ(test::CheckHealth(target, ""), "SERVING");
-  EXPECT_EQ(test::CheckHealth(target, "paintbrush.v1.Scorer"), "SERVING");
-  EXPECT_EQ(test::CheckHealth(target, "no.such.Service"), "NOT_FOUND");
+  EXPECT_EQ(test_support::CheckHealth(target, ""), "SERVING");
+  EXPECT_EQ(test_support::CheckHealth(target, "paintbrush.v1.Scorer"), "SERVING");
+  EXPECT_EQ(test_support::CheckHealth(target, "no.such.Service"), "NOT_FOUND");
   connecting.join();
   ASSERT_TRUE(client.ok()) << client.status();
   EXPECT_TRUE((*client)->Score(Request(kStage1, 1)).ok());
@@ -388,7 +390,7 @@ TEST(ScorerHealthTest, FailedWarmUpStaysNotServing) {
   const absl::Status ready = server.WaitUntilReady();
   EXPECT_EQ(ready.code(), absl::StatusCode::kInternal);
   EXPECT_THAT(std::string(ready.message()), HasSubstr("warm-up Score failed: weights are corrupt"));
-  EXPECT_EQ(test::CheckHealth(absl::StrCat("127.0.0.1:", *port), ""), "NOT_SERVING");
+  EXPECT_EQ(test_support::CheckHealth(absl::StrCat("127.0.0.1:", *port), ""), "NOT_SERVING");
 }
 
 TEST(ScorerHealthTest, StageOrBatchMismatchFailsTheLoad) {
@@ -515,7 +517,7 @@ TEST(ScorerClientTest, DnsTargetsSkipAScorerThatIsNotServing) {
   const ScoreRequest request = Request(kStage1, 1);
   ASSERT_TRUE(balanced->Score(request).ok());
   std::thread stopper([&] { running.server->Shutdown(); });
-  ASSERT_EQ(test::AwaitHealth(running.target, "", "NOT_SERVING", kWait), "NOT_SERVING");
+  ASSERT_EQ(test_support::AwaitHealth(running.target, "", "NOT_SERVING", kWait), "NOT_SERVING");
   EXPECT_TRUE(direct->Score(request).ok());
   // The only replica is unhealthy: the call waits for a ready one until its deadline.
   EXPECT_EQ(balanced->Score(request).status().code(), absl::StatusCode::kDeadlineExceeded);

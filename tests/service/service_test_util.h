@@ -1,8 +1,6 @@
-// Fixtures for the scorer service tests: requests, test backends, health probes, HTTP scrapes
-// and a `paintbrush scorer` child process.
+// Fixtures for the scorer service tests: requests, test backends and the arguments of a
+// `paintbrush scorer` child process.
 #pragma once
-
-#include <sys/types.h>
 
 #include <atomic>
 #include <cstdint>
@@ -57,48 +55,8 @@ class InstrumentedStage : public CascadeStage {
   std::shared_ptr<absl::Notification> gate_, entered_;
 };
 
-/// grpc.health.v1 Check of `service` at `target`: the status name ("SERVING", "NOT_SERVING")
-/// or the RPC's error code name ("NOT_FOUND", "UNAVAILABLE").
-std::string CheckHealth(const std::string& target, const std::string& service);
-/// Polls CheckHealth until it returns `want` or `timeout` passes; returns the last answer.
-std::string AwaitHealth(const std::string& target, const std::string& service,
-                        const std::string& want, absl::Duration timeout);
-
-/// The value of the series `name` whose labels include every `labels` pair, in Prometheus text
-/// format; -1 when there is none.
-double MetricValue(const std::string& text, const std::string& name,
-                   const std::vector<std::pair<std::string, std::string>>& labels);
-
-/// GET `path` from 127.0.0.1:`port` over a plain socket; the body, or "" on failure.
-std::string HttpGet(int port, const std::string& path);
-
-/// Runs `command` through /bin/sh and returns its exit status and combined output.
-struct CommandResult {
-  int exit_code = -1;
-  std::string output;
-};
-CommandResult RunCommand(const std::string& command);
-
-/// `paintbrush scorer --host 127.0.0.1 --port 0 --metrics-port 0 ARGS...` as a child process.
-class ScorerProcess {
- public:
-  explicit ScorerProcess(const std::vector<std::string>& args);
-  ~ScorerProcess();  // SIGKILL if still running
-
-  /// Reads the "scorer listening on ..." line; false if it did not come within `timeout`.
-  bool AwaitListening(absl::Duration timeout);
-  std::string target() const { return "127.0.0.1:" + std::to_string(port_); }
-  int port() const { return port_; }
-  int metrics_port() const { return metrics_port_; }
-  void Signal(int signal);
-  /// waitpid with a timeout: the exit code, or -1 (still running / killed by a signal).
-  int AwaitExit(absl::Duration timeout);
-
- private:
-  pid_t pid_ = -1;
-  int stdout_fd_ = -1;
-  int port_ = 0, metrics_port_ = 0;
-  bool exited_ = false;
-};
+/// `scorer --host 127.0.0.1 --port 0 --metrics-port 0 FLAGS...`: the arguments of a
+/// test_support::ChildProcess scorer on loopback, both ports picked by the system.
+std::vector<std::string> LoopbackScorerArgs(const std::vector<std::string>& flags);
 
 }  // namespace pb::test

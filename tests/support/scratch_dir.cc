@@ -27,7 +27,9 @@ ScratchDir::~ScratchDir() {
   if (!path_.empty()) fs::remove_all(path_, ec);
 }
 
-std::string ScratchDir::operator/(const std::string& name) const { return (fs::path(path_) / name).string(); }
+std::string ScratchDir::operator/(const std::string& name) const {
+  return (fs::path(path_) / name).string();
+}
 
 std::string ScratchDir::Write(const std::string& name, const std::string& contents) const {
   const fs::path path = fs::path(path_) / name;

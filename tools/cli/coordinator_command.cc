@@ -8,15 +8,18 @@
 #include <cstring>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "common/grpc_security.h"
 #include "coordinator/coordinator_metrics.h"
 #include "coordinator/edit_scheduler.h"
 #include "coordinator/edit_service.h"
 #include "scorer/scorer_client.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
+#include "tools/cli/edit_flags.h"
 
 namespace pb::cli {
 namespace {
@@ -36,32 +39,44 @@ int CoordinatorCommand(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  Args args("coordinator",
-            "Serves paintbrush.v1.EditService (Submit, Get, Watch, Cancel, List): runs many edits at\n"
-            "once over renderer processes and per-stage scorer pools, fails edits over to another\n"
-            "renderer from their checkpoints, and keeps jobs (SQLite) and checkpoints in --data, so a\n"
-            "restarted coordinator resumes every unfinished edit. grpc.health.v1, reflection,\n"
-            "Prometheus /metrics; on SIGTERM running edits checkpoint and stay queued. Prints\n"
-            "\"coordinator listening on HOST:PORT metrics HOST:MPORT\" once bound.");
+  Args args(
+      "coordinator",
+      "Serves paintbrush.v1.EditService (Submit, Get, Watch, Cancel, List): runs many edits at\n"
+      "once over renderer processes and per-stage scorer pools, fails edits over to another\n"
+      "renderer from their checkpoints, and keeps jobs (SQLite) and checkpoints in --data, so a\n"
+      "restarted coordinator resumes every unfinished edit. grpc.health.v1, reflection,\n"
+      "Prometheus /metrics; on SIGTERM running edits checkpoint and stay queued. Prints\n"
+      "\"coordinator listening on HOST:PORT metrics HOST:MPORT\" once bound. TLS: the\n"
+      "--tls-cert/--tls-key/--tls-client-ca flags secure EditService, the --tls-ca and\n"
+      "--tls-client-* flags its calls to renderers and scorers (docs/security.md).");
   args.Value("host", "ADDR", "address to listen on", "0.0.0.0")
       .Value("port", "P", "gRPC port; 0 picks a free one", "0")
       .Value("metrics-port", "Q", "/metrics port; 0 picks a free one, -1 serves none", "0")
       .Value("data", "DIR", "job store, meshes, checkpoints and results")
-      .Value("renderers", "ADDRS", "renderer processes: host:port[,host:port...] or dns:///name:port")
-      .Value("stage1", "ADDRS", "stage-1 scorer replicas: host:port[,host:port...] or dns:///name:port")
+      .Value("renderers", "ADDRS",
+             "renderer processes: host:port[,host:port...] or dns:///name:port")
+      .Value("stage1", "ADDRS",
+             "stage-1 scorer replicas: host:port[,host:port...] or dns:///name:port")
       .Value("stage2", "ADDRS", "stage-2 scorer replicas")
       .Value("max-running", "N", "edits optimized at once", "8")
-      .Value("max-attempts", "N", "starts of one edit (renderer failovers included) before it fails", "6")
+      .Value("max-attempts", "N",
+             "starts of one edit (renderer failovers included) before it fails", "6")
       .Value("score-timeout-ms", "MS", "deadline of one Score attempt", "30000")
       .Value("score-attempts", "N", "attempts per Score call (each may go to another replica)", "4")
       .Value("keepalive-seconds", "S", "ping interval that finds dead scorer connections", "30")
-      .Value("renderer-timeout-seconds", "S", "deadline of Render, Apply and Checkpoint calls", "120")
+      .Value("renderer-timeout-seconds", "S", "deadline of Render, Apply and Checkpoint calls",
+             "120")
       .Value("connect-timeout-seconds", "S", "wait at start for each scorer pool to answer", "60")
       .Value("max-steps", "N", "largest `steps` a client may ask for", "20000")
       .Value("max-views", "N", "largest `views` a client may ask for", "16")
-      .Value("max-resolution", "PX", "largest texture or export resolution a client may ask for", "4096")
+      .Value("max-resolution", "PX", "largest texture or export resolution a client may ask for",
+             "4096")
       .Value("max-mesh-mb", "N", "largest mesh upload", "256")
-      .Value("grace-seconds", "S", "on SIGTERM, time in-flight calls get to finish", "10");
+      .Value("grace-seconds", "S", "on SIGTERM, time in-flight calls get to finish", "10")
+      .Value("token-file", "FILE",
+             "EditService calls must carry one of the bearer tokens in FILE (one per line)");
+  AddServerTlsFlags(args);
+  AddClientTlsFlags(args);
   if (absl::Status st = args.Parse(argc, argv); !st.ok()) return Fail(2, st);
   if (args.help()) {
     std::printf("%s", args.Usage().c_str());
@@ -91,14 +106,30 @@ int CoordinatorCommand(int argc, char** argv) {
     options.limits.max_texture_resolution = options.limits.max_export_resolution = max_res;
     ASSIGN_OR_RETURN(const int mesh_mb, args.GetInt("max-mesh-mb", 1, 1 << 20));
     options.limits.max_mesh_bytes = int64_t(mesh_mb) << 20;
-    server_options.max_message_bytes = int(std::min<int64_t>(int64_t(mesh_mb + 64) << 20, 2047 << 20));
+    server_options.max_message_bytes =
+        int(std::min<int64_t>(int64_t(mesh_mb + 64) << 20, 2047 << 20));
     ASSIGN_OR_RETURN(const int grace, args.GetInt("grace-seconds", 0, 3600));
     server_options.drain_grace = absl::Seconds(grace);
+    ASSIGN_OR_RETURN(server_options.tls, ServerTlsFromFlags(args));
+    ASSIGN_OR_RETURN(scorer_options.tls, ClientTlsFromFlags(args));
+    options.renderer_options.tls = scorer_options.tls;
+    if (args.Has("token-file")) {
+      absl::StatusOr<std::vector<std::string>> tokens = ReadTokenFile(args.Get("token-file"));
+      if (!tokens.ok())
+        return absl::InvalidArgumentError(
+            absl::StrCat("--token-file: ", tokens.status().message()));
+      server_options.bearer_tokens = *std::move(tokens);
+    }
     for (const char* f : {"data", "renderers", "stage1", "stage2"})
-      if (args.Get(f).empty()) return absl::InvalidArgumentError(absl::StrCat("--", f, " is required"));
+      if (args.Get(f).empty())
+        return absl::InvalidArgumentError(absl::StrCat("--", f, " is required"));
     return absl::OkStatus();
   }();
   if (!flags.ok()) return Fail(2, flags);
+  if (!server_options.bearer_tokens.empty() && !server_options.tls.enabled())
+    std::fprintf(stderr,
+                 "WARNING: --token-file without --tls-cert: clients send their bearer tokens in "
+                 "plaintext\n");
   options.data_dir = args.Get("data");
   options.renderers = absl::StrSplit(args.Get("renderers"), ',', absl::SkipEmpty());
 
@@ -107,6 +138,7 @@ int CoordinatorCommand(int argc, char** argv) {
   options.on_step = [&metrics](double s) { metrics.RecordStep(s); };
   options.on_fanout = [&metrics](int stage, double s) { metrics.RecordFanout(stage, s); };
   options.on_failover = [&metrics] { metrics.RecordFailover(); };
+  options.on_submit = [&metrics] { metrics.RecordSubmit(); };
   for (int stage = 1; stage <= 2; ++stage) {
     ClientOptions o = scorer_options;
     o.on_retry = [&metrics, stage](const absl::Status&) { metrics.RecordRetry(stage); };
@@ -114,10 +146,11 @@ int CoordinatorCommand(int argc, char** argv) {
     auto pool = ConnectScorer(ScorerTarget(addresses), o);
     if (!pool.ok()) return Fail(1, pool.status());
     if ((*pool)->info().stage != stage)
-      return Fail(1, absl::InvalidArgumentError(absl::StrCat("--stage", stage, " ", addresses, " serves stage ",
-                                                             (*pool)->info().stage)));
-    std::fprintf(stderr, "stage %d: %s (%s, %d px)\n", stage, addresses.c_str(), (*pool)->info().model_id.c_str(),
-                 (*pool)->info().resolution);
+      return Fail(
+          1, absl::InvalidArgumentError(absl::StrCat("--stage", stage, " ", addresses,
+                                                     " serves stage ", (*pool)->info().stage)));
+    std::fprintf(stderr, "stage %d: %s (%s, %d px)\n", stage, addresses.c_str(),
+                 (*pool)->info().model_id.c_str(), (*pool)->info().resolution);
     options.stages.push_back(std::shared_ptr<CascadeStage>(std::move(pool).value()));
   }
 
@@ -132,15 +165,18 @@ int CoordinatorCommand(int argc, char** argv) {
   CoordinatorServer server(scheduler->get());
   absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), server_options);
   if (!bound.ok()) return Fail(1, bound.status());
-  const std::string metrics_at = bound_metrics >= 0 ? absl::StrCat(host, ":", bound_metrics) : "none";
-  std::printf("coordinator listening on %s:%d metrics %s\n", host.c_str(), *bound, metrics_at.c_str());
+  const std::string metrics_at =
+      bound_metrics >= 0 ? absl::StrCat(host, ":", bound_metrics) : "none";
+  std::printf("coordinator listening on %s:%d metrics %s\n", host.c_str(), *bound,
+              metrics_at.c_str());
   std::fflush(stdout);
 
   // Gauges of the job table, refreshed for scrapes.
   std::atomic<bool> stop{false};
   std::thread gauges([&] {
     while (!stop.load()) {
-      metrics.SetEdits((*scheduler)->CountByState(), (*scheduler)->queue_length(), (*scheduler)->running());
+      metrics.SetEdits((*scheduler)->CountByState(), (*scheduler)->queue_length(),
+                       (*scheduler)->running());
       for (int i = 0; i < 10 && !stop.load(); ++i) absl::SleepFor(absl::Milliseconds(100));
     }
   });

@@ -11,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
 #include "common/atomic_file.h"
+#include "common/grpc_security.h"
 #include "common/progress.h"
 #include "paintbrush/v1/coordinator.grpc.pb.h"
 #include "tools/cli/args.h"
@@ -26,45 +27,82 @@ namespace v1 = paintbrush::v1;
 constexpr int kMaxMessageBytes = 1024 << 20;
 
 int Fail(const std::string& command, int code, const absl::Status& status) {
-  std::fprintf(stderr, "paintbrush %s: %s\n", command.c_str(), std::string(status.message()).c_str());
+  std::fprintf(stderr, "paintbrush %s: %s\n", command.c_str(),
+               std::string(status.message()).c_str());
   return code;
 }
 
 absl::Status FromGrpc(const grpc::Status& s, const std::string& target) {
   if (s.ok()) return absl::OkStatus();
-  return absl::Status(absl::StatusCode(int(s.error_code())), absl::StrCat("coordinator ", target, ": ",
-                                                                          s.error_message()));
+  return absl::Status(absl::StatusCode(int(s.error_code())),
+                      absl::StrCat("coordinator ", target, ": ", s.error_message()));
 }
 
-std::unique_ptr<v1::EditService::Stub> Connect(const std::string& target) {
+// A channel to the coordinator, and the bearer token every call carries.
+struct Coordinator {
+  std::string target;
+  std::string token;
+  std::unique_ptr<v1::EditService::Stub> stub;
+
+  void Authorize(grpc::ClientContext& context) const {
+    if (!token.empty()) context.AddMetadata(kAuthorizationMetadata, BearerValue(token));
+  }
+};
+
+// From the client flags; errors are the flags' (exit 2).
+absl::StatusOr<Coordinator> Connect(const Args& flags) {
+  Coordinator coordinator;
+  coordinator.target = flags.Get("coordinator");
+  ASSIGN_OR_RETURN(coordinator.token, ClientToken(flags));
+  ASSIGN_OR_RETURN(const TlsOptions tls, ClientTlsFromFlags(flags));
+  if (!coordinator.token.empty() && !tls.enabled())
+    std::fprintf(stderr,
+                 "WARNING: sending the bearer token in plaintext (no --tls-ca); anyone on the path "
+                 "can read it\n");
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(kMaxMessageBytes);
   args.SetMaxSendMessageSize(kMaxMessageBytes);
-  return v1::EditService::NewStub(grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args));
+  ASSIGN_OR_RETURN(std::shared_ptr<grpc::Channel> channel,
+                   MakeChannel(coordinator.target, tls, std::move(args)));
+  coordinator.stub = v1::EditService::NewStub(std::move(channel));
+  return coordinator;
 }
 
 void AddClientFlags(Args& args) {
-  args.Value("coordinator", "ADDR", "the coordinator, host:port or dns:///name:port", "127.0.0.1:50050")
-      .Value("timeout-seconds", "S", "deadline of each call (Watch: of reconnecting)", "60");
+  args.Value("coordinator", "ADDR", "the coordinator, host:port or dns:///name:port",
+             "127.0.0.1:50050")
+      .Value("timeout-seconds", "S", "deadline of each call (Watch: of reconnecting)", "60")
+      .Value(
+          "token-file", "FILE",
+          absl::StrCat("send the first bearer token in FILE (default: $", kTokenEnvironment, ")"));
+  AddClientTlsFlags(args);
 }
 
 const char* StateName(v1::EditState s) {
   switch (s) {
-    case v1::QUEUED: return "queued";
-    case v1::RUNNING: return "running";
-    case v1::SUCCEEDED: return "succeeded";
-    case v1::FAILED: return "failed";
-    case v1::CANCELLED: return "cancelled";
-    default: return "unknown";
+    case v1::QUEUED:
+      return "queued";
+    case v1::RUNNING:
+      return "running";
+    case v1::SUCCEEDED:
+      return "succeeded";
+    case v1::FAILED:
+      return "failed";
+    case v1::CANCELLED:
+      return "cancelled";
+    default:
+      return "unknown";
   }
 }
 
-bool Terminal(v1::EditState s) { return s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED; }
+bool Terminal(v1::EditState s) {
+  return s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED;
+}
 
 // Follows the edit until it ends, drawing a progress bar; reconnects (a restarted
 // coordinator, a dropped link) until `reconnect` passes without an answer.
-absl::StatusOr<v1::EditStatus> Follow(v1::EditService::Stub& stub, const std::string& target,
-                                      const std::string& id, bool bar, absl::Duration reconnect) {
+absl::StatusOr<v1::EditStatus> Follow(const Coordinator& coordinator, const std::string& id,
+                                      bool bar, absl::Duration reconnect) {
   std::unique_ptr<ProgressBar> progress;
   v1::EditStatus last;
   absl::Time give_up = absl::Now() + reconnect;
@@ -72,9 +110,10 @@ absl::StatusOr<v1::EditStatus> Follow(v1::EditService::Stub& stub, const std::st
   while (true) {
     grpc::ClientContext context;
     context.set_wait_for_ready(true);
+    coordinator.Authorize(context);
     v1::WatchRequest request;
     request.set_edit_id(id);
-    auto reader = stub.Watch(&context, request);
+    auto reader = coordinator.stub->Watch(&context, request);
     v1::EditStatus status;
     while (reader->Read(&status)) {
       give_up = absl::Now() + reconnect;
@@ -84,7 +123,8 @@ absl::StatusOr<v1::EditStatus> Follow(v1::EditService::Stub& stub, const std::st
         progress = std::make_unique<ProgressBar>(id, status.total_steps(), status.step());
       if (progress != nullptr) {
         std::string text = StateName(status.state());
-        for (int i = 0; i < status.losses_size(); ++i) absl::StrAppendFormat(&text, " s%d=%.4g", i + 1, status.losses(i));
+        for (int i = 0; i < status.losses_size(); ++i)
+          absl::StrAppendFormat(&text, " s%d=%.4g", i + 1, status.losses(i));
         if (status.attempts() > 1) absl::StrAppend(&text, " attempt ", status.attempts());
         progress->Update(status.step(), text);
       }
@@ -99,30 +139,34 @@ absl::StatusOr<v1::EditStatus> Follow(v1::EditService::Stub& stub, const std::st
     const bool retry = end.ok() || end.error_code() == grpc::StatusCode::UNAVAILABLE ||
                        end.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
                        end.error_code() == grpc::StatusCode::CANCELLED;
-    if (!retry) return FromGrpc(end, target);
+    if (!retry) return FromGrpc(end, coordinator.target);
     if (absl::Now() > give_up)
-      return absl::UnavailableError(absl::StrCat("coordinator ", target, ": no answer for ",
-                                                 absl::FormatDuration(reconnect), ": ", end.error_message()));
+      return absl::UnavailableError(
+          absl::StrCat("coordinator ", coordinator.target, ": no answer for ",
+                       absl::FormatDuration(reconnect), ": ", end.error_message()));
     absl::SleepFor(backoff);
     backoff = std::min(backoff * 2, absl::Seconds(2));
   }
 }
 
 // Writes a succeeded edit's files into `out` (each atomically).
-absl::Status FetchOutputs(v1::EditService::Stub& stub, const std::string& target, const std::string& id,
+absl::Status FetchOutputs(const Coordinator& coordinator, const std::string& id,
                           const std::string& out, absl::Duration timeout) {
+  const std::string& target = coordinator.target;
   grpc::ClientContext context;
   context.set_deadline(absl::ToChronoTime(absl::Now() + timeout));
   context.set_wait_for_ready(true);
+  coordinator.Authorize(context);
   v1::GetRequest request;
   request.set_edit_id(id);
   request.set_include_files(true);
   v1::GetResponse response;
-  RETURN_IF_ERROR(FromGrpc(stub.Get(&context, request, &response), target));
+  RETURN_IF_ERROR(FromGrpc(coordinator.stub->Get(&context, request, &response), target));
   RETURN_IF_ERROR(EnsureWritableDir(out));
   for (const v1::File& f : response.files()) {
     if (f.name().empty() || f.name().find('/') != std::string::npos || f.name() == "..")
-      return absl::InternalError(absl::StrCat("coordinator ", target, ": refusing file name \"", f.name(), "\""));
+      return absl::InternalError(
+          absl::StrCat("coordinator ", target, ": refusing file name \"", f.name(), "\""));
     RETURN_IF_ERROR(WriteFileAtomic((fs::path(out) / f.name()).string(), f.data()));
   }
   std::printf("wrote %d files to %s\n", response.files_size(), out.c_str());
@@ -130,21 +174,25 @@ absl::Status FetchOutputs(v1::EditService::Stub& stub, const std::string& target
 }
 
 int Finished(const std::string& command, const v1::EditStatus& s) {
-  std::printf("%s %s: %d/%d steps%s%s\n", s.edit_id().c_str(), StateName(s.state()), s.step(), s.total_steps(),
-              s.error().empty() ? "" : ": ", s.error().c_str());
+  std::printf("%s %s: %d/%d steps%s%s\n", s.edit_id().c_str(), StateName(s.state()), s.step(),
+              s.total_steps(), s.error().empty() ? "" : ": ", s.error().c_str());
   return s.state() == v1::SUCCEEDED ? 0 : 1;
 }
 
 }  // namespace
 
 int SubmitCommand(int argc, char** argv) {
-  Args args("submit", "Sends one edit to a coordinator (the same edit flags as `paintbrush edit`); prints its id.\n"
-                      "With --wait it follows the edit with a progress bar, and with --out DIR writes the\n"
-                      "same output files as `paintbrush edit`.");
+  Args args(
+      "submit",
+      "Sends one edit to a coordinator (the same edit flags as `paintbrush edit`); prints its id.\n"
+      "With --wait it follows the edit with a progress bar, and with --out DIR writes the\n"
+      "same output files as `paintbrush edit`.");
   AddEditFlags(args, /*local=*/false);
   AddClientFlags(args);
-  args.Value("edit-id", "ID", "choose the id ([a-z0-9-]); submitting it again returns the same edit")
-      .Value("output-name", "PATH", "also have the coordinator copy the results to <data>/outputs/PATH")
+  args.Value("edit-id", "ID",
+             "choose the id ([a-z0-9-]); submitting it again returns the same edit")
+      .Value("output-name", "PATH",
+             "also have the coordinator copy the results to <data>/outputs/PATH")
       .Switch("wait", "follow the edit until it ends; exit 0 only if it succeeded")
       .Value("out", "DIR", "with --wait: write the result files here")
       .Switch("quiet", "no progress bar");
@@ -173,47 +221,57 @@ int SubmitCommand(int argc, char** argv) {
   }
   request.mutable_spec()->set_config_json(EditConfigToJson(config));
 
-  const std::string target = args.Get("coordinator");
-  auto stub = Connect(target);
+  absl::StatusOr<Coordinator> coordinator = Connect(args);
+  if (!coordinator.ok()) return Fail("submit", 2, coordinator.status());
   v1::SubmitResponse response;
   {
     grpc::ClientContext context;
     context.set_deadline(absl::ToChronoTime(absl::Now() + timeout));
     context.set_wait_for_ready(true);
-    if (absl::Status st = FromGrpc(stub->Submit(&context, request, &response), target); !st.ok())
+    coordinator->Authorize(context);
+    if (absl::Status st =
+            FromGrpc(coordinator->stub->Submit(&context, request, &response), coordinator->target);
+        !st.ok())
       return Fail("submit", absl::IsInvalidArgument(st) || absl::IsAlreadyExists(st) ? 2 : 1, st);
   }
   const std::string id = response.status().edit_id();
   std::printf("submitted %s\n", id.c_str());
   std::fflush(stdout);
   if (!args.On("wait")) return 0;
-  auto end = Follow(*stub, target, id, !args.On("quiet"), timeout);
+  auto end = Follow(*coordinator, id, !args.On("quiet"), timeout);
   if (!end.ok()) return Fail("submit", 1, end.status());
   if (end->state() == v1::SUCCEEDED && args.Has("out"))
-    if (absl::Status st = FetchOutputs(*stub, target, id, args.Get("out"), timeout); !st.ok())
+    if (absl::Status st = FetchOutputs(*coordinator, id, args.Get("out"), timeout); !st.ok())
       return Fail("submit", 1, st);
   return Finished("submit", *end);
 }
 
 int WatchCommand(int argc, char** argv) {
-  Args args("watch", "Follows an edit on a coordinator with a progress bar until it ends (paintbrush watch ID);\n"
-                     "exit 0 only if it succeeded. With --out DIR writes its result files there.");
+  Args args(
+      "watch",
+      "Follows an edit on a coordinator with a progress bar until it ends (paintbrush watch ID);\n"
+      "exit 0 only if it succeeded. With --out DIR writes its result files there.");
   AddClientFlags(args);
-  args.Value("out", "DIR", "write the result files here once it succeeded").Switch("quiet", "no progress bar");
+  args.Value("out", "DIR", "write the result files here once it succeeded")
+      .Switch("quiet", "no progress bar");
   const bool has_id = argc >= 3 && argv[2][0] != '-';
-  if (absl::Status st = args.Parse(argc, argv, has_id ? 3 : 2); !st.ok()) return Fail("watch", 2, st);
+  if (absl::Status st = args.Parse(argc, argv, has_id ? 3 : 2); !st.ok())
+    return Fail("watch", 2, st);
   if (args.help() || !has_id) {
     std::printf("usage: paintbrush watch ID [flags]\n\n%s", args.Usage().c_str());
     return args.help() ? 0 : 2;
   }
   auto timeout_s = args.GetInt("timeout-seconds", 1, 86400);
   if (!timeout_s.ok()) return Fail("watch", 2, timeout_s.status());
-  const std::string target = args.Get("coordinator"), id = argv[2];
-  auto stub = Connect(target);
-  auto end = Follow(*stub, target, id, !args.On("quiet"), absl::Seconds(*timeout_s));
+  const std::string id = argv[2];
+  absl::StatusOr<Coordinator> coordinator = Connect(args);
+  if (!coordinator.ok()) return Fail("watch", 2, coordinator.status());
+  auto end = Follow(*coordinator, id, !args.On("quiet"), absl::Seconds(*timeout_s));
   if (!end.ok()) return Fail("watch", absl::IsNotFound(end.status()) ? 2 : 1, end.status());
   if (end->state() == v1::SUCCEEDED && args.Has("out"))
-    if (absl::Status st = FetchOutputs(*stub, target, id, args.Get("out"), absl::Seconds(*timeout_s)); !st.ok())
+    if (absl::Status st =
+            FetchOutputs(*coordinator, id, args.Get("out"), absl::Seconds(*timeout_s));
+        !st.ok())
       return Fail("watch", 1, st);
   return Finished("watch", *end);
 }
@@ -233,29 +291,34 @@ int EditsCommand(int argc, char** argv) {
     v1::EditState state;
     const std::string upper = absl::AsciiStrToUpper(args.Get("state"));
     if (!v1::EditState_Parse(upper, &state) || state == v1::EDIT_STATE_UNSPECIFIED)
-      return Fail("edits", 2, absl::InvalidArgumentError(absl::StrCat("--state: unknown state \"", args.Get("state"),
-                                                                      "\"")));
+      return Fail("edits", 2,
+                  absl::InvalidArgumentError(
+                      absl::StrCat("--state: unknown state \"", args.Get("state"), "\"")));
     request.set_state(state);
   }
   auto limit = args.GetInt("limit", 1, 1000000);
   auto timeout_s = args.GetInt("timeout-seconds", 1, 86400);
   if (!limit.ok()) return Fail("edits", 2, limit.status());
   if (!timeout_s.ok()) return Fail("edits", 2, timeout_s.status());
-  const std::string target = args.Get("coordinator");
-  auto stub = Connect(target);
+  absl::StatusOr<Coordinator> coordinator = Connect(args);
+  if (!coordinator.ok()) return Fail("edits", 2, coordinator.status());
   std::printf("%-24s %-10s %13s %9s %-8s %s\n", "ID", "STATE", "STEP", "ETA", "ATTEMPTS", "PROMPT");
   int shown = 0;
   while (shown < *limit) {
     request.set_page_size(std::min(1000, *limit - shown));
     grpc::ClientContext context;
     context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(*timeout_s)));
+    coordinator->Authorize(context);
     v1::ListResponse response;
-    if (absl::Status st = FromGrpc(stub->List(&context, request, &response), target); !st.ok())
+    if (absl::Status st =
+            FromGrpc(coordinator->stub->List(&context, request, &response), coordinator->target);
+        !st.ok())
       return Fail("edits", 1, st);
     for (const v1::EditStatus& e : response.edits()) {
-      const std::string eta = e.eta_seconds() >= 0 && !Terminal(e.state()) ? FormatDuration(e.eta_seconds()) : "-";
-      std::printf("%-24s %-10s %6d/%-6d %9s %-8d %s\n", e.edit_id().c_str(), StateName(e.state()), e.step(),
-                  e.total_steps(), eta.c_str(), e.attempts(), e.prompt().c_str());
+      const std::string eta =
+          e.eta_seconds() >= 0 && !Terminal(e.state()) ? FormatDuration(e.eta_seconds()) : "-";
+      std::printf("%-24s %-10s %6d/%-6d %9s %-8d %s\n", e.edit_id().c_str(), StateName(e.state()),
+                  e.step(), e.total_steps(), eta.c_str(), e.attempts(), e.prompt().c_str());
       ++shown;
     }
     if (response.next_page_token().empty()) break;
@@ -265,25 +328,31 @@ int EditsCommand(int argc, char** argv) {
 }
 
 int CancelCommand(int argc, char** argv) {
-  Args args("cancel", "Cancels an edit on a coordinator (paintbrush cancel ID): a queued one at once, a running one\n"
-                      "after its current step.");
+  Args args("cancel",
+            "Cancels an edit on a coordinator (paintbrush cancel ID): a queued one at once, a "
+            "running one\n"
+            "after its current step.");
   AddClientFlags(args);
   const bool has_id = argc >= 3 && argv[2][0] != '-';
-  if (absl::Status st = args.Parse(argc, argv, has_id ? 3 : 2); !st.ok()) return Fail("cancel", 2, st);
+  if (absl::Status st = args.Parse(argc, argv, has_id ? 3 : 2); !st.ok())
+    return Fail("cancel", 2, st);
   if (args.help() || !has_id) {
     std::printf("usage: paintbrush cancel ID [flags]\n\n%s", args.Usage().c_str());
     return args.help() ? 0 : 2;
   }
   auto timeout_s = args.GetInt("timeout-seconds", 1, 86400);
   if (!timeout_s.ok()) return Fail("cancel", 2, timeout_s.status());
-  const std::string target = args.Get("coordinator");
-  auto stub = Connect(target);
+  absl::StatusOr<Coordinator> coordinator = Connect(args);
+  if (!coordinator.ok()) return Fail("cancel", 2, coordinator.status());
   grpc::ClientContext context;
   context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(*timeout_s)));
+  coordinator->Authorize(context);
   v1::CancelRequest request;
   request.set_edit_id(argv[2]);
   v1::CancelResponse response;
-  if (absl::Status st = FromGrpc(stub->Cancel(&context, request, &response), target); !st.ok())
+  if (absl::Status st =
+          FromGrpc(coordinator->stub->Cancel(&context, request, &response), coordinator->target);
+      !st.ok())
     return Fail("cancel", absl::IsNotFound(st) ? 2 : 1, st);
   std::printf("%s %s\n", argv[2], StateName(response.status().state()));
   return 0;

@@ -1,5 +1,8 @@
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
+#include <vector>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -7,6 +10,7 @@
 #include "common/atomic_file.h"
 #include "coordinator/edit_config.h"
 #include "coordinator/edit_loop.h"
+#include "scorer/scorer_client.h"
 #include "scorer/torchscript_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
@@ -20,17 +24,58 @@ int Fail(const absl::Status& st, int code = 1) {
   return code;
 }
 
+bool EveryStageRemote(const EditConfig& config) {
+  if (config.stage_types.empty()) return config.scorer == "grpc";
+  return std::all_of(config.stage_types.begin(), config.stage_types.end(),
+                     [](const std::string& type) { return type == "grpc"; });
+}
+
+// MakeLocalStages' remote scorers, over TLS.
+absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> ConnectStages(const EditConfig& config,
+                                                                         const TlsOptions& tls) {
+  ClientOptions options;
+  options.tls = tls;
+  std::vector<std::unique_ptr<CascadeStage>> stages;
+  for (size_t i = 0; i < config.stage_addresses.size(); ++i) {
+    auto remote = ConnectScorer(ScorerTarget(config.stage_addresses[i]), options);
+    if (!remote.ok())
+      return absl::Status(
+          remote.status().code(),
+          absl::StrCat("guidance stage ", i + 1, " (grpc): ", remote.status().message()));
+    if ((*remote)->info().stage != int(i) + 1)
+      return absl::InvalidArgumentError(absl::StrCat("guidance stage ", i + 1, ": ",
+                                                     config.stage_addresses[i], " serves stage ",
+                                                     (*remote)->info().stage));
+    stages.push_back(std::move(remote).value());
+  }
+  return stages;
+}
+
+absl::StatusOr<EditResult> RunEdit(const EditConfig& config, const TlsOptions& tls,
+                                   const RunOptions& options, const std::string& resume) {
+  if (!tls.enabled()) return RunLocalEdit(config, options, resume);
+  ASSIGN_OR_RETURN(auto stages, ConnectStages(config, tls));
+  ASSIGN_OR_RETURN(auto loop, EditLoop::Create(config, std::move(stages)));
+  if (!resume.empty()) RETURN_IF_ERROR(loop->Resume(resume));
+  return loop->Run(options);
+}
+
 }  // namespace
 
 int EditCommand(int argc, char** argv) {
   RegisterTorchScriptBackend();
-  Args args("edit", "Runs one local edit (all three fields, every cascade stage) in this process and writes\n"
-                    "localization.exr/.png, texture.png, background.png, result.glb, progress.png and edit.json.");
+  Args args(
+      "edit",
+      "Runs one local edit (all three fields, every cascade stage) in this process and writes\n"
+      "localization.exr/.png, texture.png, background.png, result.glb, progress.png and "
+      "edit.json.");
   AddEditFlags(args, /*local=*/true);
   args.Value("out", "DIR", "output folder")
-      .Value("resume", "DIR", "continue the run whose outputs are in DIR (its checkpoint and config)")
+      .Value("resume", "DIR",
+             "continue the run whose outputs are in DIR (its checkpoint and config)")
       .Switch("print-config", "print the full config (defaults + preset + file + flags) and exit")
       .Switch("quiet", "no progress bar");
+  AddClientTlsFlags(args);
   if (absl::Status st = args.Parse(argc, argv); !st.ok()) return Fail(st, 2);
   if (args.help()) {
     std::printf("%s", args.Usage().c_str());
@@ -40,11 +85,15 @@ int EditCommand(int argc, char** argv) {
   EditConfig config;
   const std::string resume = args.Get("resume");
   if (!resume.empty()) {
-    // The run continues exactly as it was configured; only where it writes and how it shows may change.
+    // The run continues exactly as it was configured; only where it writes and how it shows may
+    // change.
     for (const std::string& f : EditFlagNames())
       if (args.Has(f))
-        return Fail(absl::InvalidArgumentError(absl::StrCat("--", f, " cannot be combined with --resume: a resumed "
-                                                            "run keeps the config stored in its checkpoint")), 2);
+        return Fail(absl::InvalidArgumentError(
+                        absl::StrCat("--", f,
+                                     " cannot be combined with --resume: a resumed "
+                                     "run keeps the config stored in its checkpoint")),
+                    2);
     auto stored = EditLoop::ReadCheckpointConfig(resume);
     if (!stored.ok()) return Fail(stored.status());
     config = *stored;
@@ -56,6 +105,13 @@ int EditCommand(int argc, char** argv) {
     if (absl::Status st = BuildEditConfig(args, config); !st.ok()) return Fail(st, 2);
   }
   if (absl::Status st = ValidateEditConfig(config); !st.ok()) return Fail(st, 2);
+  absl::StatusOr<TlsOptions> tls = ClientTlsFromFlags(args);
+  if (!tls.ok()) return Fail(tls.status(), 2);
+  if (tls->enabled() && !EveryStageRemote(config))
+    return Fail(
+        absl::InvalidArgumentError(
+            "--tls-ca and --tls-client-* need every stage scored over gRPC (--scorer grpc)"),
+        2);
   if (args.On("print-config")) {
     std::printf("%s\n", EditConfigToJson(config).c_str());
     return 0;
@@ -64,26 +120,30 @@ int EditCommand(int argc, char** argv) {
   if (out.empty()) out = resume;
   if (out.empty()) return Fail(absl::InvalidArgumentError("--out DIR is required"), 2);
 
-  const bool mock = config.scorer == "mock" || config.scorer == "region" || config.scorer == "gaussian" ||
-                    config.scorer == "zero";
+  const bool mock = config.scorer == "mock" || config.scorer == "region" ||
+                    config.scorer == "gaussian" || config.scorer == "zero";
   if (config.scorer == "grpc")
     for (size_t i = 0; i < config.stage_addresses.size(); ++i)
-      std::fprintf(stderr, "stage %zu: remote scorers %s\n", i + 1, config.stage_addresses[i].c_str());
-  std::fprintf(stderr, "paintbrush edit: %s, %d steps, seed %llu -> %s\n", config.mesh.c_str(), config.steps,
-               (unsigned long long)config.seed, out.c_str());
+      std::fprintf(stderr, "stage %zu: remote scorers %s\n", i + 1,
+                   config.stage_addresses[i].c_str());
+  std::fprintf(stderr, "paintbrush edit: %s, %d steps, seed %llu -> %s\n", config.mesh.c_str(),
+               config.steps, (unsigned long long)config.seed, out.c_str());
   if (mock)
     std::fprintf(stderr,
-                 "NOTE: scoring with the analytic MOCK scorer \"%s\" (no learned diffusion prior is loaded):\n"
-                 "      it pulls the top of the object towards the prompt's colour, to show the pipeline end to end.\n",
+                 "NOTE: scoring with the analytic MOCK scorer \"%s\" (no learned diffusion prior "
+                 "is loaded):\n"
+                 "      it pulls the top of the object towards the prompt's colour, to show the "
+                 "pipeline end to end.\n",
                  config.scorer.c_str());
   RunOptions options;
   options.out_dir = out;
   options.progress_bar = !args.On("quiet");
-  absl::StatusOr<EditResult> result = RunLocalEdit(config, options, resume);
+  absl::StatusOr<EditResult> result = RunEdit(config, *tls, options, resume);
   if (!result.ok()) return Fail(result.status());
-  std::printf("done: %d steps; outputs in %s (localization.exr, texture.png, background.png, result.glb, "
-              "progress.png, edit.json)\n",
-              result->steps_done, out.c_str());
+  std::printf(
+      "done: %d steps; outputs in %s (localization.exr, texture.png, background.png, result.glb, "
+      "progress.png, edit.json)\n",
+      result->steps_done, out.c_str());
   return 0;
 }
 

@@ -1,5 +1,8 @@
 #include "tools/cli/edit_flags.h"
 
+#include <cstdlib>
+
+#include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
@@ -12,9 +15,23 @@ absl::Status ParseRamp(const std::string& flag, const std::string& text, LambdaR
   double a = 0, b = 0;
   if (parts.empty() || parts.size() > 2 || !absl::SimpleAtod(parts[0], &a) ||
       (parts.size() == 2 && !absl::SimpleAtod(parts[1], &b)))
-    return absl::InvalidArgumentError(absl::StrCat("--", flag, ": expected a number or START,END, got \"", text, "\""));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--", flag, ": expected a number or START,END, got \"", text, "\""));
   out = {a, parts.size() == 2 ? b : a};
   return absl::OkStatus();
+}
+
+// Reads the file a flag names, when given, so that a bad one fails at start naming the flag.
+absl::Status CheckPemFlag(const Args& args, const std::string& flag, PemContent content) {
+  if (!args.Has(flag)) return absl::OkStatus();
+  const absl::StatusOr<std::string> pem = ReadPemFile(args.Get(flag), content);
+  if (pem.ok()) return absl::OkStatus();
+  return absl::Status(pem.status().code(), absl::StrCat("--", flag, ": ", pem.status().message()));
+}
+
+absl::Status CheckPair(const Args& args, const char* cert, const char* key) {
+  if (args.Has(cert) == args.Has(key)) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat("--", cert, " and --", key, " go together"));
 }
 
 // Flags override the config file, which overrides the preset.
@@ -30,7 +47,8 @@ absl::Status ApplyFlags(const Args& args, EditConfig& c) {
   if (args.Has("seed")) {
     uint64_t seed = 0;
     if (!absl::SimpleAtoi(args.Get("seed"), &seed))
-      return absl::InvalidArgumentError(absl::StrCat("--seed: expected a non-negative integer, got \"", args.Get("seed"), "\""));
+      return absl::InvalidArgumentError(
+          absl::StrCat("--seed: expected a non-negative integer, got \"", args.Get("seed"), "\""));
     c.seed = seed;
   }
   if (args.Has("views")) {
@@ -58,28 +76,40 @@ absl::Status ApplyFlags(const Args& args, EditConfig& c) {
   }
   if (args.Has("sampling")) {
     const std::string s = args.Get("sampling");
-    if (s != "surface" && s != "texel") return absl::InvalidArgumentError("--sampling: expected surface or texel");
+    if (s != "surface" && s != "texel")
+      return absl::InvalidArgumentError("--sampling: expected surface or texel");
     c.model.sampling = s == "surface" ? SamplingMode::kSurface : SamplingMode::kTexel;
   }
   if (args.Has("stages")) {
     const std::string s = args.Get("stages");
-    if (s == "csd") c.stages = StageSelection::kCascade;
-    else if (s == "stage1" || s == "sds") c.stages = StageSelection::kStage1Only;
-    else if (s == "stage2") c.stages = StageSelection::kStage2Only;
-    else return absl::InvalidArgumentError(absl::StrCat("--stages: expected csd, stage1 (sds) or stage2, got \"", s, "\""));
+    if (s == "csd")
+      c.stages = StageSelection::kCascade;
+    else if (s == "stage1" || s == "sds")
+      c.stages = StageSelection::kStage1Only;
+    else if (s == "stage2")
+      c.stages = StageSelection::kStage2Only;
+    else
+      return absl::InvalidArgumentError(
+          absl::StrCat("--stages: expected csd, stage1 (sds) or stage2, got \"", s, "\""));
   }
   for (int i = 1; i <= 2; ++i) {
     const std::string flag = absl::StrCat("lambda", i);
     if (!args.Has(flag)) continue;
-    if (int(c.lambdas.size()) < i) return absl::InvalidArgumentError(absl::StrCat("--", flag, ": no stage ", i));
+    if (int(c.lambdas.size()) < i)
+      return absl::InvalidArgumentError(absl::StrCat("--", flag, ": no stage ", i));
     RETURN_IF_ERROR(ParseRamp(flag, args.Get(flag), c.lambdas[i - 1]));
   }
   if (args.Has("composition")) {
     const std::string s = args.Get("composition");
-    if (s == "simultaneous") c.composition = Composition::kSimultaneous;
-    else if (s == "in_series" || s == "in-series") c.composition = Composition::kInSeries;
-    else if (s == "independent") c.composition = Composition::kIndependent;
-    else return absl::InvalidArgumentError(absl::StrCat("--composition: expected simultaneous, in_series or independent"));
+    if (s == "simultaneous")
+      c.composition = Composition::kSimultaneous;
+    else if (s == "in_series" || s == "in-series")
+      c.composition = Composition::kInSeries;
+    else if (s == "independent")
+      c.composition = Composition::kIndependent;
+    else
+      return absl::InvalidArgumentError(
+          absl::StrCat("--composition: expected simultaneous, in_series or independent"));
   }
   if (args.On("no-background")) c.model.background_branch = false;
   if (args.On("background-from-texture")) c.model.background_from_texture = true;
@@ -101,10 +131,13 @@ void AddEditFlags(Args& args, bool local) {
       .Value("views", "N", "views per step")
       .Value("texture-res", "PX", "texel-mode map size and export size")
       .Value("export-res", "PX", "export texture size (super-resolution queries the fields)")
-      .Value("sampling", "MODE", "surface (fields at visible pixels) or texel (bake maps, the paper's way)");
+      .Value("sampling", "MODE",
+             "surface (fields at visible pixels) or texel (bake maps, the paper's way)");
   if (local)
-    args.Value("scorer", "TYPE", "scorer backend for every stage: mock, region, gaussian, zero, torchscript, or grpc")
-        .Value("stage1", "ADDRS", "with --scorer grpc: stage-1 scorers, host:port[,host:port...] or dns:///name:port")
+    args.Value("scorer", "TYPE",
+               "scorer backend for every stage: mock, region, gaussian, zero, torchscript, or grpc")
+        .Value("stage1", "ADDRS",
+               "with --scorer grpc: stage-1 scorers, host:port[,host:port...] or dns:///name:port")
         .Value("stage2", "ADDRS", "with --scorer grpc: stage-2 scorers");
   args.Value("stages", "SEL", "csd (all stages), stage1 (plain SDS) or stage2 (stage 2 only)")
       .Value("lambda1", "W[,END]", "stage-1 weight, or a linear ramp over the run")
@@ -118,9 +151,29 @@ void AddEditFlags(Args& args, bool local) {
 
 const std::vector<std::string>& EditFlagNames() {
   static const auto* names = new std::vector<std::string>{
-      "mesh", "object", "edit", "style", "prefix", "config", "preset", "steps", "seed", "views", "texture-res",
-      "export-res", "sampling", "scorer", "stages", "lambda1", "lambda2", "composition", "no-background",
-      "background-from-texture", "checkpoint-every", "threads"};
+      "mesh",
+      "object",
+      "edit",
+      "style",
+      "prefix",
+      "config",
+      "preset",
+      "steps",
+      "seed",
+      "views",
+      "texture-res",
+      "export-res",
+      "sampling",
+      "scorer",
+      "stages",
+      "lambda1",
+      "lambda2",
+      "composition",
+      "no-background",
+      "background-from-texture",
+      "checkpoint-every",
+      "threads",
+  };
   return *names;
 }
 
@@ -128,6 +181,66 @@ absl::Status BuildEditConfig(const Args& args, EditConfig& config) {
   RETURN_IF_ERROR(ApplyPreset(args.Get("preset"), config));
   if (args.Has("config")) RETURN_IF_ERROR(LoadEditConfigFile(args.Get("config"), config));
   return ApplyFlags(args, config);
+}
+
+void AddServerTlsFlags(Args& args) {
+  args.Value("tls-cert", "FILE", "serve TLS with this PEM certificate chain (with --tls-key)")
+      .Value("tls-key", "FILE", "the PEM private key of --tls-cert")
+      .Value("tls-client-ca", "FILE",
+             "mutual TLS: admit only clients with a certificate from this CA");
+}
+
+absl::StatusOr<TlsOptions> ServerTlsFromFlags(const Args& args) {
+  RETURN_IF_ERROR(CheckPair(args, "tls-cert", "tls-key"));
+  if (args.Has("tls-client-ca") && !args.Has("tls-cert"))
+    return absl::InvalidArgumentError("--tls-client-ca needs --tls-cert and --tls-key");
+  RETURN_IF_ERROR(CheckPemFlag(args, "tls-cert", PemContent::kCertificates));
+  RETURN_IF_ERROR(CheckPemFlag(args, "tls-key", PemContent::kPrivateKey));
+  RETURN_IF_ERROR(CheckPemFlag(args, "tls-client-ca", PemContent::kCertificates));
+  TlsOptions tls;
+  tls.cert_file = args.Get("tls-cert");
+  tls.key_file = args.Get("tls-key");
+  tls.ca_file = args.Get("tls-client-ca");
+  tls.require_client_cert = args.Has("tls-client-ca");
+  return tls;
+}
+
+void AddClientTlsFlags(Args& args) {
+  args.Value("tls-ca", "FILE", "call servers over TLS, verifying them with this PEM CA certificate")
+      .Value("tls-client-cert", "FILE",
+             "mutual TLS: present this PEM certificate (with --tls-client-key)")
+      .Value("tls-client-key", "FILE", "the PEM private key of --tls-client-cert")
+      .Value("tls-server-name", "NAME",
+             "the name server certificates must carry (default: the address's host)");
+}
+
+absl::StatusOr<TlsOptions> ClientTlsFromFlags(const Args& args) {
+  RETURN_IF_ERROR(CheckPair(args, "tls-client-cert", "tls-client-key"));
+  for (const char* flag : {"tls-client-cert", "tls-server-name"})
+    if (args.Has(flag) && !args.Has("tls-ca"))
+      return absl::InvalidArgumentError(
+          absl::StrCat("--", flag, " needs --tls-ca (the CA of the servers)"));
+  RETURN_IF_ERROR(CheckPemFlag(args, "tls-ca", PemContent::kCertificates));
+  RETURN_IF_ERROR(CheckPemFlag(args, "tls-client-cert", PemContent::kCertificates));
+  RETURN_IF_ERROR(CheckPemFlag(args, "tls-client-key", PemContent::kPrivateKey));
+  TlsOptions tls;
+  tls.ca_file = args.Get("tls-ca");
+  tls.cert_file = args.Get("tls-client-cert");
+  tls.key_file = args.Get("tls-client-key");
+  tls.server_name = args.Get("tls-server-name");
+  return tls;
+}
+
+absl::StatusOr<std::string> ClientToken(const Args& args) {
+  if (args.Has("token-file")) {
+    absl::StatusOr<std::vector<std::string>> tokens = ReadTokenFile(args.Get("token-file"));
+    if (!tokens.ok())
+      return absl::Status(tokens.status().code(),
+                          absl::StrCat("--token-file: ", tokens.status().message()));
+    return tokens->front();
+  }
+  const char* value = std::getenv(kTokenEnvironment);
+  return value == nullptr ? "" : std::string(absl::StripAsciiWhitespace(value));
 }
 
 }  // namespace pb::cli

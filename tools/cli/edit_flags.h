@@ -1,8 +1,12 @@
 /** @file edit_flags.h
- *  @brief The flags that define an edit, shared by `paintbrush edit` (runs it here) and
- *  `paintbrush submit` (sends it to a coordinator), so both accept the same edit. */
+ *  @brief Flags several subcommands share: those that define an edit (`paintbrush edit` runs
+ *  it here, `paintbrush submit` sends it to a coordinator, so both accept the same edit), and
+ *  the security flags (TLS of servers and clients, bearer tokens), the same on every process. */
 #pragma once
 
+#include <string>
+
+#include "common/grpc_security.h"
 #include "coordinator/edit_config.h"
 #include "tools/cli/args.h"
 
@@ -15,5 +19,19 @@ void AddEditFlags(Args& args, bool local);
 const std::vector<std::string>& EditFlagNames();
 /// --preset, then --config, then the other flags, each over the last.
 absl::Status BuildEditConfig(const Args& args, EditConfig& config);
+
+/// --tls-cert, --tls-key (the server's certificate) and --tls-client-ca (mutual TLS: only
+/// clients with a certificate from this CA get in).
+void AddServerTlsFlags(Args& args);
+/// The server flags as TlsOptions, every file read and checked; errors name the flag.
+absl::StatusOr<TlsOptions> ServerTlsFromFlags(const Args& args);
+/// --tls-ca (the CA that verifies the servers this process calls), --tls-client-cert and
+/// --tls-client-key (its own certificate, for servers that require mutual TLS).
+void AddClientTlsFlags(Args& args);
+absl::StatusOr<TlsOptions> ClientTlsFromFlags(const Args& args);
+/// The environment variable a client takes its bearer token from without --token-file.
+inline constexpr char kTokenEnvironment[] = "PAINTBRUSH_TOKEN";
+/// The bearer token a client sends: the first of --token-file, else $PAINTBRUSH_TOKEN, else "".
+absl::StatusOr<std::string> ClientToken(const Args& args);
 
 }  // namespace pb::cli

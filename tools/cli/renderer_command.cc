@@ -12,6 +12,7 @@
 #include "renderer/renderer_service.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
+#include "tools/cli/edit_flags.h"
 
 namespace pb::cli {
 namespace {
@@ -31,6 +32,7 @@ absl::Status ReadFlags(const Args& args, RendererServerOptions& options, int& po
                    args.GetInt("max-message-bytes", 1 << 20, 2047 << 20));
   ASSIGN_OR_RETURN(const int grace_s, args.GetInt("grace-seconds", 0, 3600));
   options.drain_grace = absl::Seconds(grace_s);
+  ASSIGN_OR_RETURN(options.tls, ServerTlsFromFlags(args));
   return absl::OkStatus();
 }
 
@@ -57,6 +59,7 @@ int RendererCommand(int argc, char** argv) {
       .Value("memory-budget-mb", "N", "estimated memory all open edits may take", "8192")
       .Value("max-message-bytes", "B", "largest request or response", std::to_string(256 << 20))
       .Value("grace-seconds", "S", "on SIGTERM, time in-flight calls get to finish", "25");
+  AddServerTlsFlags(args);
   if (absl::Status st = args.Parse(argc, argv); !st.ok()) return Fail(2, st);
   if (args.help()) {
     std::printf("%s", args.Usage().c_str());

@@ -17,6 +17,7 @@
 #include "scorer/torchscript_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
+#include "tools/cli/edit_flags.h"
 
 namespace pb::cli {
 namespace {
@@ -85,6 +86,7 @@ absl::Status ReadFlags(const Args& args, StageConfig& config, ScorerServerOption
   options.drain_notice = absl::Milliseconds(notice_ms);
   ASSIGN_OR_RETURN(const int grace_s, args.GetInt("grace-seconds", 0, 3600));
   options.drain_grace = absl::Seconds(grace_s);
+  ASSIGN_OR_RETURN(options.tls, ServerTlsFromFlags(args));
   return absl::OkStatus();
 }
 
@@ -121,6 +123,7 @@ int ScorerCommand(int argc, char** argv) {
       .Value("param", "KEY=VALUE", "backend parameter (repeatable)")
       .Value("drain-notice-ms", "MS", "on SIGTERM, NOT_SERVING this long before closing", "0")
       .Value("grace-seconds", "S", "on SIGTERM, time in-flight calls get to finish", "25");
+  AddServerTlsFlags(args);
   std::vector<char*> rest;
   StageConfig config;
   if (absl::Status st = SplitParams(argc, argv, rest, config.params); !st.ok()) return Fail(2, st);

@@ -1,0 +1,116 @@
+// The renderer link over mutual TLS: an in-process RendererServer on loopback, opened by
+// RemoteRenderer clients with and without the right client certificate.
+#include <gtest/gtest.h>
+
+#include <memory>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "coordinator/edit_config.h"
+#include "renderer/camera.h"
+#include "renderer/edit_model.h"
+#include "renderer/mesh.h"
+#include "renderer/renderer_client.h"
+#include "renderer/renderer_service.h"
+#include "tests/security/certificates_util.h"
+
+namespace pb {
+namespace {
+
+using test::Certificates;
+
+// builtin:creature at 16 and 32 px with width-16 fields: an Open and a Render take milliseconds.
+EditConfig TinyConfig() {
+  EditConfig config;
+  config.mesh = "builtin:creature";
+  config.views = 2;
+  config.stage_resolutions = {16, 32};
+  for (FieldConfig* field :
+       {&config.model.localization, &config.model.texture, &config.model.background}) {
+    field->width = 16;
+    field->fourier_features = 16;
+    field->depth = 1;
+  }
+  config.model.threads = 1;
+  return config;
+}
+
+class RendererTlsTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    RendererServerOptions options;
+    options.tls = Certificates().Server(/*mutual=*/true);
+    options.drain_grace = absl::ZeroDuration();
+    absl::StatusOr<int> port = server_.Start("127.0.0.1:0", options);
+    ASSERT_TRUE(port.ok()) << port.status();
+    target_ = absl::StrCat("127.0.0.1:", *port);
+  }
+
+  absl::StatusOr<std::unique_ptr<RemoteRenderer>> Open(const std::string& edit_id,
+                                                       const TlsOptions& tls) {
+    RemoteEditSpec spec;
+    spec.edit_id = edit_id;
+    spec.config_json = EditConfigToJson(config_);
+    RendererClientOptions options;
+    options.tls = tls;
+    options.open_timeout = absl::Seconds(30);
+    return RemoteRenderer::Open(target_, spec, options);
+  }
+
+  const EditConfig config_ = TinyConfig();
+  RendererServer server_;
+  std::string target_;
+};
+
+TEST_F(RendererTlsTest, MutualTlsOpensAndRendersAsInProcess) {
+  absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote =
+      Open("tls", Certificates().Client(/*with_cert=*/true));
+  ASSERT_TRUE(remote.ok()) << remote.status();
+  EXPECT_EQ(server_.num_edits(), 1);
+
+  absl::StatusOr<Mesh> mesh = LoadMesh(config_.mesh, config_.mesh_limits);
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  absl::StatusOr<std::unique_ptr<EditModel>> local =
+      EditModel::Create(*std::move(mesh), ModelConfigFor(config_, config_.stage_resolutions));
+  ASSERT_TRUE(local.ok()) << local.status();
+  EXPECT_EQ((*remote)->num_parameters(), (*local)->num_parameters());
+
+  const std::vector<Camera> cameras = TurntableCameras(2);
+  absl::StatusOr<BranchImages> over_tls = (*remote)->Render(cameras);
+  absl::StatusOr<BranchImages> in_process = (*local)->Render(cameras);
+  ASSERT_TRUE(over_tls.ok()) << over_tls.status();
+  ASSERT_TRUE(in_process.ok()) << in_process.status();
+  for (int branch = 0; branch < kNumBranches; ++branch) {
+    ASSERT_EQ(over_tls->images[branch].size(), in_process->images[branch].size()) << branch;
+    for (size_t s = 0; s < over_tls->images[branch].size(); ++s) {
+      EXPECT_TRUE(over_tls->images[branch][s].SameShape(in_process->images[branch][s]));
+      EXPECT_EQ(over_tls->images[branch][s].data, in_process->images[branch][s].data)
+          << branch << "/" << s;
+    }
+  }
+  EXPECT_TRUE((*remote)->Close().ok());
+}
+
+TEST_F(RendererTlsTest, RefusesClientsWithoutTheRightCertificate) {
+  TlsOptions stranger = Certificates().Client(/*with_cert=*/true);
+  stranger.cert_file = Certificates().other_client_cert;
+  stranger.key_file = Certificates().other_client_key;
+  TlsOptions wrong_trust = Certificates().Client(/*with_cert=*/true);
+  wrong_trust.ca_file = Certificates().other_ca;
+  const struct {
+    const char* what;
+    TlsOptions tls;
+  } clients[] = {{"plaintext", TlsOptions{}},
+                 {"no certificate", Certificates().Client(/*with_cert=*/false)},
+                 {"certificate from another CA", stranger},
+                 {"trusting another CA", wrong_trust}};
+  for (const auto& client : clients) {
+    absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote = Open("refused", client.tls);
+    EXPECT_FALSE(remote.ok()) << client.what;
+    EXPECT_NE(remote.status().message().find(target_), std::string::npos) << remote.status();
+  }
+  EXPECT_EQ(server_.num_edits(), 0);
+}
+
+}  // namespace
+}  // namespace pb
