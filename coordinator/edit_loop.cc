@@ -159,7 +159,8 @@ const EditTimings& EditLoop::timings() const { return s_->timings; }
 EditRenderer& EditLoop::renderer() { return *s_->model; }
 EditModel* EditLoop::local_model() { return s_->model->local_model(); }
 
-absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config) {
+absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config,
+                                                                         const ClientOptions& remote_options) {
   std::vector<std::unique_ptr<CascadeStage>> stages;
   for (size_t i = 0; i < config.stage_resolutions.size(); ++i) {
     StageConfig sc;
@@ -169,7 +170,7 @@ absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const
     sc.lower_resolution = i > 0 ? config.stage_resolutions[i - 1] : 0;
     sc.schedule = config.schedule;
     if (sc.type == "grpc") {
-      auto remote = ConnectScorer(ScorerTarget(config.stage_addresses[i]), ClientOptions{});
+      auto remote = ConnectScorer(ScorerTarget(config.stage_addresses[i]), remote_options);
       if (!remote.ok())
         return absl::Status(remote.status().code(),
                             absl::StrCat("guidance stage ", i + 1, " (grpc): ", remote.status().message()));
@@ -455,8 +456,8 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
 }
 
 absl::StatusOr<EditResult> RunLocalEdit(const EditConfig& config, const RunOptions& options,
-                                        const std::string& resume_dir) {
-  ASSIGN_OR_RETURN(auto stages, MakeLocalStages(config));
+                                        const std::string& resume_dir, const ClientOptions& remote) {
+  ASSIGN_OR_RETURN(auto stages, MakeLocalStages(config, remote));
   ASSIGN_OR_RETURN(auto loop, EditLoop::Create(config, std::move(stages)));
   if (!resume_dir.empty()) RETURN_IF_ERROR(loop->Resume(resume_dir));
   return loop->Run(options);

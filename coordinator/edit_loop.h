@@ -14,6 +14,7 @@
 #include "coordinator/edit_renderer.h"
 #include "renderer/edit_model.h"
 #include "scorer/cascade_stage.h"
+#include "scorer/scorer_client.h"
 
 namespace pb {
 
@@ -51,7 +52,9 @@ struct EditResult {
 };
 
 /// Creates the in-process stages the config names (mock backends, ...), one per stage.
-absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config);
+/// Stages of type "grpc" connect to their pools with `remote` (deadlines, retries, TLS).
+absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config,
+                                                                         const ClientOptions& remote = {});
 
 class EditLoop {
  public:
@@ -87,6 +90,6 @@ class EditLoop {
 
 /// Convenience: MakeLocalStages + Create (+ Resume) + Run.
 absl::StatusOr<EditResult> RunLocalEdit(const EditConfig& config, const RunOptions& options,
-                                        const std::string& resume_dir = "");
+                                        const std::string& resume_dir = "", const ClientOptions& remote = {});
 
 }  // namespace pb

@@ -5,6 +5,9 @@
 #include <gtest/gtest.h>
 #include <grpcpp/grpcpp.h>
 #include <signal.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -29,6 +32,21 @@ using test_support::ScratchDir;
 constexpr int kSteps = 60, kCheckpointEvery = 10;
 
 std::string Binary() { return PB_BINARY_DIR "/paintbrush"; }
+
+// A port nothing listens on now (the kernel's pick for an ephemeral bind).
+int FreeLoopbackPort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof(addr);
+  int port = 0;
+  if (bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0 &&
+      getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0)
+    port = ntohs(addr.sin_port);
+  close(fd);
+  return port;
+}
 
 // The reference: the same edit in one process (`paintbrush edit`), made once.
 class Distributed : public ::testing::Test {
@@ -188,25 +206,41 @@ TEST_F(Distributed, EditMovesToAnotherRendererWhenItsRendererIsKilled) {
 }
 
 TEST_F(Distributed, KilledCoordinatorResumesItsEditsOnRestart) {
-  Cluster cluster(dir_.path(), {});
+  // A fixed port, so the restarted coordinator is where the waiting client left it.
+  Cluster::Options options;
+  options.coordinator_flags = {"--port", std::to_string(FreeLoopbackPort())};
+  Cluster cluster(dir_.path(), options);
   ASSERT_TRUE(cluster.ok());
   ASSERT_TRUE(cluster.StartCoordinator());
-  const std::string config = ReferenceConfigJson();
-  const std::string running = Submit(cluster.client(), config, "running");
+  const std::string running = "running";
+  // The user's side: `paintbrush submit --wait --out`, which must ride out the restart.
+  int submit_status = -1;
+  std::string submit_output;
+  std::thread submit([&] {
+    submit_output = RunCommand(
+        absl::StrCat(Binary(), " submit --coordinator ", cluster.coordinator().address(), " --preset fast --config ",
+                     *reference_ / "tiny.json", " --threads 1 --edit-id ", running, " --wait --quiet --out ",
+                     dir_ / "waited"),
+        &submit_status);
+  });
   // Past its second checkpoint, so the restart resumes rather than starts over.
   const v1::EditStatus mid = AwaitStatus(cluster.client(), running, [](const v1::EditStatus& s) {
     return s.step() >= 2 * kCheckpointEvery + 3 || IsTerminal(s);
   }, absl::Seconds(120));
-  ASSERT_FALSE(IsTerminal(mid)) << "the edit ended before the fault";
+  EXPECT_FALSE(IsTerminal(mid)) << "the edit ended before the fault";
   cluster.coordinator().Signal(SIGKILL);
-  ASSERT_EQ(cluster.coordinator().AwaitExit(absl::Seconds(10)), -1);  // killed, not exited
-  ASSERT_TRUE(cluster.StartCoordinator());
+  EXPECT_EQ(cluster.coordinator().AwaitExit(absl::Seconds(10)), -1);  // killed, not exited
+  const bool restarted = cluster.StartCoordinator();
+  submit.join();
+  ASSERT_TRUE(restarted);
   EXPECT_NE(cluster.coordinator().Log().find("resuming 1 unfinished edits"), std::string::npos)
       << cluster.coordinator().Log();
   const v1::EditStatus end = AwaitStatus(cluster.client(), running, IsTerminal, absl::Seconds(180));
   ASSERT_EQ(end.state(), v1::SUCCEEDED) << end.error() << cluster.coordinator().Log();
   EXPECT_EQ(end.attempts(), 2);
   ExpectReferenceResult(EditDir(cluster, running));
+  EXPECT_EQ(submit_status, 0) << submit_output;
+  ExpectReferenceResult(dir_ / "waited");
 }
 
 // A host cut off by the network (not a dead process: no RST, calls just hang) must cost

@@ -66,7 +66,7 @@ int CoordinatorCommand(int argc, char** argv) {
       .Value("keepalive-seconds", "S", "ping interval that finds dead scorer connections", "30")
       .Value("renderer-timeout-seconds", "S", "deadline of Render, Apply and Checkpoint calls",
              "120")
-      .Value("connect-timeout-seconds", "S", "wait at start for each scorer pool to answer", "60")
+      .Value("connect-timeout-seconds", "S", "one try to reach a scorer pool at start (it keeps trying until SIGTERM)", "60")
       .Value("max-steps", "N", "largest `steps` a client may ask for", "20000")
       .Value("max-views", "N", "largest `views` a client may ask for", "16")
       .Value("max-resolution", "PX", "largest texture or export resolution a client may ask for",
@@ -143,7 +143,16 @@ int CoordinatorCommand(int argc, char** argv) {
     ClientOptions o = scorer_options;
     o.on_retry = [&metrics, stage](const absl::Status&) { metrics.RecordRetry(stage); };
     const std::string addresses = args.Get(absl::StrCat("stage", stage));
+    // Scorers may still be loading their models (minutes on a GPU node): keep trying, and
+    // still stop on SIGTERM meanwhile.
     auto pool = ConnectScorer(ScorerTarget(addresses), o);
+    while (!pool.ok() && (absl::IsUnavailable(pool.status()) || absl::IsDeadlineExceeded(pool.status()))) {
+      std::fprintf(stderr, "paintbrush coordinator: stage %d: %s; trying again\n", stage,
+                   std::string(pool.status().message()).c_str());
+      const timespec poll_only{0, 0};
+      if (sigtimedwait(&signals, nullptr, &poll_only) > 0) return 0;
+      pool = ConnectScorer(ScorerTarget(addresses), o);
+    }
     if (!pool.ok()) return Fail(1, pool.status());
     if ((*pool)->info().stage != stage)
       return Fail(

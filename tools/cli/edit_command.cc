@@ -30,36 +30,6 @@ bool EveryStageRemote(const EditConfig& config) {
                      [](const std::string& type) { return type == "grpc"; });
 }
 
-// MakeLocalStages' remote scorers, over TLS.
-absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> ConnectStages(const EditConfig& config,
-                                                                         const TlsOptions& tls) {
-  ClientOptions options;
-  options.tls = tls;
-  std::vector<std::unique_ptr<CascadeStage>> stages;
-  for (size_t i = 0; i < config.stage_addresses.size(); ++i) {
-    auto remote = ConnectScorer(ScorerTarget(config.stage_addresses[i]), options);
-    if (!remote.ok())
-      return absl::Status(
-          remote.status().code(),
-          absl::StrCat("guidance stage ", i + 1, " (grpc): ", remote.status().message()));
-    if ((*remote)->info().stage != int(i) + 1)
-      return absl::InvalidArgumentError(absl::StrCat("guidance stage ", i + 1, ": ",
-                                                     config.stage_addresses[i], " serves stage ",
-                                                     (*remote)->info().stage));
-    stages.push_back(std::move(remote).value());
-  }
-  return stages;
-}
-
-absl::StatusOr<EditResult> RunEdit(const EditConfig& config, const TlsOptions& tls,
-                                   const RunOptions& options, const std::string& resume) {
-  if (!tls.enabled()) return RunLocalEdit(config, options, resume);
-  ASSIGN_OR_RETURN(auto stages, ConnectStages(config, tls));
-  ASSIGN_OR_RETURN(auto loop, EditLoop::Create(config, std::move(stages)));
-  if (!resume.empty()) RETURN_IF_ERROR(loop->Resume(resume));
-  return loop->Run(options);
-}
-
 }  // namespace
 
 int EditCommand(int argc, char** argv) {
@@ -138,7 +108,9 @@ int EditCommand(int argc, char** argv) {
   RunOptions options;
   options.out_dir = out;
   options.progress_bar = !args.On("quiet");
-  absl::StatusOr<EditResult> result = RunEdit(config, *tls, options, resume);
+  ClientOptions remote;
+  remote.tls = *tls;
+  absl::StatusOr<EditResult> result = RunLocalEdit(config, options, resume, remote);
   if (!result.ok()) return Fail(result.status());
   std::printf(
       "done: %d steps; outputs in %s (localization.exr, texture.png, background.png, result.glb, "
