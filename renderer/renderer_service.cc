@@ -223,11 +223,34 @@ class CallGate {
   std::set<Call> refused_ ABSL_GUARDED_BY(mutex_);  // empty until the drain
 };
 
+// At most `slots` edits compute at once. One edit's renders and backward passes already use
+// every core (torch intra-op threads, the rasterizer's pool); several at once only oversubscribe
+// the cores, and OpenMP's spinning teams then slow every edit down many times over.
+class ComputeSlots {
+ public:
+  explicit ComputeSlots(int slots) : free_(std::max(1, slots)) {}
+  void Acquire() {
+    absl::MutexLock lock(&mutex_);
+    mutex_.Await(absl::Condition(
+        +[](int* free) { return *free > 0; }, &free_));
+    --free_;
+  }
+  void Release() {
+    absl::MutexLock lock(&mutex_);
+    ++free_;
+  }
+
+ private:
+  absl::Mutex mutex_;
+  int free_ ABSL_GUARDED_BY(mutex_);
+};
+
 // What the handlers and the call observers share with the server.
 struct ServerState {
-  explicit ServerState(int64_t budget) : metrics(budget) {}
+  ServerState(int64_t budget, int compute_slots) : metrics(budget), slots(compute_slots) {}
   RendererMetrics metrics;
   CallGate gate;
+  ComputeSlots slots;
 };
 
 // Sees one Renderer call from its arrival until its ServerContext is destroyed, which in the
@@ -360,7 +383,10 @@ class RendererService final : public v1::Renderer::Service {
       }
       std::lock_guard<std::mutex> lock(edit->mutex);
       if (edit->model == nullptr) return NotFound();
-      return body(*edit);
+      state_->slots.Acquire();
+      const absl::Status status = body(*edit);
+      state_->slots.Release();
+      return status;
     });
   }
 
@@ -581,7 +607,7 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
   ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials,
                    ServerCredentials(options.tls));
   impl_->options = options;
-  impl_->state = std::make_unique<ServerState>(options.memory_budget_bytes);
+  impl_->state = std::make_unique<ServerState>(options.memory_budget_bytes, options.compute_slots);
   impl_->service =
       std::make_unique<RendererService>(options.memory_budget_bytes, impl_->state.get());
   if (!options.metrics_address.empty()) {

@@ -23,6 +23,9 @@ struct RendererServerOptions {
   int max_message_bytes = 256 << 20;
   /// On Shutdown, how long calls in flight may take before they are cancelled.
   absl::Duration drain_grace = absl::Seconds(25);
+  /// Edits whose Render/Apply/Checkpoint/Export run at once; the others wait their turn.
+  /// One edit already uses every core, so 1 is fastest on a CPU renderer.
+  int compute_slots = 1;
   /// "host:port" for GET /metrics; empty serves no metrics endpoint.
   std::string metrics_address;
   /// Certificate and key of the listener (empty: plaintext); with ca_file and

@@ -19,7 +19,12 @@ with the optional components/tls applied on top):
     select existing pods;
   * TLS (components/tls): a client of a TLS server trusts a CA (--tls-ca), a client of a server
     that wants client certificates has one, certificate, key and token files are in mounted
-    Secrets, and TLS servers have no kubelet gRPC probes (those speak plaintext);
+    Secrets, and TLS servers have no kubelet gRPC probes (those speak plaintext) but a readiness
+    probe that runs `paintbrush health`;
+  * exec probes run the image's `paintbrush health` with flags its --help lists, on the
+    container's own gRPC port, for a health name the server reports, speaking the server's TLS
+    with mounted certificates and a --tls-server-name of a Service that selects the pod, within
+    the probe's timeoutSeconds, and use only variables the kubelet or their shell can expand;
   * the network policies allow exactly the intended paths (coordinator -> renderer and scorer
     gRPC, batch edits -> scorer gRPC, Prometheus -> metrics, anyone -> coordinator gRPC);
   * pods meet the restricted Pod Security Standard, run as the Dockerfile's uid and have
@@ -75,6 +80,11 @@ PEER_FLAGS = {
     "renderers": ("renderer", None),
 }
 SHELLS = {"sh", "bash", "dash"}
+PROBE_KINDS = ("startupProbe", "readinessProbe", "livenessProbe")
+# The grpc.health.v1 names each server reports besides "" (the whole server).
+HEALTH_SERVICES = {"scorer": "paintbrush.v1.Scorer", "renderer": "paintbrush.v1.Renderer",
+                   "coordinator": "paintbrush.v1.EditService"}
+LOOPBACK_HOSTS = {"127.0.0.1", "localhost", "[::1]"}
 # Flags naming a certificate, key or token file: they belong in a mounted Secret.
 SECRET_FILE_FLAGS = {"tls-cert", "tls-key", "tls-client-ca", "tls-ca", "tls-client-cert",
                      "tls-client-key", "token-file"}
@@ -372,10 +382,11 @@ class Tree:
 class Invocation:
     """One `paintbrush SUBCOMMAND ...` in a container, with its words unexpanded."""
 
-    def __init__(self, pod, container, words, shell_script=None):
+    def __init__(self, pod, container, words, shell_script=None, program="paintbrush"):
         self.pod, self.container, self.words = pod, container, words
         self.subcommand = words[0] if words else ""
         self.shell_script = shell_script
+        self.program = program  # the word that names the binary
 
     def flags(self):
         """[(name, value or None)] in order; value None for a switch or a flag at the end."""
@@ -435,23 +446,36 @@ def entrypoint(dockerfile):
     return json.loads(found[-1]) if found else []
 
 
+def argv_invocations(pod, container, argv):
+    """The paintbrush invocations of one argv: direct, or in the script of `sh -c`."""
+    for i, word in enumerate(argv):
+        if os.path.basename(word) == "paintbrush":
+            return [Invocation(pod, container, argv[i + 1:], program=word)]
+        if os.path.basename(word) in SHELLS and i + 2 < len(argv) and argv[i + 1] == "-c":
+            script = argv[i + 2]
+            return [Invocation(pod, container, words[1:], shell_script=script, program=words[0])
+                    for words in shell_commands(script)
+                    if os.path.basename(words[0]) == "paintbrush"]
+    return []
+
+
 def invocations(pod, image_entrypoint):
     """Every paintbrush invocation in the pod's containers."""
     out = []
     for container in pod.containers:
         argv = list(container.get("command") or image_entrypoint)
         argv += list(container.get("args") or [])
-        for i, word in enumerate(argv):
-            if os.path.basename(word) == "paintbrush":
-                out.append(Invocation(pod, container, argv[i + 1:]))
-                break
-            if os.path.basename(word) in SHELLS and i + 2 < len(argv) and argv[i + 1] == "-c":
-                script = argv[i + 2]
-                for words in shell_commands(script):
-                    if os.path.basename(words[0]) == "paintbrush":
-                        out.append(Invocation(pod, container, words[1:], shell_script=script))
-                break
+        out += argv_invocations(pod, container, argv)
     return out
+
+
+def probe_invocations(pod, container):
+    """(kind, probe, paintbrush invocations) for each exec probe of the container."""
+    for kind in PROBE_KINDS:
+        probe = container.get(kind) or {}
+        if "exec" in probe:
+            command = list((probe["exec"] or {}).get("command") or [])
+            yield kind, probe, argv_invocations(pod, container, command)
 
 
 def container_env(tree, pod, container, problems, extra=None):
@@ -678,27 +702,143 @@ def check_tls_link(where, link, client, server, peer, problems):
                      "client has no --tls-client-cert" % (link, peer.where))
 
 
+def check_secret_files(where, call, problems, label=""):
+    """The certificate, key and token files `call` names lie in its container's Secret mounts."""
+    secrets = {v["name"] for v in call.pod.spec.get("volumes") or [] if "secret" in v}
+    mounts = [m for m in call.container.get("volumeMounts") or [] if m.get("name") in secrets]
+    for flag, value in call.flags():
+        if flag not in SECRET_FILE_FLAGS or value is None:
+            continue
+        if not any(value.startswith(m["mountPath"].rstrip("/") + "/") for m in mounts):
+            problems.add(where, "%s--%s %s: not in a mounted Secret volume" % (label, flag, value))
+
+
 def check_tls_files(tree, image_entrypoint, problems):
     """Certificates, keys and tokens come from mounted Secrets; TLS servers have no kubelet
-    gRPC probes, which speak plaintext."""
+    gRPC probes, which speak plaintext, and report readiness through `paintbrush health`."""
     for pod in tree.pods:
         where = "%s %s" % (tree.name, pod.where)
-        secrets = {v["name"] for v in pod.spec.get("volumes") or [] if "secret" in v}
         for call in invocations(pod, image_entrypoint):
-            mounts = [m for m in call.container.get("volumeMounts") or []
-                      if m.get("name") in secrets]
-            for flag, value in call.flags():
-                if flag not in SECRET_FILE_FLAGS or value is None:
-                    continue
-                inside = [m for m in mounts
-                          if value.startswith(m["mountPath"].rstrip("/") + "/")]
-                if not inside:
-                    problems.add(where, "--%s %s: not in a mounted Secret volume" % (flag, value))
+            check_secret_files(where, call, problems)
             if call.subcommand in SERVER_COMMANDS and has_flag(call, "tls-cert"):
-                for kind in ("startupProbe", "readinessProbe", "livenessProbe"):
+                name = call.container["name"]
+                for kind in PROBE_KINDS:
                     if "grpc" in (call.container.get(kind) or {}):
                         problems.add(where, "container %s serves TLS, but its %s is a gRPC probe, "
-                                     "which speaks plaintext" % (call.container["name"], kind))
+                                     "which speaks plaintext" % (name, kind))
+                if not any(c.subcommand == "health" and kind == "readinessProbe"
+                           for kind, _, calls in probe_invocations(pod, call.container)
+                           for c in calls):
+                    problems.add(where, "container %s serves TLS, but its readinessProbe does not "
+                                 "run `paintbrush health` (a TCP check passes while the server "
+                                 "still loads)" % name)
+
+
+def check_exec_probes(tree, binary, image_entrypoint, problems):
+    """Exec probes run `paintbrush health` against their own container's server."""
+    program = next((w for w in image_entrypoint if os.path.basename(w) == "paintbrush"), None)
+    for pod in tree.pods:
+        where = "%s %s" % (tree.name, pod.where)
+        servers = {id(c.container): c for c in invocations(pod, image_entrypoint)
+                   if c.subcommand in SERVER_COMMANDS}
+        for container in pod.containers:
+            # The kubelet expands $(VAR) in exec probes only from env entries with a literal value.
+            literal = {v["name"] for v in container.get("env") or [] if "value" in v}
+            for kind, probe, calls in probe_invocations(pod, container):
+                label = "container %s %s: " % (container["name"], kind)
+                for word in probe["exec"].get("command") or []:
+                    for ref in k8s_vars(word):
+                        if ref not in literal:
+                            problems.add(where, "%s$(%s) stays unexpanded: the kubelet expands "
+                                         "only env entries with a literal value in exec probes "
+                                         "(use a shell's ${%s})" % (label, ref, ref))
+                if not calls:
+                    problems.add(where, "%sruns no `paintbrush` command" % label)
+                for call in calls:
+                    check_health_probe(where, label, tree, call, probe, servers.get(id(container)),
+                                       binary, program, problems)
+
+
+def check_health_probe(where, label, tree, call, probe, server, binary, program, problems):
+    """One `paintbrush health` probe against `server`, the container's own process."""
+    pod, container = call.pod, call.container
+    if program and call.program != program and call.program != "paintbrush":
+        problems.add(where, "%sruns %s, but the image's binary is %s" % (label, call.program,
+                                                                        program))
+    if call.subcommand != "health":
+        problems.add(where, "%sruns `paintbrush %s`; probes run `paintbrush health`"
+                     % (label, call.subcommand))
+        return
+    known = binary.flags("health")
+    if known is None:
+        problems.add(where, "%s`paintbrush health` is not a subcommand of %s" % (label,
+                                                                                 binary.path))
+        return
+    missing = [name for name, _ in call.flags() if name not in known]
+    if missing:
+        problems.add(where, "%s`paintbrush health` has no flag(s) %s (see `paintbrush health "
+                     "--help`)" % (label, " ".join("--" + f for f in missing)))
+    env = container_env(tree, pod, container, Problems())
+    variables = dict(env)
+    if call.shell_script is not None:
+        variables = shell_assignments(call.shell_script, env)
+        for ref in re.findall(r"\$\{?([A-Za-z_][A-Za-z0-9_]*)", call.shell_script):
+            if ref not in variables and ref not in {"HOME", "PATH", "HOSTNAME"}:
+                problems.add(where, "%sshell script uses ${%s}, which nothing defines"
+                             % (label, ref))
+
+    def value(flag):
+        raw = call.flag(flag)
+        return None if raw is None else shell_expand(expand_k8s(raw, env), variables)
+
+    address = value("address")
+    if address is None:
+        problems.add(where, "%s`paintbrush health` has no --address" % label)
+    else:
+        host, _, port = address.rpartition(":")
+        if host not in LOOPBACK_HOSTS:
+            problems.add(where, "%s--address %s is not this pod's loopback (%s)"
+                         % (label, address, ", ".join(sorted(LOOPBACK_HOSTS))))
+        ports = {str(p.get("containerPort")) for p in container.get("ports") or []}
+        if port not in ports:
+            problems.add(where, "%s--address %s: port %s is not a containerPort of container %s"
+                         % (label, address, port, container["name"]))
+        elif server is not None and expand_k8s(server.flag("port") or "", env) != port:
+            problems.add(where, "%s--address %s, but `paintbrush %s` listens on --port %s"
+                         % (label, address, server.subcommand, server.flag("port")))
+    if server is None:
+        problems.add(where, "%scontainer %s runs no paintbrush server to ask"
+                     % (label, container["name"]))
+    else:
+        service = value("service") or ""
+        if service not in ("", HEALTH_SERVICES[server.subcommand]):
+            problems.add(where, "%s--service %s: `paintbrush %s` reports health for \"\" and %s"
+                         % (label, service, server.subcommand, HEALTH_SERVICES[server.subcommand]))
+        check_tls_link(where, label.rstrip(": "), call, server, pod, problems)
+    check_secret_files(where, call, problems, label)
+    if has_flag(call, "tls-ca"):
+        name = value("tls-server-name")
+        if name is None:
+            problems.add(where, "%scalls %s over TLS without --tls-server-name, so the server's "
+                         "certificate must carry that address" % (label, address or "its server"))
+        else:
+            labels = name.split(".")
+            service = tree.get("Service", labels[0])
+            if service is None or not selector_matches(
+                    (service.get("spec") or {}).get("selector"), pod.labels):
+                problems.add(where, "%s--tls-server-name %s: no Service %s selects this pod, so "
+                             "its certificate need not carry the name" % (label, name, labels[0]))
+            if len(labels) > 1 and labels[1] != pod.namespace:
+                problems.add(where, "%s--tls-server-name %s: namespace %s is not the pod's (%s)"
+                             % (label, name, labels[1], pod.namespace))
+    timeout_ms = value("timeout-ms") or binary.default("health", "timeout-ms") or "0"
+    try:
+        if float(timeout_ms) >= 1000 * probe.get("timeoutSeconds", 1):
+            problems.add(where, "%stimeoutSeconds %s is not above --timeout-ms %s: the kubelet "
+                         "would kill the probe before it says why it failed"
+                         % (label, probe.get("timeoutSeconds", 1), timeout_ms))
+    except ValueError:
+        problems.add(where, "%s--timeout-ms %s is not a number" % (label, timeout_ms))
 
 
 def check_variables(tree, image_entrypoint, problems):
@@ -1146,7 +1286,8 @@ def check_all(k8s_dir, dockerfile_path, binary, renderer, names=TREES):
     # binary's answers are cached for the later checks).
     with concurrent.futures.ThreadPoolExecutor(len(names) + 2) as pool:
         warm = [pool.submit(binary.scorer_series),
-                pool.submit(lambda: [binary.flags(c) for c in sorted(SERVER_COMMANDS) + ["edit"]])]
+                pool.submit(lambda: [binary.flags(c) for c in
+                                     sorted(SERVER_COMMANDS) + ["edit", "health"]])]
         rendered = list(pool.map(lambda name: renderer.render(k8s_dir, name), names))
         for future in warm:
             future.result()
@@ -1169,6 +1310,7 @@ def check_all(k8s_dir, dockerfile_path, binary, renderer, names=TREES):
         check_probes(tree, problems)
         check_commands(tree, binary, image_entrypoint, problems, peers)
         check_tls_files(tree, image_entrypoint, problems)
+        check_exec_probes(tree, binary, image_entrypoint, problems)
         check_variables(tree, image_entrypoint, problems)
         check_references(tree, problems)
         check_security(tree, uid, problems)
@@ -1248,6 +1390,41 @@ MUTATIONS = [
     ("gRPC probe on TLS", "k8s/components/tls/kustomization.yaml",
      "      - op: remove\n        path: /spec/template/spec/containers/0/startupProbe/grpc\n", "",
      "which speaks plaintext"),
+    ("TCP readiness on TLS", "k8s/components/tls/kustomization.yaml",
+     "      name: paintbrush-renderer\n    patch: |-\n      - op: add\n"
+     "        path: /spec/template/spec/containers/0/readinessProbe/exec\n",
+     "      name: paintbrush-renderers\n    patch: |-\n      - op: add\n"
+     "        path: /spec/template/spec/containers/0/readinessProbe/exec\n",
+     "readinessProbe does not run `paintbrush health`"),
+    ("probe flag", "k8s/components/tls/kustomization.yaml",
+     "--service=paintbrush.v1.Renderer --timeout-ms=",
+     "--service=paintbrush.v1.Renderer --wait-ms=",
+     "`paintbrush health` has no flag(s) --wait-ms"),
+    ("probe binary", "k8s/components/tls/kustomization.yaml",
+     "exec /usr/local/bin/paintbrush health --address=127.0.0.1:50050",
+     "exec /usr/bin/paintbrush health --address=127.0.0.1:50050",
+     "but the image's binary is /usr/local/bin/paintbrush"),
+    ("exec probe port", "k8s/components/tls/kustomization.yaml", "--address=127.0.0.1:50050",
+     "--address=127.0.0.1:50051", "port 50051 is not a containerPort"),
+    ("probe no client cert", "k8s/components/tls/kustomization.yaml",
+     "              --tls-client-cert=/etc/paintbrush/tls/tls.crt\n"
+     "              --tls-client-key=/etc/paintbrush/tls/tls.key\n"
+     "              --tls-server-name=paintbrush-stage2.",
+     "              --tls-server-name=paintbrush-stage2.",
+     "startupProbe: Deployment/paintbrush-stage2 requires client certificates"),
+    ("probe key unmounted", "k8s/components/tls/kustomization.yaml",
+     "--tls-client-key=/etc/paintbrush/tls/tls.key\n              --tls-server-name=paintbrush-r",
+     "--tls-client-key=/etc/paintbrush/keys/tls.key\n              --tls-server-name=paintbrush-r",
+     "--tls-client-key /etc/paintbrush/keys/tls.key: not in a mounted Secret volume"),
+    ("probe server name", "k8s/components/tls/kustomization.yaml",
+     "--tls-server-name=paintbrush-stage2.", "--tls-server-name=paintbrush-stage1.",
+     "no Service paintbrush-stage1 selects this pod"),
+    ("probe timeout", "k8s/components/tls/kustomization.yaml",
+     "--service=paintbrush.v1.EditService --timeout-ms=4000",
+     "--service=paintbrush.v1.EditService --timeout-ms=5000", "is not above --timeout-ms 5000"),
+    ("probe $(VAR)", "k8s/components/tls/kustomization.yaml",
+     "paintbrush-coordinator.${POD_NAMESPACE}", "paintbrush-coordinator.$(POD_NAMESPACE)",
+     "$(POD_NAMESPACE) stays unexpanded"),
 ]
 
 

@@ -137,6 +137,11 @@ struct RefusedFlags {
   std::vector<std::string> expected;
 };
 
+// Test names show the command line, not the object's bytes.
+void PrintTo(const RefusedFlags& flags, std::ostream* os) {
+  for (const std::string& a : flags.args) *os << a << ' ';
+}
+
 class SecurityFlagsTest : public ::testing::TestWithParam<RefusedFlags> {
  protected:
   std::string Expand(const std::string& word) const {

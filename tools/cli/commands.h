@@ -13,5 +13,6 @@ int SubmitCommand(int argc, char** argv);
 int WatchCommand(int argc, char** argv);
 int EditsCommand(int argc, char** argv);
 int CancelCommand(int argc, char** argv);
+int HealthCommand(int argc, char** argv);
 
 }  // namespace pb::cli

@@ -24,6 +24,7 @@ constexpr Command kCommands[] = {
     {"watch", pb::cli::WatchCommand, "follow an edit on a coordinator with a progress bar"},
     {"edits", pb::cli::EditsCommand, "list a coordinator's edits"},
     {"cancel", pb::cli::CancelCommand, "cancel an edit on a coordinator"},
+    {"health", pb::cli::HealthCommand, "ask a server's gRPC health once, TLS too (exec probes)"},
 };
 
 void PrintHelp() {

@@ -30,6 +30,7 @@ absl::Status ReadFlags(const Args& args, RendererServerOptions& options, int& po
   options.memory_budget_bytes = int64_t(budget_mb) << 20;
   ASSIGN_OR_RETURN(options.max_message_bytes,
                    args.GetInt("max-message-bytes", 1 << 20, 2047 << 20));
+  ASSIGN_OR_RETURN(options.compute_slots, args.GetInt("compute-slots", 1, 256));
   ASSIGN_OR_RETURN(const int grace_s, args.GetInt("grace-seconds", 0, 3600));
   options.drain_grace = absl::Seconds(grace_s);
   ASSIGN_OR_RETURN(options.tls, ServerTlsFromFlags(args));
@@ -57,6 +58,7 @@ int RendererCommand(int argc, char** argv) {
       .Value("port", "P", "gRPC port; 0 picks a free one", "0")
       .Value("metrics-port", "Q", "/metrics port; 0 picks a free one, -1 serves none", "0")
       .Value("memory-budget-mb", "N", "estimated memory all open edits may take", "8192")
+      .Value("compute-slots", "N", "edits computing at once (one edit already uses every core)", "1")
       .Value("max-message-bytes", "B", "largest request or response", std::to_string(256 << 20))
       .Value("grace-seconds", "S", "on SIGTERM, time in-flight calls get to finish", "25");
   AddServerTlsFlags(args);

@@ -1,0 +1,346 @@
+// `paintbrush health` (the exec probe of TLS servers) as a real process against in-process
+// scorers on loopback: plaintext and mutual TLS, loading and draining, nothing listening, a
+// listener that never answers, and flags it must refuse.
+#include <arpa/inet.h>
+#include <gmock/gmock.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/synchronization/notification.h"
+#include "absl/time/clock.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "scorer/cascade_stage.h"
+#include "scorer/scorer_service.h"
+#include "tests/security/certificates_util.h"
+#include "tests/support/run_command.h"
+#include "tests/support/scratch_dir.h"
+
+namespace pb {
+namespace {
+
+using test::Certificates;
+using test_support::RunCommand;
+using test_support::ScratchDir;
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+
+constexpr char kScorer[] = "paintbrush.v1.Scorer";
+
+struct Outcome {
+  int status = -1;
+  std::string output;  // stdout and stderr
+};
+
+// Runs `paintbrush health FLAGS...`.
+Outcome Health(const std::vector<std::string>& flags) {
+  Outcome outcome;
+  outcome.output = RunCommand(
+      absl::StrCat(PB_BINARY_DIR "/paintbrush health '", absl::StrJoin(flags, "' '"), "'"),
+      &outcome.status);
+  return outcome;
+}
+
+std::vector<std::string> With(std::vector<std::string> flags,
+                              const std::vector<std::string>& more) {
+  flags.insert(flags.end(), more.begin(), more.end());
+  return flags;
+}
+
+std::vector<std::string> ClientFlags(const std::string& cert, const std::string& key) {
+  return {"--tls-ca", Certificates().ca, "--tls-client-cert", cert, "--tls-client-key", key};
+}
+
+std::unique_ptr<CascadeStage> Gaussian() {
+  StageConfig config;
+  config.type = "gaussian";
+  config.resolution = 16;
+  return MakeStage(config).value();
+}
+
+// A scorer on loopback; Start() returns its "127.0.0.1:PORT" ("" and a test failure on error).
+class Scorer {
+ public:
+  explicit Scorer(StageLoader loader) : server_(std::move(loader)) {}
+  Scorer() : server_(Gaussian()) {}
+
+  std::string Start(const TlsOptions& tls = {}, absl::Duration drain_notice = {}) {
+    ScorerServerOptions options;
+    options.tls = tls;
+    options.drain_notice = drain_notice;
+    options.drain_grace = absl::ZeroDuration();
+    const absl::StatusOr<int> port = server_.Start("127.0.0.1:0", options);
+    EXPECT_TRUE(port.ok()) << port.status();
+    return port.ok() ? absl::StrCat("127.0.0.1:", *port) : "";
+  }
+  ScorerServer& server() { return server_; }
+
+ private:
+  ScorerServer server_;
+};
+
+// A loopback TCP socket bound to a free port; listening or not. Closed with the object.
+class Socket {
+ public:
+  explicit Socket(bool listen) : fd_(socket(AF_INET, SOCK_STREAM, 0)) {
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t size = sizeof address;
+    const bool ok = fd_ >= 0 && bind(fd_, reinterpret_cast<sockaddr*>(&address), size) == 0 &&
+                    getsockname(fd_, reinterpret_cast<sockaddr*>(&address), &size) == 0 &&
+                    (!listen || ::listen(fd_, 4) == 0);
+    EXPECT_TRUE(ok) << "cannot bind a loopback socket";
+    address_ = absl::StrCat("127.0.0.1:", ntohs(address.sin_port));
+  }
+  ~Socket() {
+    if (fd_ >= 0) close(fd_);
+  }
+  Socket(const Socket&) = delete;
+  Socket& operator=(const Socket&) = delete;
+
+  const std::string& address() const { return address_; }
+
+ private:
+  int fd_;
+  std::string address_;
+};
+
+// The status in-process (plaintext), to wait for a state before probing it with the binary.
+bool AwaitNotServing(const std::string& address, absl::Duration timeout) {
+  auto stub = grpc::health::v1::Health::NewStub(
+      grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  for (const absl::Time deadline = absl::Now() + timeout; absl::Now() < deadline;) {
+    grpc::ClientContext context;
+    context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(1)));
+    grpc::health::v1::HealthCheckResponse response;
+    if (stub->Check(&context, {}, &response).ok() &&
+        response.status() == grpc::health::v1::HealthCheckResponse::NOT_SERVING)
+      return true;
+    absl::SleepFor(absl::Milliseconds(5));
+  }
+  return false;
+}
+
+TEST(HealthCommandTest, ServingPlaintextScorerExitsZero) {
+  Scorer scorer;
+  const std::string address = scorer.Start();
+  ASSERT_TRUE(scorer.server().WaitUntilReady().ok());
+  for (const std::string service : {"", kScorer}) {
+    const Outcome got = Health({"--address", address, "--service", service});
+    EXPECT_EQ(got.status, 0) << got.output;
+    EXPECT_THAT(got.output,
+                HasSubstr(absl::StrCat(address, service.empty() ? "" : " ", service, ": SERVING")));
+  }
+}
+
+TEST(HealthCommandTest, ScorerStillLoadingExitsOneUntilItServes) {
+  absl::Notification loaded;
+  Scorer scorer([&]() -> absl::StatusOr<std::unique_ptr<CascadeStage>> {
+    loaded.WaitForNotification();
+    return Gaussian();
+  });
+  const std::string address = scorer.Start();
+  const Outcome loading = Health({"--address", address, "--service", kScorer});
+  EXPECT_EQ(loading.status, 1) << loading.output;
+  EXPECT_THAT(loading.output, HasSubstr("NOT_SERVING"));
+
+  loaded.Notify();
+  ASSERT_TRUE(scorer.server().WaitUntilReady().ok());
+  const Outcome ready = Health({"--address", address, "--service", kScorer});
+  EXPECT_EQ(ready.status, 0) << ready.output;
+}
+
+TEST(HealthCommandTest, DrainingScorerExitsOne) {
+  Scorer scorer;
+  const std::string address = scorer.Start({}, /*drain_notice=*/absl::Seconds(2));
+  ASSERT_TRUE(scorer.server().WaitUntilReady().ok());
+  std::thread drain([&] { scorer.server().Shutdown(); });
+  ASSERT_TRUE(AwaitNotServing(address, absl::Seconds(2)));
+  const Outcome draining = Health({"--address", address});
+  EXPECT_EQ(draining.status, 1) << draining.output;
+  EXPECT_THAT(draining.output, HasSubstr(absl::StrCat(address, ": NOT_SERVING")));
+  drain.join();
+}
+
+TEST(HealthCommandTest, UnknownServiceExitsOne) {
+  Scorer scorer;
+  const std::string address = scorer.Start();
+  ASSERT_TRUE(scorer.server().WaitUntilReady().ok());
+  const Outcome got = Health({"--address", address, "--service", "no.such.Service"});
+  EXPECT_EQ(got.status, 1) << got.output;
+  EXPECT_THAT(got.output, AllOf(HasSubstr(address), HasSubstr("NOT_FOUND"),
+                                HasSubstr("no health for service \"no.such.Service\"")));
+}
+
+TEST(HealthCommandTest, NothingListeningExitsOneNamingTheAddress) {
+  const Socket closed(/*listen=*/false);
+  const Outcome got = Health({"--address", closed.address()});
+  EXPECT_EQ(got.status, 1) << got.output;
+  EXPECT_THAT(got.output, AllOf(HasSubstr(closed.address()), HasSubstr("UNAVAILABLE"),
+                                HasSubstr("nothing listening")));
+}
+
+TEST(HealthCommandTest, SilentListenerExitsOneAfterTheTimeout) {
+  const Socket silent(/*listen=*/true);  // accepts connections, never answers
+  const Outcome got = Health({"--address", silent.address(), "--timeout-ms", "300"});
+  EXPECT_EQ(got.status, 1) << got.output;
+  EXPECT_THAT(got.output, AllOf(HasSubstr(silent.address()), HasSubstr("DEADLINE_EXCEEDED"),
+                                HasSubstr("no answer within 300ms")));
+}
+
+// A scorer that admits only clients with a certificate from the test CA.
+class MutualTlsHealthTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    address_ = scorer_.Start(Certificates().Server(/*mutual=*/true));
+    ASSERT_TRUE(scorer_.server().WaitUntilReady().ok());
+  }
+
+  std::vector<std::string> Probe(const std::vector<std::string>& tls) const {
+    return With({"--address", address_, "--service", kScorer}, tls);
+  }
+
+  Scorer scorer_;
+  std::string address_;
+};
+
+TEST_F(MutualTlsHealthTest, ProbeWithTheRightCertificatesExitsZero) {
+  const test::TestCertificates& c = Certificates();
+  const Outcome right = Health(Probe(ClientFlags(c.client_cert, c.client_key)));
+  EXPECT_EQ(right.status, 0) << right.output;
+  EXPECT_THAT(right.output, HasSubstr(absl::StrCat(address_, " ", kScorer, ": SERVING")));
+  const Outcome named = Health(
+      Probe(With(ClientFlags(c.client_cert, c.client_key), {"--tls-server-name", "localhost"})));
+  EXPECT_EQ(named.status, 0) << named.output;
+}
+
+TEST_F(MutualTlsHealthTest, ProbeWithoutTlsOrClientCertificateExitsOne) {
+  const Outcome plaintext = Health(Probe({}));
+  EXPECT_EQ(plaintext.status, 1) << plaintext.output;
+  EXPECT_THAT(plaintext.output,
+              AllOf(HasSubstr(address_), HasSubstr("UNAVAILABLE"), HasSubstr("pass --tls-ca")));
+  const Outcome no_certificate = Health(Probe({"--tls-ca", Certificates().ca}));
+  EXPECT_EQ(no_certificate.status, 1) << no_certificate.output;
+  EXPECT_THAT(no_certificate.output, HasSubstr("TLS handshake failed"));
+}
+
+TEST_F(MutualTlsHealthTest, ProbeWithAStrangersCertificateOrAnotherNameExitsOne) {
+  const test::TestCertificates& c = Certificates();
+  const Outcome stranger = Health(Probe(ClientFlags(c.other_client_cert, c.other_client_key)));
+  EXPECT_EQ(stranger.status, 1) << stranger.output;
+  const Outcome wrong_name = Health(
+      Probe(With(ClientFlags(c.client_cert, c.client_key), {"--tls-server-name", "elsewhere"})));
+  EXPECT_EQ(wrong_name.status, 1) << wrong_name.output;
+}
+
+// What k8s/components/tls does: the pod's own certificate, made for its Service's name with
+// server and client usages, is both the server's and its probe's, dialled on 127.0.0.1.
+TEST(HealthCommandTest, PodCertificateWithBothUsagesProbesItsOwnServer) {
+  const test::TestCertificates& c = Certificates();
+  ScratchDir dir;
+  const std::string name = "paintbrush-stage1.ns.svc.cluster.local";
+  const std::string ext = dir.Write(
+      "pod.ext", absl::StrCat("basicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth,clientAuth\n"
+                              "subjectAltName=DNS:",
+                              name, "\n"));
+  int status = -1;
+  const std::string made = RunCommand(
+      absl::StrCat("(openssl req -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -subj "
+                   "/CN=scorer -keyout ",
+                   dir / "pod.key", " -out ", dir / "pod.csr", " && openssl x509 -req -in ",
+                   dir / "pod.csr", " -CA ", c.ca, " -CAkey ", c.ca_key,
+                   " -set_serial 9 -days 2 -extfile ", ext, " -out ", dir / "pod.pem", ")"),
+      &status);
+  ASSERT_EQ(status, 0) << made;
+  TlsOptions pod;
+  pod.cert_file = dir / "pod.pem";
+  pod.key_file = dir / "pod.key";
+  pod.ca_file = c.ca;
+  pod.require_client_cert = true;
+  Scorer scorer;
+  const std::string address = scorer.Start(pod);
+  ASSERT_TRUE(scorer.server().WaitUntilReady().ok());
+
+  const std::vector<std::string> probe =
+      With({"--address", address, "--service", kScorer, "--tls-server-name", name},
+           ClientFlags(pod.cert_file, pod.key_file));
+  const Outcome got = Health(probe);
+  EXPECT_EQ(got.status, 0) << got.output;
+  // Without the name the probe checks the certificate for 127.0.0.1, which it does not carry.
+  const Outcome unnamed = Health(
+      With({"--address", address, "--service", kScorer}, ClientFlags(pod.cert_file, pod.key_file)));
+  EXPECT_EQ(unnamed.status, 1) << unnamed.output;
+}
+
+TEST(HealthCommandTest, HelpListsTheFlags) {
+  const Outcome got = Health({"--help"});
+  EXPECT_EQ(got.status, 0) << got.output;
+  for (const char* flag : {"--address", "--service", "--timeout-ms", "--tls-ca",
+                           "--tls-client-cert", "--tls-client-key", "--tls-server-name"})
+    EXPECT_THAT(got.output, HasSubstr(flag));
+}
+
+// A command line `paintbrush health` must refuse with exit 2 before calling anything, and a
+// text its message must hold; {ca}, {client_cert}, {client_key} and {garbage} stand for files.
+struct BadFlags {
+  std::vector<std::string> flags;
+  std::string expected;
+};
+
+// Test names show the flags, not the object's bytes.
+void PrintTo(const BadFlags& flags, std::ostream* os) {
+  for (const std::string& a : flags.flags) *os << a << ' ';
+}
+
+class HealthBadFlagsTest : public ::testing::TestWithParam<BadFlags> {};
+
+TEST_P(HealthBadFlagsTest, ExitsTwoNamingTheFlag) {
+  ScratchDir dir;
+  const std::string garbage = dir.Write("garbage.pem", "not a certificate\n");
+  const auto expand = [&](std::string word) {
+    const test::TestCertificates& c = Certificates();
+    for (const auto& [key, value] : {std::pair<std::string, std::string>{"{ca}", c.ca},
+                                     {"{client_cert}", c.client_cert},
+                                     {"{client_key}", c.client_key},
+                                     {"{garbage}", garbage}})
+      if (const size_t at = word.find(key); at != std::string::npos)
+        word.replace(at, key.size(), value);
+    return word;
+  };
+  std::vector<std::string> flags;
+  for (const std::string& flag : GetParam().flags) flags.push_back(expand(flag));
+  const Outcome got = Health(flags);
+  EXPECT_EQ(got.status, 2) << got.output;
+  EXPECT_THAT(got.output, HasSubstr(expand(GetParam().expected)));
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Refused, HealthBadFlagsTest,
+    ::testing::Values(BadFlags{{"--service", kScorer}, "--address is required"},
+                      BadFlags{{"--address", "127.0.0.1:1", "--timeout-ms", "0"},
+                               "--timeout-ms: expected [1,"},
+                      BadFlags{{"--address", "127.0.0.1:1", "--timeout-ms", "soon"},
+                               "--timeout-ms: expected an integer"},
+                      BadFlags{{"--address", "127.0.0.1:1", "--port", "1"}, "unknown flag --port"},
+                      BadFlags{{"--address", "127.0.0.1:1", "--tls-server-name", "localhost"},
+                               "--tls-server-name needs --tls-ca"},
+                      BadFlags{{"--address", "127.0.0.1:1", "--tls-ca", "{garbage}"},
+                               "--tls-ca: {garbage}: not a PEM file"},
+                      BadFlags{{"--address", "127.0.0.1:1", "--tls-ca", "{ca}", "--tls-client-cert",
+                                "{client_cert}"},
+                               "go together"},
+                      BadFlags{{"--address", "ipv4:127.0.0.1:1,127.0.0.1:2", "--tls-ca", "{ca}"},
+                               "server_name"}));
+
+}  // namespace
+}  // namespace pb
