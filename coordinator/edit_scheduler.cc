@@ -122,6 +122,8 @@ struct EditScheduler::Impl {
     std::string output_name;
     uint64_t version = 1;
     bool cancel = false;
+    bool ended = false;  // listed in Impl::ended
+    int watchers = 0;    // WaitForChange calls holding this entry
   };
 
   SchedulerOptions options;
@@ -133,6 +135,9 @@ struct EditScheduler::Impl {
   mutable std::condition_variable changed;  // any Live changed, or the queue did
   std::map<std::string, Live> live;
   std::deque<std::string> queue;
+  // Ended edits in the order they ended; all but the newest keep_ended_views are dropped from
+  // `live` (the store still answers for them), so a long-running coordinator does not grow.
+  std::deque<std::string> ended;
   int running = 0;
   bool shutdown = false;
   std::vector<std::thread> workers;
@@ -165,9 +170,23 @@ struct EditScheduler::Impl {
   // Persists `l.record` and wakes watchers (mutex held).
   void Commit(Live& l) {
     ++l.version;
+    if (IsTerminal(l.record.state) && !l.ended) {
+      l.ended = true;
+      ended.push_back(l.record.id);
+    }
     if (absl::Status st = store->Update(l.record); !st.ok())
       std::fprintf(stderr, "coordinator: edit %s: %s\n", l.record.id.c_str(), std::string(st.message()).c_str());
     changed.notify_all();
+  }
+
+  // Drops the oldest ended edits' views beyond keep_ended_views, unless a watcher holds one (mutex held).
+  void EvictEndedLocked() {
+    while (ended.size() > size_t(std::max(0, options.keep_ended_views))) {
+      auto it = live.find(ended.front());
+      if (it != live.end() && it->second.watchers > 0) break;
+      if (it != live.end()) live.erase(it);
+      ended.pop_front();
+    }
   }
 
   Live& Track(const JobRecord& r, const std::string& output_name) {  // mutex held
@@ -381,6 +400,8 @@ absl::StatusOr<std::unique_ptr<EditScheduler>> EditScheduler::Create(SchedulerOp
     Impl::Live& l = impl->Track(r, output_name.ok() ? *output_name : "");
     if (r.cancel_requested) {
       l.record.state = EditState::kCancelled;
+      l.ended = true;
+      impl->ended.push_back(r.id);
     } else {
       l.record.state = EditState::kQueued;
       impl->queue.push_back(r.id);
@@ -491,6 +512,7 @@ absl::StatusOr<EditView> EditScheduler::Submit(const SubmitSpec& spec) {
 
   std::lock_guard<std::mutex> lock(m.mutex);
   ASSIGN_OR_RETURN(JobRecord stored, m.store->Get(id));
+  m.EvictEndedLocked();
   m.Track(stored, spec.output_name);
   m.queue.push_back(id);
   m.changed.notify_all();
@@ -516,8 +538,10 @@ absl::StatusOr<EditView> EditScheduler::WaitForChange(const std::string& id, uin
     lock.unlock();
     return Get(id);  // not touched by this process: it has ended, nothing will change
   }
+  ++it->second.watchers;  // keeps the entry from eviction while we wait on it
   impl_->changed.wait_for(lock, absl::ToChronoMilliseconds(timeout),
                           [&] { return it->second.version > after_version || impl_->shutdown; });
+  --it->second.watchers;
   return impl_->ViewOf(it->second);
 }
 

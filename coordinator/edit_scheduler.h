@@ -41,6 +41,8 @@ struct SchedulerOptions {
   /// Starts of one edit (first run plus renderer failovers and retries) before it FAILs.
   int max_attempts = 6;
   absl::Duration renderer_down_time = absl::Seconds(5);
+  /// In-memory views of ended edits kept for Get/Watch/List; older ones are read from the store.
+  int keep_ended_views = 256;
   RendererClientOptions renderer_options;
   EditLimits limits;
   // Metrics hooks (optional).

@@ -150,7 +150,8 @@ class EditServiceImpl final : public v1::EditService::Service {
                               "coordinator is shutting down; watch again");
         view = scheduler_->WaitForChange(request->edit_id(), seen, absl::Milliseconds(500));
         if (!view.ok()) return ToGrpc(view.status());
-        if (view->version > seen) break;
+        // An ended edit's view may come from the store (version 0): send it and stop.
+        if (view->version > seen || IsTerminal(view->record.state)) break;
       }
     }
   }

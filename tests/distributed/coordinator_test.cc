@@ -401,6 +401,50 @@ TEST_F(Distributed, PythonGrpcClientDrivesTheEditService) {
   EXPECT_NE(seen["bad_submit_message"].get<std::string>().find("stepz"), std::string::npos);
 }
 
+// A long-running coordinator keeps only the newest ended edits in memory; older ones are
+// answered from the job store, and Watch of one ends at once with its final state.
+TEST_F(Distributed, EndedEditsBeyondTheKeptViewsAreAnsweredFromTheStore) {
+  Cluster::Options options;
+  options.replicas_per_stage = 1;
+  options.coordinator_flags = {"--keep-ended-views", "1", "--max-running", "1"};
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string config = TinyEditConfig(3, 0);
+  for (const char* id : {"old-1", "old-2", "old-3", "old-4"}) {
+    Submit(cluster.client(), config, id);
+    ASSERT_EQ(AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(120)).state(), v1::SUCCEEDED);
+  }
+  const v1::EditStatus first = GetStatus(cluster.client(), "old-1");
+  EXPECT_EQ(first.state(), v1::SUCCEEDED);
+  EXPECT_EQ(first.step(), 3);
+  EXPECT_EQ(first.total_steps(), 3);
+  EXPECT_EQ(first.prompt(), "a 3d render of a gray creature with blue tail");
+  // The step rate lives only in memory: the newest ended edit still has it, the evicted one not.
+  EXPECT_EQ(first.steps_per_second(), 0);
+  EXPECT_GT(GetStatus(cluster.client(), "old-4").steps_per_second(), 0);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  v1::WatchRequest request;
+  request.set_edit_id("old-1");
+  auto reader = cluster.client().Watch(&context, request);
+  v1::EditStatus s;
+  int messages = 0;
+  while (reader->Read(&s)) ++messages;
+  EXPECT_TRUE(reader->Finish().ok());
+  EXPECT_EQ(messages, 1);
+  EXPECT_EQ(s.state(), v1::SUCCEEDED);
+  // Its files are still served, and resubmitting it is still recognised.
+  grpc::ClientContext get_context;
+  v1::GetRequest get;
+  get.set_edit_id("old-1");
+  get.set_include_files(true);
+  v1::GetResponse got;
+  ASSERT_TRUE(cluster.client().Get(&get_context, get, &got).ok());
+  EXPECT_EQ(got.files_size(), 7);
+  EXPECT_EQ(Submit(cluster.client(), config, "old-1"), "old-1");
+}
+
 TEST_F(Distributed, BadSpecsAreRefusedAtSubmitAndLeaveNothing) {
   Cluster::Options options;
   options.replicas_per_stage = 1;

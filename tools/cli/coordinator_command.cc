@@ -61,6 +61,8 @@ int CoordinatorCommand(int argc, char** argv) {
       .Value("max-running", "N", "edits optimized at once", "8")
       .Value("max-attempts", "N",
              "starts of one edit (renderer failovers included) before it fails", "6")
+      .Value("keep-ended-views", "N",
+             "ended edits kept in memory (older ones are read from the store)", "256")
       .Value("score-timeout-ms", "MS", "deadline of one Score attempt", "30000")
       .Value("score-attempts", "N", "attempts per Score call (each may go to another replica)", "4")
       .Value("keepalive-seconds", "S", "ping interval that finds dead scorer connections", "30")
@@ -91,6 +93,7 @@ int CoordinatorCommand(int argc, char** argv) {
     ASSIGN_OR_RETURN(metrics_port, args.GetInt("metrics-port", -1, 65535));
     ASSIGN_OR_RETURN(options.max_running, args.GetInt("max-running", 1, 1024));
     ASSIGN_OR_RETURN(options.max_attempts, args.GetInt("max-attempts", 1, 1000));
+    ASSIGN_OR_RETURN(options.keep_ended_views, args.GetInt("keep-ended-views", 0, 1 << 24));
     ASSIGN_OR_RETURN(const int score_ms, args.GetInt("score-timeout-ms", 1, 3600 * 1000));
     scorer_options.timeout = absl::Milliseconds(score_ms);
     ASSIGN_OR_RETURN(scorer_options.attempts, args.GetInt("score-attempts", 1, 100));
