@@ -445,9 +445,8 @@ absl::StatusOr<EditView> EditScheduler::Submit(const SubmitSpec& spec) {
       return absl::InvalidArgumentError(absl::StrCat(
           "spec.config_json: guidance.stage_resolutions[", i, "] = ", config.stage_resolutions[i],
           " but the stage-", i + 1, " pool serves ", m.options.stages[i]->info().resolution, " px"));
-  RETURN_IF_ERROR(ValidateEditConfig(config).ok() ? absl::OkStatus()
-                                                  : absl::InvalidArgumentError(absl::StrCat(
-                                                        "spec.config_json: ", ValidateEditConfig(config).message())));
+  if (absl::Status st = ValidateEditConfig(config); !st.ok())
+    return absl::InvalidArgumentError(absl::StrCat("spec.config_json: ", st.message()));
   if (auto prompts = BuildPrompts(config.prompt); !prompts.ok())
     return absl::InvalidArgumentError(absl::StrCat("spec.config_json: prompt: ", prompts.status().message()));
 

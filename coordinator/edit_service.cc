@@ -5,14 +5,13 @@
 #include <grpcpp/health_check_service_interface.h>
 
 #include <atomic>
-#include <condition_variable>
-#include <mutex>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
+#include "common/call_gate.h"
 #include "paintbrush/v1/coordinator.grpc.pb.h"
 
 namespace pb {
@@ -60,39 +59,9 @@ void ToProto(const EditView& v, v1::EditStatus* out) {
   out->set_queue_position(v.queue_position);
 }
 
-// Counts calls in flight so a drain can wait for them, not for idle connections.
-class CallTracker {
- public:
-  bool Enter() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (draining_) return false;
-    ++calls_;
-    return true;
-  }
-  void Exit() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (--calls_ == 0) idle_.notify_all();
-  }
-  void Drain(absl::Duration grace) {
-    std::unique_lock<std::mutex> lock(mutex_);
-    draining_ = true;
-    idle_.wait_for(lock, absl::ToChronoMilliseconds(grace), [&] { return calls_ == 0; });
-  }
-  bool draining() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return draining_;
-  }
-
- private:
-  std::mutex mutex_;
-  std::condition_variable idle_;
-  int calls_ = 0;
-  bool draining_ = false;
-};
-
 class EditServiceImpl final : public v1::EditService::Service {
  public:
-  EditServiceImpl(EditScheduler* scheduler, CallTracker* calls, std::vector<std::string> tokens)
+  EditServiceImpl(EditScheduler* scheduler, CallGate* calls, std::vector<std::string> tokens)
       : scheduler_(scheduler), calls_(calls), tokens_(std::move(tokens)) {}
 
   grpc::Status Submit(grpc::ServerContext* context, const v1::SubmitRequest* request,
@@ -215,15 +184,15 @@ class EditServiceImpl final : public v1::EditService::Service {
     if (absl::Status auth = CheckBearerToken(context, tokens_, method); !auth.ok()) {
       return ToGrpc(auth);
     }
-    if (!calls_->Enter())
-      return grpc::Status(grpc::StatusCode::UNAVAILABLE, "coordinator is shutting down");
-    const absl::Status status = body();
-    calls_->Exit();
+    calls_->Arrive(&context);
+    const absl::Status status =
+        calls_->Refused(&context) ? absl::UnavailableError("coordinator is shutting down") : body();
+    calls_->Leave(&context);
     return ToGrpc(status);
   }
 
   EditScheduler* scheduler_;
-  CallTracker* calls_;
+  CallGate* calls_;
   const std::vector<std::string> tokens_;
 };
 
@@ -232,7 +201,7 @@ class EditServiceImpl final : public v1::EditService::Service {
 struct CoordinatorServer::Impl {
   EditScheduler* scheduler;
   CoordinatorServerOptions options;
-  CallTracker calls;
+  CallGate calls;
   std::unique_ptr<EditServiceImpl> service;
   std::unique_ptr<grpc::Server> server;
   std::atomic<bool> shutdown_started{false};
@@ -280,7 +249,8 @@ void CoordinatorServer::Shutdown() {
   if (impl_->server != nullptr) {
     if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService())
       health->Shutdown();
-    impl_->calls.Drain(impl_->options.drain_grace);
+    impl_->calls.BeginDrain();
+    impl_->calls.AwaitIdle(impl_->options.drain_grace);
     impl_->server->Shutdown(absl::ToChronoTime(absl::Now()));
     impl_->server->Wait();
   }

@@ -158,12 +158,8 @@ absl::Status RemoteEditRenderer::Export(const std::string& out_dir, int resoluti
   auto files = remote_->Export(o);
   if (!files.ok()) return Note(files.status());
   RETURN_IF_ERROR(EnsureWritableDir(out_dir));
-  for (const auto& [name, data] : *files) {
-    // The renderer names the files; anything that is not a plain file name stays out.
-    if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
-      return absl::InternalError(absl::StrCat("renderer ", address_, ": export file name \"", name, "\" refused"));
-    RETURN_IF_ERROR(WriteFileAtomic(out_dir + "/" + name, data));
-  }
+  // RemoteRenderer::Export has refused any name that is not a plain file name.
+  for (const auto& [name, data] : *files) RETURN_IF_ERROR(WriteFileAtomic(out_dir + "/" + name, data));
   return absl::OkStatus();
 }
 

@@ -20,6 +20,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
 #include "common/atomic_file.h"
+#include "common/call_gate.h"
 #include "coordinator/edit_config.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
 #include "renderer/edit_model.h"
@@ -183,46 +184,6 @@ void EncodeImages(const std::vector<ImageBatch>& stages, int branch, v1::BranchI
   }
 }
 
-// Renderer calls from arrival until their answer has been sent (what the drain waits for),
-// and which of them are served. That is decided on arrival: a call that arrived before the
-// drain began is served, even if its handler starts later; one arriving after is refused.
-class CallGate {
- public:
-  using Call = const grpc::ServerContextBase*;
-
-  void Arrive(Call call) {
-    absl::MutexLock lock(&mutex_);
-    ++count_;
-    if (draining_) refused_.insert(call);
-  }
-  void Leave(Call call) {
-    absl::MutexLock lock(&mutex_);
-    --count_;
-    refused_.erase(call);
-  }
-  bool Refused(Call call) const {
-    absl::MutexLock lock(&mutex_);
-    return refused_.count(call) > 0;
-  }
-  void BeginDrain() {
-    absl::MutexLock lock(&mutex_);
-    draining_ = true;
-  }
-  // True when no call is left within `timeout`.
-  bool AwaitIdle(absl::Duration timeout) {
-    absl::MutexLock lock(&mutex_);
-    return mutex_.AwaitWithTimeout(absl::Condition(this, &CallGate::IdleLocked), timeout);
-  }
-
- private:
-  bool IdleLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return count_ == 0; }
-
-  mutable absl::Mutex mutex_;
-  bool draining_ ABSL_GUARDED_BY(mutex_) = false;
-  int count_ ABSL_GUARDED_BY(mutex_) = 0;
-  std::set<Call> refused_ ABSL_GUARDED_BY(mutex_);  // empty until the drain
-};
-
 // At most `slots` edits compute at once. One edit's renders and backward passes already use
 // every core (torch intra-op threads, the rasterizer's pool); several at once only oversubscribe
 // the cores, and OpenMP's spinning teams then slow every edit down many times over.
@@ -292,7 +253,8 @@ class CallObserverFactory final : public grpc::experimental::ServerInterceptorFa
       grpc::experimental::ServerRpcInfo* info) override {
     RendererMethod method;
     if (!ParseRendererMethod(info->method(), &method)) return nullptr;
-    return new CallObserver(method, info->server_context(), state_);
+    return new CallObserver(
+        method, static_cast<const grpc::ServerContextBase*>(info->server_context()), state_);
   }
 
  private:
@@ -366,7 +328,9 @@ class RendererService final : public v1::Renderer::Service {
   template <typename Body>
   grpc::Status Answer(const grpc::ServerContext* context, const std::string& edit_id, Body body) {
     const absl::Status status =
-        state_->gate.Refused(context) ? absl::UnavailableError(kDraining) : body();
+        state_->gate.Refused(static_cast<const grpc::ServerContextBase*>(context))
+            ? absl::UnavailableError(kDraining)
+            : body();
     return ToGrpcStatus(Prefixed(edit_id, status));
   }
 

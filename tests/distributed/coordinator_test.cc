@@ -18,6 +18,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "tests/distributed/cluster_util.h"
+#include "tests/support/loopback.h"
+#include "tests/support/prometheus_text.h"
 #include "tests/support/run_command.h"
 #include "tests/support/scratch_dir.h"
 
@@ -293,11 +295,9 @@ TEST_F(Distributed, EditSurvivesANetworkCutToOneScorerHost) {
   EXPECT_GT(during, mid.step()) << "the edit stalled while the link was down";
   ExpectReferenceResult(EditDir(cluster, id));
   // The cut cost retries on stage 1, and they were counted.
-  const std::string metrics = RunCommand(
-      absl::StrCat("curl -s http://127.0.0.1:", cluster.coordinator().metrics_port(), "/metrics"), &status);
-  const size_t at = metrics.find("paintbrush_coordinator_stage_retries_total{stage=\"1\"} ");
-  ASSERT_NE(at, std::string::npos) << metrics;
-  EXPECT_GT(std::atof(metrics.c_str() + at + 54), 0) << metrics.substr(at, 80);
+  const std::string metrics = test_support::HttpGet(cluster.coordinator().metrics_port(), "/metrics");
+  EXPECT_GT(test_support::MetricValue(metrics, "paintbrush_coordinator_stage_retries_total", {{"stage", "1"}}), 0)
+      << metrics;
 }
 
 TEST_F(Distributed, EightEditsAtOnceAndCancellingOneLeavesTheOthers) {
