@@ -41,6 +41,9 @@ RUN groupadd --system --gid 10001 paintbrush \
       --shell /usr/sbin/nologin paintbrush
 # The shim must sit next to the binary (docs/torchscript-backend.md).
 COPY --from=build /src/build/paintbrush /src/build/libpb_sentencepiece_shim.so /usr/local/bin/
+# The tiny prior's committed weights: scorer type tiny finds them through PB_TINY_PRIOR.
+COPY --from=build /src/scorer/models/tiny /usr/local/share/paintbrush/tiny
+ENV PB_TINY_PRIOR=/usr/local/share/paintbrush/tiny
 USER 10001:10001
 WORKDIR /tmp
 # tini as PID 1 forwards SIGTERM (drain) and reaps children.

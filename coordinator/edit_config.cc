@@ -330,7 +330,21 @@ const char* CompositionName(Composition c) { return NameOf(kCompositions, c); }
 
 absl::Status ApplyPreset(const std::string& name, EditConfig& c) {
   if (name == "paper") return absl::OkStatus();
-  if (name != "fast") return absl::InvalidArgumentError(absl::StrCat("unknown preset \"", name, "\"; expected paper or fast"));
+  if (name == "tiny") {
+    // The fast fields against the project's own prior (scorer type tiny): 16^2 and 64^2 stages.
+    RETURN_IF_ERROR(ApplyPreset("fast", c));
+    c.scorer = "tiny";
+    c.stage_resolutions = {16, 64};
+    c.guidance_scale = 100;  // chosen on validation tasks apart from bench-edits (docs/benchmark.md)
+    // Its stage 2 learned to read the low-resolution image noised at s < 400 (prior.json augment_max).
+    c.distillation.s_max = 380;
+    c.steps = 400;
+    c.checkpoint_every = 100;
+    c.export_resolution = 256;
+    return absl::OkStatus();
+  }
+  if (name != "fast")
+    return absl::InvalidArgumentError(absl::StrCat("unknown preset \"", name, "\"; expected paper, fast or tiny"));
   // Narrow fields and small renders: seconds per step on two CPU cores instead of minutes.
   // Lower Fourier frequencies too: with ~20k supervised points a step, sigma 12/24 fields stay
   // speckled for thousands of steps.

@@ -182,8 +182,11 @@ absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const
     }
     if (!config.stage_params.empty()) sc.params = config.stage_params[i];
     // Classifier-free guidance belongs to learned backends; the analytic mocks have none.
-    if (sc.type == "torchscript" && !sc.params.count("guidance_scale"))
+    if ((sc.type == "torchscript" || sc.type == "tiny") && !sc.params.count("guidance_scale"))
       sc.params["guidance_scale"] = absl::StrCat(config.guidance_scale);
+    // The edit's thread count bounds its learned stages too (they run in threads of their own).
+    if ((sc.type == "torchscript" || sc.type == "tiny") && config.model.threads > 0 && !sc.params.count("num_threads"))
+      sc.params["num_threads"] = absl::StrCat(config.model.threads);
     auto stage = MakeStage(sc);
     if (!stage.ok())
       return absl::Status(stage.status().code(),

@@ -12,6 +12,7 @@ add_library(pb_geometry STATIC
   preview.cc
   glb_writer.cc
   texture_export.cc
+  prior_dataset.cc
 )
 target_link_libraries(pb_geometry PUBLIC pb_common PRIVATE TinyGLTF::TinyGLTF PkgConfig::STB Threads::Threads)
 

@@ -14,6 +14,7 @@
 #include "absl/strings/str_join.h"
 #include "renderer/neural_field.h"
 #include "renderer/rasterizer.h"
+#include "renderer/shading.h"
 #include "renderer/texel_map.h"
 
 namespace pb {
@@ -27,9 +28,6 @@ void UseIntraOpThreads(const ModelConfig& config) {
   if (at::get_num_threads() != want) at::set_num_threads(want);
 }
 
-// Kaolin's SH band-0/1 constants with the authors' lights [1,1,1,1,0...]: L = c0 + c1 (nx+ny+nz).
-constexpr float kShC0 = 0.28209479f;
-constexpr float kShC1 = 0.48860251f;
 constexpr int64_t kBakeChunk = 1 << 16;
 
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
@@ -263,7 +261,7 @@ absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& camera
       ++m.coverage[b];
       pixel.push_back(int64_t(b) * R * R + i);
       const Vec3 n = rb.normal[i];
-      light.push_back(kShC0 + kShC1 * (n.x + n.y + n.z));
+      light.push_back(ShLight(n));
       if (!texel) {
         points.insert(points.end(), {rb.point[i].x, rb.point[i].y, rb.point[i].z});
         continue;
@@ -501,6 +499,26 @@ absl::Status EditModel::LoadCheckpoint(const std::string& bytes) {
   for (auto& p : m.pending) p.clear();
   m.has_pending = false;
   return absl::OkStatus();
+}
+
+EditModel::FieldSamples EditModel::EvaluateFields(const std::vector<Vec3>& points) {
+  UseIntraOpThreads(impl_->config);
+  torch::NoGradGuard no_grad;
+  FieldSamples out;
+  out.p.resize(points.size());
+  out.texture.resize(points.size());
+  out.background.resize(points.size());
+  for (size_t begin = 0; begin < points.size(); begin += size_t(kBakeChunk)) {
+    const int64_t n = std::min<int64_t>(kBakeChunk, int64_t(points.size() - begin));
+    const torch::Tensor pts = torch::from_blob(const_cast<Vec3*>(points.data() + begin), {n, 3}, torch::kFloat32);
+    const Impl::FieldValues v = impl_->Evaluate(pts);
+    const torch::Tensor p = v.p.contiguous(), t = v.tex.contiguous();
+    const torch::Tensor b = v.bg.defined() ? v.bg.contiguous() : t;
+    std::copy_n(p.data_ptr<float>(), n, out.p.data() + begin);
+    std::copy_n(t.data_ptr<float>(), 3 * n, &out.texture[begin].x);
+    std::copy_n(b.data_ptr<float>(), 3 * n, &out.background[begin].x);
+  }
+  return out;
 }
 
 absl::StatusOr<TextureMaps> EditModel::BakeMaps(int resolution) {

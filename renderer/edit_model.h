@@ -121,6 +121,14 @@ class EditModel {
   /// Queries the fields at every texel of a `resolution` atlas (super-resolution export).
   absl::StatusOr<TextureMaps> BakeMaps(int resolution);
 
+  /// The fields at surface points of the normalized mesh (mesh()): localization probability,
+  /// texture and background colour per point (background = texture without a background field).
+  struct FieldSamples {
+    std::vector<float> p;
+    std::vector<Vec3> texture, background;
+  };
+  FieldSamples EvaluateFields(const std::vector<Vec3>& points);
+
   /// The per-view surface-point count of the last Render (coverage of the object).
   const std::vector<int>& last_coverage() const;
   /// The normalized, atlased mesh the fields live on; `source_mesh` keeps the original UVs.

@@ -160,4 +160,19 @@ absl::Status WriteTurntablePreview(const Mesh& mesh, const std::string& png_path
   return WritePng(png_path, ContactSheet(renders, kSheetColumns));
 }
 
+absl::Status WriteBeforeAfterPreview(const Mesh& before, const Mesh& after, const std::string& png_path, int views,
+                                     int tile, float elevation) {
+  if (views <= 0 || views > kMaxViews || tile <= 0 || tile > kMaxTile)
+    return absl::InvalidArgumentError(absl::StrCat("preview views must be in [1, ", kMaxViews, "] and tile in [1, ",
+                                                   kMaxTile, "]"));
+  for (const Mesh* m : {&before, &after})
+    if (m->faces.empty())
+      return absl::InvalidArgumentError(absl::StrCat("cannot preview ", m->source.empty() ? "mesh" : m->source, ": no faces"));
+  std::vector<Image> renders;
+  for (const Mesh* m : {&before, &after})
+    for (const Camera& camera : TurntableCameras(views, elevation))
+      renders.push_back(RenderShaded(*m, camera, tile, nullptr, kPreviewSupersample));
+  return WritePng(png_path, ContactSheet(renders, views));
+}
+
 }  // namespace pb

@@ -31,4 +31,9 @@ Image ContactSheet(const std::vector<Image>& tiles, int columns, float gap_value
 absl::Status WriteTurntablePreview(const Mesh& mesh, const std::string& png_path, int views = 8,
                                    int tile = 256, float elevation = 30);
 
+/// Before and after: a row of `views` turntable renders of `before` over the same views of
+/// `after` (both normalized as for WriteTurntablePreview).
+absl::Status WriteBeforeAfterPreview(const Mesh& before, const Mesh& after, const std::string& png_path,
+                                     int views = 4, int tile = 256, float elevation = 30);
+
 }  // namespace pb

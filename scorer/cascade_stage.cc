@@ -1,5 +1,7 @@
 #include "scorer/cascade_stage.h"
 
+#include "common/rng.h"
+
 #include <cmath>
 #include <map>
 
@@ -106,6 +108,43 @@ std::vector<absl::StatusOr<ImageBatch>> CascadeStage::ScoreMany(const std::vecto
   out.reserve(requests.size());
   for (const ScoreRequest* r : requests) out.push_back(Score(*r));
   return out;
+}
+
+std::vector<absl::StatusOr<ImageBatch>> ScoreInGroups(const StageInfo& info,
+                                                      const std::vector<const ScoreRequest*>& requests,
+                                                      const GroupForward& forward) {
+  std::vector<absl::StatusOr<ImageBatch>> results(requests.size(), absl::InternalError("not scored"));
+  std::vector<size_t> group;
+  int views = 0;
+  auto flush = [&] {
+    if (group.empty()) return;
+    std::vector<const ScoreRequest*> batch;
+    for (size_t i : group) batch.push_back(requests[i]);
+    absl::StatusOr<std::vector<ImageBatch>> residuals = forward(batch);
+    for (size_t k = 0; k < group.size(); ++k)
+      results[group[k]] = residuals.ok() ? absl::StatusOr<ImageBatch>(std::move((*residuals)[k]))
+                                         : absl::StatusOr<ImageBatch>(residuals.status());
+    group.clear();
+    views = 0;
+  };
+  for (size_t i = 0; i < requests.size(); ++i) {
+    if (absl::Status status = ValidateScoreRequest(info, *requests[i]); !status.ok()) {
+      results[i] = std::move(status);
+      continue;
+    }
+    if (views + requests[i]->images.batch > info.max_batch) flush();
+    group.push_back(i);
+    views += requests[i]->images.batch;
+  }
+  flush();
+  return results;
+}
+
+void NoiseView(const NoiseSchedule& schedule, const float* image, int step, uint64_t seed, NoiseStream stream,
+               size_t n, float* x, float* eps, float* z) {
+  for (size_t i = 0; i < n; ++i) x[i] = 2.f * image[i] - 1.f;
+  FillNormal(seed, stream, eps, n);
+  AddNoise(schedule, step, x, eps, z, n);
 }
 
 absl::StatusOr<std::unique_ptr<CascadeStage>> MakeStage(const StageConfig& config) {

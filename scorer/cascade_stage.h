@@ -68,6 +68,20 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeStage(const StageConfig& confi
 using StageFactory = std::function<absl::StatusOr<std::unique_ptr<CascadeStage>>(const StageConfig&)>;
 void RegisterStageBackend(const std::string& type, StageFactory factory);
 
+/// What learned backends share: validate each request, then score the valid ones in groups of
+/// at most info.max_batch views, one `forward` call per group (its residuals in request order);
+/// an invalid request, or a group whose forward fails, fails alone.
+using GroupForward =
+    std::function<absl::StatusOr<std::vector<ImageBatch>>(const std::vector<const ScoreRequest*>&)>;
+std::vector<absl::StatusOr<ImageBatch>> ScoreInGroups(const StageInfo& info,
+                                                      const std::vector<const ScoreRequest*>& requests,
+                                                      const GroupForward& forward);
+
+/// The noised view every backend scores: x = 2 image - 1 (n values), eps from (seed, stream),
+/// z = sqrt(abar_t) x + sqrt(1 - abar_t) eps. `x` is scratch space of n values.
+void NoiseView(const NoiseSchedule& schedule, const float* image, int step, uint64_t seed, NoiseStream stream,
+               size_t n, float* x, float* eps, float* z);
+
 /// Checks shapes, value ranges (finite pixels, t and s in range), seeds and prompt against `info`.
 /// The message names the offending field and the expected shape.
 absl::Status ValidateScoreRequest(const StageInfo& info, const ScoreRequest& request);

@@ -192,13 +192,6 @@ absl::StatusOr<torch::jit::Module> LoadUNet(const std::string& path, int stage) 
 
 // z = sqrt(abar) x + sqrt(1 - abar) eps with x = 2 image - 1 and eps redrawn from (seed,
 // stream), exactly as the mock stages do; `x` is scratch of n floats.
-void NoiseView(const NoiseSchedule& schedule, const float* image, int step, uint64_t seed,
-               NoiseStream stream, size_t n, float* x, float* eps, float* z) {
-  for (size_t i = 0; i < n; ++i) x[i] = 2.f * image[i] - 1.f;
-  FillNormal(seed, stream, eps, n);
-  AddNoise(schedule, step, x, eps, z, n);
-}
-
 class TorchScriptStage : public CascadeStage {
  public:
   TorchScriptStage(StageInfo info, double guidance_scale, std::string unet_path,
@@ -220,33 +213,7 @@ class TorchScriptStage : public CascadeStage {
   // unconditional half); an invalid one fails alone.
   std::vector<absl::StatusOr<ImageBatch>> ScoreMany(
       const std::vector<const ScoreRequest*>& requests) override {
-    std::vector<absl::StatusOr<ImageBatch>> results(requests.size(),
-                                                    absl::InternalError("not scored"));
-    std::vector<size_t> group;
-    int views = 0;
-    auto flush = [&] {
-      if (group.empty()) return;
-      std::vector<const ScoreRequest*> batch;
-      for (size_t i : group) batch.push_back(requests[i]);
-      absl::StatusOr<std::vector<ImageBatch>> residuals = Forward(batch);
-      for (size_t k = 0; k < group.size(); ++k) {
-        results[group[k]] = residuals.ok() ? absl::StatusOr<ImageBatch>(std::move((*residuals)[k]))
-                                           : absl::StatusOr<ImageBatch>(residuals.status());
-      }
-      group.clear();
-      views = 0;
-    };
-    for (size_t i = 0; i < requests.size(); ++i) {
-      if (absl::Status status = ValidateScoreRequest(info_, *requests[i]); !status.ok()) {
-        results[i] = std::move(status);
-        continue;
-      }
-      if (views + requests[i]->images.batch > info_.max_batch) flush();
-      group.push_back(i);
-      views += requests[i]->images.batch;
-    }
-    flush();
-    return results;
+    return ScoreInGroups(info_, requests, [this](const std::vector<const ScoreRequest*>& batch) { return Forward(batch); });
   }
 
  private:

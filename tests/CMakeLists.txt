@@ -58,6 +58,12 @@ pb_test_suite(cli_tests cli pb_common pb_geometry nlohmann_json::nlohmann_json)
 if(TARGET cli_tests)
   add_dependencies(cli_tests paintbrush)
 endif()
+# The tiny cascaded prior (data, training, backend, committed weights) and bench-edits; some
+# tests run the real train-prior, sample-prior and bench-edits commands.
+pb_test_suite(prior_tests prior pb_edit_benchmark pb_scorer_tiny pb_scorer_service pb_thread_stack_fix torch)
+if(TARGET prior_tests)
+  add_dependencies(prior_tests paintbrush)
+endif()
 # The distributed trainer as real processes (scorers, renderers, coordinator) on loopback.
 pb_test_suite(distributed_tests distributed pb_proto gRPC::grpc++ nlohmann_json::nlohmann_json)
 if(TARGET distributed_tests)

@@ -350,5 +350,21 @@ TEST(EditCliTest, BadInputsFailCleanlyWithoutOutputs) {
   EXPECT_EQ(ReadBytes(plain_file), "not a folder");
 }
 
+TEST(EditCliTest, PresetTinyAndTheLearnedBackendFlags) {
+  const CommandResult r = RunPaintbrush({"edit", "--preset", "tiny", "--guidance", "12", "--stage-param",
+                                         "weights=/somewhere,max_batch=8", "--print-config"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("\"scorer\": \"tiny\""));
+  EXPECT_THAT(r.out, HasSubstr("\"guidance_scale\": 12.0"));
+  EXPECT_THAT(r.out, HasSubstr("\"weights\": \"/somewhere\""));
+  EXPECT_THAT(r.out, HasSubstr("\"max_batch\": \"8\""));
+  const CommandResult bad = RunPaintbrush({"edit", "--preset", "tiny", "--stage-param", "weights", "--print-config"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_THAT(bad.err, HasSubstr("--stage-param: expected KEY=VALUE"));
+  const CommandResult preset = RunPaintbrush({"edit", "--preset", "huge", "--print-config"});
+  EXPECT_EQ(preset.exit_code, 2);
+  EXPECT_THAT(preset.err, HasSubstr("expected paper, fast or tiny"));
+}
+
 }  // namespace
 }  // namespace pb::cli_test

@@ -89,5 +89,25 @@ TEST(PreviewCliTest, RejectsBadSizes) {
   EXPECT_FALSE(std::filesystem::exists(png));
 }
 
+TEST(PreviewCliTest, BeforeAndAfterAreTwoRowsOfTheSameViews) {
+  ScratchDir dir;
+  const std::string png = dir / "before_after.png";
+  const CommandResult r = RunPaintbrush({"preview", "--before", "builtin:sphere", "--mesh", "builtin:cube", "--views",
+                                         "3", "--size", "32", "--out", png});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("before: builtin:sphere"));
+  const Image image = ReadImage(png).value();
+  EXPECT_EQ(image.width, 3 * 32 + 2 * kGap);
+  EXPECT_EQ(image.height, 2 * 32 + kGap);
+  // Row 1 is the sphere, row 2 the cube: their first tiles differ.
+  double diff = 0;
+  for (int y = 0; y < 32; ++y)
+    for (int x = 0; x < 32; ++x) diff += std::fabs(image.at(x, y, 0) - image.at(x, y + 32 + kGap, 0));
+  EXPECT_GT(diff, 20);
+  const CommandResult bad = RunPaintbrush({"preview", "--before", "missing.obj", "--out", png});
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_THAT(bad.err, HasSubstr("--before"));
+}
+
 }  // namespace
 }  // namespace pb::cli_test

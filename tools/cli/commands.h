@@ -14,5 +14,8 @@ int WatchCommand(int argc, char** argv);
 int EditsCommand(int argc, char** argv);
 int CancelCommand(int argc, char** argv);
 int HealthCommand(int argc, char** argv);
+int TrainPriorCommand(int argc, char** argv);
+int SamplePriorCommand(int argc, char** argv);
+int BenchEditsCommand(int argc, char** argv);
 
 }  // namespace pb::cli

@@ -12,6 +12,7 @@
 #include "coordinator/edit_loop.h"
 #include "scorer/scorer_client.h"
 #include "scorer/torchscript_stage.h"
+#include "scorer/tiny_prior.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/edit_flags.h"
@@ -34,6 +35,7 @@ bool EveryStageRemote(const EditConfig& config) {
 
 int EditCommand(int argc, char** argv) {
   RegisterTorchScriptBackend();
+  RegisterTinyBackend();
   Args args(
       "edit",
       "Runs one local edit (all three fields, every cascade stage) in this process and writes\n"

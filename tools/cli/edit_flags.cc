@@ -111,6 +111,21 @@ absl::Status ApplyFlags(const Args& args, EditConfig& c) {
       return absl::InvalidArgumentError(
           absl::StrCat("--composition: expected simultaneous, in_series or independent"));
   }
+  if (args.Has("guidance")) {
+    ASSIGN_OR_RETURN(c.guidance_scale, args.GetDouble("guidance"));
+  }
+  if (args.Has("stage-param")) {
+    // The same backend settings for every stage, e.g. weights=DIR for scorer tiny.
+    std::map<std::string, std::string> params;
+    for (absl::string_view item : absl::StrSplit(args.Get("stage-param"), ',', absl::SkipWhitespace())) {
+      const std::vector<std::string> kv = absl::StrSplit(item, absl::MaxSplits('=', 1));
+      if (kv.size() != 2 || kv[0].empty())
+        return absl::InvalidArgumentError(
+            absl::StrCat("--stage-param: expected KEY=VALUE[,KEY=VALUE...], got \"", item, "\""));
+      params[kv[0]] = kv[1];
+    }
+    c.stage_params.assign(c.stage_resolutions.size(), params);
+  }
   if (args.On("no-background")) c.model.background_branch = false;
   if (args.On("background-from-texture")) c.model.background_from_texture = true;
   return absl::OkStatus();
@@ -125,7 +140,9 @@ void AddEditFlags(Args& args, bool local) {
       .Value("style", "WORDS", "how to paint it (prompt)", "blue")
       .Value("prefix", "WORD", "article before the style, e.g. \"a\"")
       .Value("config", "FILE", "JSON or YAML config (see --print-config for every key)")
-      .Value("preset", "NAME", "paper (the authors' settings) or fast (CPU-friendly)", "paper")
+      .Value("preset", "NAME",
+             "paper (the authors' settings), fast (CPU-friendly) or tiny (fast, scored by the tiny prior)",
+             "paper")
       .Value("steps", "N", "optimization steps")
       .Value("seed", "N", "random seed (same seed, same outputs)")
       .Value("views", "N", "views per step")
@@ -135,7 +152,8 @@ void AddEditFlags(Args& args, bool local) {
              "surface (fields at visible pixels) or texel (bake maps, the paper's way)");
   if (local)
     args.Value("scorer", "TYPE",
-               "scorer backend for every stage: mock, region, gaussian, zero, torchscript, or grpc")
+               "scorer backend for every stage: tiny, mock, region, gaussian, zero, torchscript, or grpc")
+        .Value("stage-param", "K=V[,K=V]", "backend settings for every stage (e.g. weights=DIR for tiny)")
         .Value("stage1", "ADDRS",
                "with --scorer grpc: stage-1 scorers, host:port[,host:port...] or dns:///name:port")
         .Value("stage2", "ADDRS", "with --scorer grpc: stage-2 scorers");
@@ -143,6 +161,7 @@ void AddEditFlags(Args& args, bool local) {
       .Value("lambda1", "W[,END]", "stage-1 weight, or a linear ramp over the run")
       .Value("lambda2", "W[,END]", "stage-2 weight, or a linear ramp over the run")
       .Value("composition", "MODE", "simultaneous, in_series or independent localization/texture")
+      .Value("guidance", "G", "classifier-free guidance scale of learned backends (tiny, torchscript)")
       .Switch("no-background", "drop the background branch")
       .Switch("background-from-texture", "learn the background through the texture field")
       .Value("checkpoint-every", "N", "steps between checkpoints (0 = only at the end)")
@@ -173,6 +192,8 @@ const std::vector<std::string>& EditFlagNames() {
       "background-from-texture",
       "checkpoint-every",
       "threads",
+      "guidance",
+      "stage-param",
   };
   return *names;
 }

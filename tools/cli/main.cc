@@ -25,6 +25,9 @@ constexpr Command kCommands[] = {
     {"edits", pb::cli::EditsCommand, "list a coordinator's edits"},
     {"cancel", pb::cli::CancelCommand, "cancel an edit on a coordinator"},
     {"health", pb::cli::HealthCommand, "ask a server's gRPC health once, TLS too (exec probes)"},
+    {"train-prior", pb::cli::TrainPriorCommand, "train the tiny cascaded prior (scorer type tiny) from scratch"},
+    {"sample-prior", pb::cli::SamplePriorCommand, "sample images from the tiny prior through both stages"},
+    {"bench-edits", pb::cli::BenchEditsCommand, "held-out local-edit benchmark: SDS, CSD and ablations"},
 };
 
 void PrintHelp() {

@@ -13,7 +13,8 @@ int PreviewCommand(int argc, char** argv) {
       .Value("out", "PNG", "where to write the contact sheet", "preview.png")
       .Value("views", "N", "number of turntable views", "8")
       .Value("size", "PX", "pixels per view", "256")
-      .Value("elevation", "DEG", "camera elevation", "30");
+      .Value("elevation", "DEG", "camera elevation", "30")
+      .Value("before", "PATH", "a second mesh shown in a row above --mesh (before and after an edit)");
   if (absl::Status st = args.Parse(argc, argv); !st.ok()) {
     std::fprintf(stderr, "paintbrush preview: %s\n", std::string(st.message()).c_str());
     return 2;
@@ -40,6 +41,22 @@ int PreviewCommand(int argc, char** argv) {
   }
   for (const std::string& w : mesh->warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   NormalizeMesh(*mesh);
+  if (args.Has("before")) {
+    absl::StatusOr<Mesh> before = LoadMesh(args.Get("before"));
+    if (!before.ok()) {
+      std::fprintf(stderr, "paintbrush preview: --before: %s\n", std::string(before.status().message()).c_str());
+      return 1;
+    }
+    NormalizeMesh(*before);
+    if (absl::Status st = WriteBeforeAfterPreview(*before, *mesh, args.Get("out"), *views, *size, float(*elevation));
+        !st.ok()) {
+      std::fprintf(stderr, "paintbrush preview: %s\n", std::string(st.message()).c_str());
+      return 1;
+    }
+    std::printf("wrote %s (before: %s, after: %s, %d views each)\n", args.Get("out").c_str(), args.Get("before").c_str(),
+                args.Get("mesh").c_str(), *views);
+    return 0;
+  }
   if (absl::Status st = WriteTurntablePreview(*mesh, args.Get("out"), *views, *size, float(*elevation)); !st.ok()) {
     std::fprintf(stderr, "paintbrush preview: %s\n", std::string(st.message()).c_str());
     return 1;

@@ -15,6 +15,7 @@
 #include "scorer/cascade_stage.h"
 #include "scorer/scorer_service.h"
 #include "scorer/torchscript_stage.h"
+#include "scorer/tiny_prior.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/edit_flags.h"
@@ -61,6 +62,10 @@ absl::Status ReadFlags(const Args& args, StageConfig& config, ScorerServerOption
   // DeepFloyd IF's layout: stage I at 64^2, the super-resolution stages at 256^2 over 64^2.
   config.resolution = config.stage == 1 ? 64 : 256;
   config.lower_resolution = config.stage == 1 ? 0 : 64;
+  if (config.type == "tiny") {  // the project's own prior: 16^2, then 64^2 over 16^2
+    config.resolution = config.stage == 1 ? 16 : 64;
+    config.lower_resolution = config.stage == 1 ? 0 : 16;
+  }
   if (args.Has("resolution")) {
     ASSIGN_OR_RETURN(config.resolution, args.GetInt("resolution", 1, 4096));
   }
@@ -108,11 +113,11 @@ int ScorerCommand(int argc, char** argv) {
             "up), reflection, Prometheus /metrics, graceful drain on SIGTERM. Prints\n"
             "\"scorer listening on HOST:PORT metrics HOST:MPORT\" once bound.");
   args.Value("stage", "N", "1-based stage of the cascade", "1")
-      .Value("backend", "TYPE", "zero, gaussian, region, mock or torchscript", "mock")
+      .Value("backend", "TYPE", "tiny, zero, gaussian, region, mock or torchscript", "mock")
       .Value("host", "ADDR", "address to listen on", "0.0.0.0")
       .Value("port", "P", "gRPC port; 0 picks a free one", "0")
       .Value("metrics-port", "Q", "/metrics port; 0 picks a free one, -1 serves none", "0")
-      .Value("resolution", "R", "image size of this stage (default 64 for stage 1, else 256)")
+      .Value("resolution", "R", "image size of this stage (default 64 for stage 1, else 256; tiny: 16, 64)")
       .Value("lower-resolution", "r", "image size of the stage below (default 0 / 64)")
       .Value("schedule", "NAME", "noise schedule: cosine or linear", "cosine")
       .Value("max-batch", "N", "views per forward pass; 0 takes the backend's", "0")
@@ -141,6 +146,7 @@ int ScorerCommand(int argc, char** argv) {
   if (metrics_port >= 0) options.metrics_address = absl::StrCat(host, ":", metrics_port);
 
   RegisterTorchScriptBackend();
+  RegisterTinyBackend();
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   ScorerServer server([config] { return MakeStage(config); });
   absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), options);

@@ -1,0 +1,178 @@
+// prior.json, the default folder, and cascade sampling (DDIM) of the tiny prior.
+#include "scorer/tiny_prior.h"
+
+#include <ATen/Parallel.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "absl/strings/str_cat.h"
+#include "common/atomic_file.h"
+#include "nlohmann/json.hpp"
+#include "scorer/tiny_unet.h"
+
+namespace pb {
+namespace {
+
+using Json = nlohmann::json;
+namespace fs = std::filesystem;
+constexpr char kConfigFile[] = "prior.json";
+
+Json StageToJson(const TinyStageConfig& s) {
+  return {{"stage", s.stage},
+          {"resolution", s.resolution},
+          {"lower_resolution", s.lower_resolution},
+          {"channels", s.channels},
+          {"space_to_depth", s.space_to_depth},
+          {"prediction", s.prediction}};
+}
+
+}  // namespace
+
+TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary) {
+  TinyPriorConfig c;
+  c.vocabulary = {"<pad>", "<unk>"};
+  for (std::string& w : vocabulary)
+    if (w != "<pad>" && w != "<unk>") c.vocabulary.push_back(std::move(w));
+  c.stages = {{1, 16, 0, {32, 64, 64}, 1, "epsilon"}, {2, 64, 16, {32, 64, 96}, 2, "v"}};
+  return c;
+}
+
+absl::Status WriteTinyPriorConfig(const TinyPriorConfig& c, const std::string& folder) {
+  Json stages = Json::array();
+  for (const TinyStageConfig& s : c.stages) stages.push_back(StageToJson(s));
+  const Json j = {{"format", "paintbrush-tiny-prior/1"},
+                  {"vocabulary", c.vocabulary},
+                  {"max_tokens", c.max_tokens},
+                  {"text_width", c.text_width},
+                  {"cond_dim", c.cond_dim},
+                  {"stages", stages},
+                  {"schedule", c.schedule},
+                  {"num_timesteps", c.num_timesteps},
+                  {"guidance_scale", c.guidance_scale},
+                  {"augment_max", c.augment_max},
+                  {"provenance",
+                   {{"command", c.command},
+                    {"seed", c.seed},
+                    {"trained_steps", c.trained_steps},
+                    {"dataset_size", c.dataset_size},
+                    {"held_out_captions", c.held_out_captions}}}};
+  return WriteFileAtomic((fs::path(folder) / kConfigFile).string(), j.dump(2) + "\n");
+}
+
+absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder) {
+  const std::string path = (fs::path(folder) / kConfigFile).string();
+  ASSIGN_OR_RETURN(const std::string text, ReadFile(path));
+  TinyPriorConfig c;
+  try {
+    const Json j = Json::parse(text);
+    if (j.value("format", "") != "paintbrush-tiny-prior/1")
+      return absl::InvalidArgumentError(absl::StrCat(path, ": format is not paintbrush-tiny-prior/1"));
+    c.vocabulary = j.at("vocabulary").get<std::vector<std::string>>();
+    c.max_tokens = j.at("max_tokens").get<int>();
+    c.text_width = j.at("text_width").get<int>();
+    c.cond_dim = j.at("cond_dim").get<int>();
+    c.schedule = j.at("schedule").get<std::string>();
+    c.num_timesteps = j.at("num_timesteps").get<int>();
+    c.guidance_scale = j.at("guidance_scale").get<double>();
+    c.augment_max = j.value("augment_max", c.num_timesteps);
+    for (const Json& s : j.at("stages")) {
+      TinyStageConfig st;
+      st.stage = s.at("stage").get<int>();
+      st.resolution = s.at("resolution").get<int>();
+      st.lower_resolution = s.at("lower_resolution").get<int>();
+      st.channels = s.at("channels").get<std::vector<int>>();
+      st.space_to_depth = s.at("space_to_depth").get<int>();
+      st.prediction = s.value("prediction", "epsilon");
+      if (st.prediction != "epsilon" && st.prediction != "v")
+        return absl::InvalidArgumentError(absl::StrCat(path, ": stages[].prediction must be epsilon or v"));
+      c.stages.push_back(st);
+    }
+    if (j.contains("provenance")) {
+      const Json& p = j["provenance"];
+      c.command = p.value("command", "");
+      c.seed = p.value("seed", uint64_t(0));
+      c.trained_steps = p.value("trained_steps", std::vector<int>{});
+      c.dataset_size = p.value("dataset_size", 0);
+      c.held_out_captions = p.value("held_out_captions", std::vector<std::string>{});
+    }
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.what()));
+  }
+  if (c.vocabulary.size() < 2 || c.vocabulary[0] != "<pad>" || c.vocabulary[1] != "<unk>")
+    return absl::InvalidArgumentError(absl::StrCat(path, ": vocabulary must start with <pad>, <unk>"));
+  if (c.stages.size() != 2 || c.stages[0].stage != 1 || c.stages[1].stage != 2 ||
+      c.stages[1].lower_resolution != c.stages[0].resolution)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": stages must be [stage 1, stage 2 over stage 1]"));
+  for (const TinyStageConfig& s : c.stages)
+    if (s.channels.size() < 2 || s.space_to_depth < 1 || s.resolution % (s.space_to_depth << (s.channels.size() - 1)))
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": stage ", s.stage, ": resolution must divide by space_to_depth * 2^levels"));
+  if (c.augment_max < 1 || c.augment_max > c.num_timesteps)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": augment_max must be in [1, num_timesteps]"));
+  if (c.max_tokens < 1 || c.text_width < 1 || c.cond_dim < 1 || c.num_timesteps < 2)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": max_tokens, text_width, cond_dim must be positive"));
+  return c;
+}
+
+std::string DefaultTinyPriorFolder() {
+  if (const char* env = std::getenv("PB_TINY_PRIOR"); env && *env) return env;
+  return PB_TINY_PRIOR_DIR;
+}
+
+absl::StatusOr<std::vector<ImageBatch>> SampleTinyPrior(const std::string& folder, const std::string& prompt,
+                                                        int count, const PriorSampleOptions& o) {
+  if (count < 1 || count > 256) return absl::InvalidArgumentError("sample count must be in [1, 256]");
+  if (o.steps < 1 || o.steps > 1000) return absl::InvalidArgumentError("sample steps must be in [1, 1000]");
+  ASSIGN_OR_RETURN(const TinyPriorConfig prior, ReadTinyPriorConfig(folder));
+  if (o.augment_level < 0 || o.augment_level >= prior.augment_max)
+    return absl::InvalidArgumentError(
+        absl::StrCat("augment level must be in [0, ", prior.augment_max, "), the range stage 2 was trained on"));
+  if (o.threads > 0) at::set_num_threads(o.threads);
+  ASSIGN_OR_RETURN(TinyStageNet base, LoadTinyStage(folder, prior, 1));
+  ASSIGN_OR_RETURN(TinyStageNet sr, LoadTinyStage(folder, prior, 2));
+  c10::InferenceMode inference;
+  torch::manual_seed(o.seed);
+  const double g = o.guidance_scale >= 0 ? o.guidance_scale : prior.guidance_scale;
+  const torch::Tensor abar = AlphasCumprod(prior).to(torch::kFloat);
+  const std::vector<int64_t> ids = TokenizePrompt(prior, prompt);
+  const torch::Tensor cond = torch::tensor(ids, torch::kInt64).unsqueeze(0).expand({count, -1});
+  const torch::Tensor uncond = torch::zeros_like(cond);
+  const torch::Tensor tokens = torch::cat({cond, uncond});
+
+  // DDIM (eta = 0) with classifier-free guidance and x0 clipped to [-1, 1].
+  auto ddim = [&](TinyStageNet& net, int res, const torch::Tensor& z_s, int s) {
+    torch::Tensor z = torch::randn({count, 3, res, res});
+    const int T = prior.num_timesteps;
+    for (int i = 0; i < o.steps; ++i) {
+      const int t = int((T - 1) * int64_t(o.steps - i) / o.steps);
+      const int t_prev = int((T - 1) * int64_t(o.steps - i - 1) / o.steps);
+      const float a = abar[t].item<float>(), a_prev = i + 1 < o.steps ? abar[t_prev].item<float>() : 1.f;
+      const torch::Tensor tt = torch::full({2 * count}, t, torch::kInt64);
+      torch::Tensor eps2 = z_s.defined()
+                               ? net(torch::cat({z, z}), tt, tokens, torch::cat({z_s, z_s}),
+                                     torch::full({2 * count}, s, torch::kInt64))
+                               : net(torch::cat({z, z}), tt, tokens);
+      const auto halves = eps2.chunk(2, 0);
+      const torch::Tensor eps = halves[1] + g * (halves[0] - halves[1]);
+      const torch::Tensor x0 = ((z - std::sqrt(1 - a) * eps) / std::sqrt(a)).clamp(-1, 1);
+      const torch::Tensor eps_x0 = (z - std::sqrt(a) * x0) / std::sqrt(1 - a);
+      z = std::sqrt(a_prev) * x0 + std::sqrt(1 - a_prev) * eps_x0;
+    }
+    return z.clamp(-1, 1);
+  };
+  const int r1 = prior.stages[0].resolution, r2 = prior.stages[1].resolution;
+  const torch::Tensor low = ddim(base, r1, {}, 0);
+  const float as = abar[o.augment_level].item<float>();
+  const torch::Tensor z_s = std::sqrt(as) * low + std::sqrt(1 - as) * torch::randn_like(low);
+  const torch::Tensor high = ddim(sr, r2, z_s, o.augment_level);
+  std::vector<ImageBatch> out;
+  for (const torch::Tensor& x : {low, high}) {
+    const torch::Tensor img = ((x + 1) / 2).contiguous();
+    ImageBatch& b = out.emplace_back(count, 3, int(img.size(2)), int(img.size(3)));
+    std::copy_n(img.data_ptr<float>(), b.data.size(), b.data.data());
+  }
+  return out;
+}
+
+}  // namespace pb

@@ -1,0 +1,195 @@
+#include "scorer/tiny_unet.h"
+
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "absl/strings/str_cat.h"
+#include "common/atomic_file.h"
+#include "scorer/colour_words.h"
+#include "scorer/noise_schedule.h"
+
+namespace pb {
+namespace {
+
+constexpr int kGroups = 8;
+constexpr int kTimeWidth = 64;
+
+// [B] steps -> [B, kTimeWidth] sin/cos features (the DDPM transformer embedding).
+torch::Tensor TimeFeatures(const torch::Tensor& t) {
+  const int half = kTimeWidth / 2;
+  const torch::Tensor freqs = torch::exp(-std::log(10000.0) * torch::arange(half, torch::kFloat) / half);
+  const torch::Tensor args = t.to(torch::kFloat).unsqueeze(1) * freqs.unsqueeze(0);
+  return torch::cat({torch::sin(args), torch::cos(args)}, 1);
+}
+
+torch::nn::Conv2d Conv3(int in, int out, int stride = 1) {
+  return torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, 3).stride(stride).padding(1));
+}
+
+}  // namespace
+
+std::vector<int64_t> TokenizePrompt(const TinyPriorConfig& config, const std::string& prompt) {
+  std::vector<int64_t> ids(config.max_tokens, 0);
+  int n = 0;
+  for (const std::string& word : PromptWords(prompt)) {
+    if (n == config.max_tokens) break;
+    int64_t id = 1;
+    for (size_t i = 2; i < config.vocabulary.size(); ++i)
+      if (config.vocabulary[i] == word) id = int64_t(i);
+    ids[n++] = id;
+  }
+  return ids;
+}
+
+TokenEncoderImpl::TokenEncoderImpl(int vocabulary, int max_tokens, int width, int cond_dim) {
+  words = register_module("words", torch::nn::Embedding(vocabulary, width));
+  positions = register_module("positions", torch::nn::Embedding(max_tokens, width));
+  fc1 = register_module("fc1", torch::nn::Linear(width, cond_dim));
+  fc2 = register_module("fc2", torch::nn::Linear(cond_dim, cond_dim));
+  null = register_parameter("null", torch::zeros({cond_dim}));
+}
+
+torch::Tensor TokenEncoderImpl::forward(const torch::Tensor& tokens) {
+  const int64_t L = tokens.size(1);
+  const torch::Tensor mask = (tokens != 0).to(torch::kFloat).unsqueeze(2);  // [B,L,1]
+  const torch::Tensor e = words(tokens) + positions(torch::arange(L, torch::kInt64)).unsqueeze(0);
+  const torch::Tensor count = mask.sum(1);  // [B,1]
+  const torch::Tensor mean = (e * mask).sum(1) / count.clamp_min(1);
+  const torch::Tensor out = fc2(torch::silu(fc1(mean)));
+  return torch::where(count > 0, out, null.unsqueeze(0).expand_as(out));
+}
+
+ResBlockImpl::ResBlockImpl(int in, int out, int cond_dim) {
+  norm1 = register_module("norm1", torch::nn::GroupNorm(kGroups, in));
+  conv1 = register_module("conv1", Conv3(in, out));
+  film = register_module("film", torch::nn::Linear(cond_dim, 2 * out));
+  norm2 = register_module("norm2", torch::nn::GroupNorm(kGroups, out));
+  conv2 = register_module("conv2", Conv3(out, out));
+  if (in != out) skip = register_module("skip", torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, 1)));
+  // Start each block as the identity, as diffusion UNets do.
+  torch::NoGradGuard no_grad;
+  conv2->weight.zero_();
+  conv2->bias.zero_();
+}
+
+torch::Tensor ResBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& cond) {
+  torch::Tensor h = conv1(torch::silu(norm1(x)));
+  const auto ss = film(torch::silu(cond)).unsqueeze(2).unsqueeze(3).chunk(2, 1);
+  h = norm2(h) * (1 + ss[0]) + ss[1];
+  h = conv2(torch::silu(h));
+  return (skip ? skip(x) : x) + h;
+}
+
+TinyUNetImpl::TinyUNetImpl(const TinyStageConfig& stage, int cond_dim) : config(stage) {
+  const auto& c = stage.channels;
+  const int f = stage.space_to_depth;
+  const int in = (stage.stage > 1 ? 6 : 3) * f * f;
+  t1 = register_module("t1", torch::nn::Linear(kTimeWidth, cond_dim));
+  t2 = register_module("t2", torch::nn::Linear(cond_dim, cond_dim));
+  if (stage.stage > 1) {
+    s1 = register_module("s1", torch::nn::Linear(kTimeWidth, cond_dim));
+    s2 = register_module("s2", torch::nn::Linear(cond_dim, cond_dim));
+  }
+  stem = register_module("stem", Conv3(in, c[0]));
+  down = register_module("down", torch::nn::ModuleList());
+  downsample = register_module("downsample", torch::nn::ModuleList());
+  up = register_module("up", torch::nn::ModuleList());
+  const int levels = int(c.size()) - 1;
+  for (int l = 0; l < levels; ++l) {
+    down->push_back(ResBlock(l == 0 ? c[0] : c[l - 1], c[l], cond_dim));
+    downsample->push_back(Conv3(c[l], c[l], 2));
+  }
+  mid = register_module("mid", ResBlock(c[levels - 1], c[levels], cond_dim));
+  for (int l = levels - 1; l >= 0; --l) up->push_back(ResBlock(c[l + 1] + c[l], c[l], cond_dim));
+  head_norm = register_module("head_norm", torch::nn::GroupNorm(kGroups, c[0]));
+  head = register_module("head", Conv3(c[0], 3 * f * f));
+  torch::NoGradGuard no_grad;
+  head->weight.zero_();
+  head->bias.zero_();
+}
+
+torch::Tensor TinyUNetImpl::forward(const torch::Tensor& z_t, const torch::Tensor& t, const torch::Tensor& cond,
+                                    const torch::Tensor& z_s_up, const torch::Tensor& s) {
+  torch::Tensor c = cond + t2(torch::silu(t1(TimeFeatures(t))));
+  torch::Tensor x = z_t;
+  if (config.stage > 1) {
+    c = c + s2(torch::silu(s1(TimeFeatures(s))));
+    x = torch::cat({z_t, z_s_up}, 1);
+  }
+  const int f = config.space_to_depth;
+  if (f > 1) x = torch::pixel_unshuffle(x, f);
+  torch::Tensor h = stem(x);
+  std::vector<torch::Tensor> skips;
+  for (size_t l = 0; l < down->size(); ++l) {
+    h = down[l]->as<ResBlock>()->forward(h, c);
+    skips.push_back(h);
+    h = downsample[l]->as<torch::nn::Conv2d>()->forward(h);
+  }
+  h = mid->forward(h, c);
+  for (size_t k = 0; k < up->size(); ++k) {
+    const torch::Tensor& skip = skips[skips.size() - 1 - k];
+    h = torch::upsample_nearest2d(h, {skip.size(2), skip.size(3)});
+    h = up[k]->as<ResBlock>()->forward(torch::cat({h, skip}, 1), c);
+  }
+  h = head(torch::silu(head_norm(h)));
+  return f > 1 ? torch::pixel_shuffle(h, f) : h;
+}
+
+TinyStageNetImpl::TinyStageNetImpl(const TinyPriorConfig& prior, int stage_number) : stage(stage_number) {
+  predicts_v = prior.stages.at(stage_number - 1).prediction == "v";
+  abar = AlphasCumprod(prior).to(torch::kFloat);
+  text = register_module("text", TokenEncoder(int(prior.vocabulary.size()), prior.max_tokens, prior.text_width,
+                                              prior.cond_dim));
+  unet = register_module("unet", TinyUNet(prior.stages.at(stage_number - 1), prior.cond_dim));
+}
+
+torch::Tensor TinyStageNetImpl::forward(const torch::Tensor& z_t, const torch::Tensor& t, const torch::Tensor& tokens,
+                                        const torch::Tensor& z_s, const torch::Tensor& s) {
+  const torch::Tensor out = Raw(z_t, t, tokens, z_s, s);
+  if (!predicts_v) return out;
+  // eps = sqrt(1 - abar) z_t + sqrt(abar) v.
+  const torch::Tensor a = abar.index_select(0, t).view({-1, 1, 1, 1});
+  return (1 - a).sqrt() * z_t + a.sqrt() * out;
+}
+
+torch::Tensor TinyStageNetImpl::Raw(const torch::Tensor& z_t, const torch::Tensor& t, const torch::Tensor& tokens,
+                                    const torch::Tensor& z_s, const torch::Tensor& s) {
+  const torch::Tensor cond = text(tokens);
+  if (stage == 1) return unet(z_t, t, cond);
+  const torch::Tensor up = torch::upsample_bilinear2d(z_s, {z_t.size(2), z_t.size(3)}, /*align_corners=*/false);
+  return unet(z_t, t, cond, up, s);
+}
+
+absl::StatusOr<TinyStageNet> LoadTinyStage(const std::string& folder, const TinyPriorConfig& prior, int stage) {
+  const std::string path = (std::filesystem::path(folder) / absl::StrCat("stage", stage, ".pt")).string();
+  if (stage < 1 || stage > int(prior.stages.size()))
+    return absl::InvalidArgumentError(absl::StrCat(folder, ": prior.json has no stage ", stage));
+  if (!std::filesystem::exists(path)) return absl::NotFoundError(absl::StrCat(path, ": no such file"));
+  TinyStageNet net(prior, stage);
+  try {
+    torch::load(net, path);
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": not weights of this prior.json: ", e.what()));
+  }
+  net->eval();
+  return net;
+}
+
+absl::Status SaveStageWeights(TinyStageNet& net, const std::string& path) {
+  std::ostringstream bytes;
+  try {
+    torch::save(net, bytes);
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat(path, ": ", e.what()));
+  }
+  return WriteFileAtomic(path, bytes.str());
+}
+
+torch::Tensor AlphasCumprod(const TinyPriorConfig& prior) {
+  absl::StatusOr<NoiseSchedule> schedule = MakeSchedule(prior.schedule, prior.num_timesteps);
+  const std::vector<double>& a = schedule.ok() ? schedule->alphas_cumprod : CosineSchedule(prior.num_timesteps).alphas_cumprod;
+  return torch::tensor(a, torch::kFloat64);
+}
+
+}  // namespace pb

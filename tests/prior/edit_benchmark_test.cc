@@ -1,0 +1,237 @@
+// bench-edits: the task format, the scores on fields whose answer is known, and the real
+// commands (train-prior, sample-prior, bench-edits) end to end.
+#include "coordinator/edit_benchmark.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/str_split.h"
+#include "common/image_io.h"
+#include "common/rng.h"
+#include "renderer/prior_dataset.h"
+#include "tests/support/run_command.h"
+#include "tests/support/scratch_dir.h"
+
+namespace pb {
+namespace {
+
+using ::testing::HasSubstr;
+namespace fs = std::filesystem;
+
+const std::string kBinary = std::string(PB_BINARY_DIR) + "/paintbrush";
+
+TEST(BenchTasks, TheDefaultListIsHeldOut) {
+  const auto tasks = ParseBenchTasks(DefaultBenchTasksJson(), "default").value();
+  EXPECT_GE(tasks.size(), 8u);
+  std::set<std::string> prompts;
+  int patterned = 0;
+  for (const BenchTask& t : tasks) {
+    EXPECT_GE(t.mesh_seed, kHeldOutMeshSeedBase) << t.name;
+    prompts.insert(TaskTexturePrompt(t));
+    patterned += t.style.find(' ') != std::string::npos;
+  }
+  EXPECT_EQ(prompts.size(), tasks.size());
+  EXPECT_GE(patterned, 4);
+  EXPECT_EQ(TaskTexturePrompt({"x", 1, "tail", "blue striped"}), "a 3d render of a gray creature with blue striped tail");
+}
+
+TEST(BenchTasks, BadListsNameTheTaskAndTheField) {
+  auto error = [](const std::string& text) {
+    return std::string(ParseBenchTasks(text, "my.json").status().message());
+  };
+  EXPECT_THAT(error("{"), HasSubstr("my.json: not JSON"));
+  EXPECT_THAT(error("{\"tasks\": []}"), HasSubstr("at least one task"));
+  const std::string ok = R"({"name": "a", "mesh_seed": 5, "part": "tail", "style": "red"})";
+  EXPECT_TRUE(ParseBenchTasks("{\"tasks\": [" + ok + "]}", "x").ok());
+  EXPECT_THAT(error(R"({"tasks": [{"name": "a", "mesh_seed": 5, "part": "wing", "style": "red"}]})"),
+              HasSubstr("tasks[0].part"));
+  EXPECT_THAT(error(R"({"tasks": [{"name": "a", "mesh_seed": 5, "part": "tail", "style": "red wavy"}]})"),
+              HasSubstr("tasks[0].style \"red wavy\": unknown pattern"));
+  EXPECT_THAT(error(R"({"tasks": [{"name": "a", "mesh_seed": -1, "part": "tail", "style": "red"}]})"),
+              HasSubstr("tasks[0].mesh_seed"));
+  EXPECT_THAT(error(R"({"tasks": [{"name": "../a", "mesh_seed": 1, "part": "tail", "style": "red"}]})"),
+              HasSubstr("tasks[0].name"));
+  EXPECT_THAT(error("{\"tasks\": [" + ok + "," + ok + "]}"), HasSubstr("tasks[1].name: \"a\" appears twice"));
+  EXPECT_THAT(error(R"({"tasks": [{"name": "a", "mesh_seed": 5, "part": "tail", "style": "red", "steps": 3}]})"),
+              HasSubstr("unknown key \"steps\""));
+}
+
+// Fields that paint exactly the ground truth of `task` (or variations of it).
+struct Truth {
+  float p_inside = 1, p_outside = 0;
+  Vec3 phase{0, 0, 0};
+  bool solid = false;  // paint the plain colour instead of the pattern
+  bool noise = false;  // random texture
+  Vec3 outside_texture{0.71f, 0.71f, 0.71f};
+};
+
+FieldFunction TruthFields(const Mesh& mesh, const BenchTask& task, const Truth& truth) {
+  const PartFrame part = FindPart(mesh, task.part).value();
+  std::string colour;
+  Pattern pattern;
+  EXPECT_TRUE(ParseStyle(task.style, &colour, &pattern).ok());
+  const std::map<std::string, Vec3> rgb = {{"red", {0.9f, 0.1f, 0.1f}}, {"blue", {0.1f, 0.3f, 0.9f}},
+                                           {"orange", {1.0f, 0.5f, 0.0f}}};
+  const Vec3 c = rgb.at(colour);
+  return [&mesh, part, pattern, c, truth](const std::vector<Vec3>& points, const std::vector<int>& faces) {
+    EditModel::FieldSamples s;
+    Rng rng(1);
+    for (size_t i = 0; i < points.size(); ++i) {
+      const bool in = InPart(part, mesh.face_labels[faces[i]]);
+      s.p.push_back(in ? truth.p_inside : truth.p_outside);
+      const float v = truth.solid ? 1.f : PatternValue(pattern, part, points[i], truth.phase);
+      Vec3 tex = in ? c * v + kPatternSecondColour * (1 - v) : truth.outside_texture;
+      if (truth.noise) tex = {float(rng.Uniform()), float(rng.Uniform()), float(rng.Uniform())};
+      s.texture.push_back(tex);
+      s.background.push_back(tex);
+    }
+    return s;
+  };
+}
+
+TEST(BenchScores, TheGroundTruthScoresPerfectly) {
+  const Mesh mesh = NormalizedCreature(1000004).value();
+  for (const BenchTask& task : {BenchTask{"a", 1000004, "body", "blue striped"}, BenchTask{"b", 1000004, "tail", "red"},
+                                BenchTask{"c", 1000004, "legs", "orange dotted"},
+                                BenchTask{"d", 1000004, "head", "blue checkered"}}) {
+    const EditScores s = ScoreFields(mesh, task, TruthFields(mesh, task, {})).value();
+    EXPECT_DOUBLE_EQ(s.iou, 1) << task.name;
+    EXPECT_NEAR(s.colour_error, 0, 1e-5) << task.name;
+    EXPECT_DOUBLE_EQ(s.leakage, 0) << task.name;
+    if (task.style.find(' ') != std::string::npos)
+      EXPECT_GT(s.pattern_score, 0.99) << task.name;
+    else
+      EXPECT_EQ(s.pattern_score, -2) << "solid tasks have no pattern score";
+  }
+}
+
+TEST(BenchScores, PatternScoreIgnoresPhaseButNotThePattern) {
+  const Mesh mesh = NormalizedCreature(1000004).value();
+  const BenchTask stripes{"a", 1000004, "body", "blue striped"};
+  Truth shifted;
+  shifted.phase = {0.25f, 0, 0};
+  EXPECT_GT(ScoreFields(mesh, stripes, TruthFields(mesh, stripes, shifted)).value().pattern_score, 0.99);
+  const BenchTask dots{"b", 1000004, "body", "orange dotted"};
+  shifted.phase = {1 / 3.f, 1 / 6.f, 0.5f};
+  EXPECT_GT(ScoreFields(mesh, dots, TruthFields(mesh, dots, shifted)).value().pattern_score, 0.95);
+  Truth solid;
+  solid.solid = true;
+  const EditScores s = ScoreFields(mesh, stripes, TruthFields(mesh, stripes, solid)).value();
+  EXPECT_EQ(s.pattern_score, 0) << "a plain blue body shows no stripes";
+  EXPECT_NEAR(s.colour_error, 0, 1e-5) << "but it has the right colour";
+  Truth noise;
+  noise.noise = true;
+  EXPECT_LT(ScoreFields(mesh, stripes, TruthFields(mesh, stripes, noise)).value().pattern_score, 0.15);
+  // Dots painted where stripes were asked for correlate only weakly with stripes.
+  const FieldFunction dotted = TruthFields(mesh, dots, {});
+  EXPECT_LT(ScoreFields(mesh, stripes, dotted).value().pattern_score, 0.5);
+}
+
+TEST(BenchScores, WrongLocalizationLosesIouAndLeaks) {
+  const Mesh mesh = NormalizedCreature(1000001).value();
+  const BenchTask task{"a", 1000001, "tail", "red"};
+  Truth inverted;
+  inverted.p_inside = 0;
+  inverted.p_outside = 1;
+  inverted.outside_texture = {0.9f, 0.1f, 0.1f};
+  const EditScores s = ScoreFields(mesh, task, TruthFields(mesh, task, inverted)).value();
+  EXPECT_EQ(s.iou, 0);
+  EXPECT_NEAR(s.leakage, std::sqrt(0.19 * 0.19 + 0.61 * 0.61 + 0.61 * 0.61), 1e-3);
+  Truth everywhere;
+  everywhere.p_outside = 1;
+  const EditScores e = ScoreFields(mesh, task, TruthFields(mesh, task, everywhere)).value();
+  EXPECT_GT(e.iou, 0);
+  EXPECT_LT(e.iou, 0.1) << "the tail is a small part of the creature";
+  Truth half;
+  half.p_inside = 0.5f;  // not above the threshold
+  EXPECT_EQ(ScoreFields(mesh, task, TruthFields(mesh, task, half)).value().iou, 0);
+  const BenchTask wing{"w", 1000001, "wing", "red"};
+  EXPECT_FALSE(ScoreFields(mesh, wing, TruthFields(mesh, task, {})).ok());
+}
+
+std::string Paintbrush(const std::string& args, int* status) {
+  return test_support::RunCommand(kBinary + " " + args + " 2>&1", status);
+}
+
+TEST(PriorCommands, TrainPriorThenSamplePrior) {
+  test_support::ScratchDir dir;
+  int status = -1;
+  const std::string train = "train-prior --out " + dir.path() +
+                            " --examples 32 --mesh-seeds 2 --steps1 2 --steps2 2 --batch1 4 --batch2 2 --quiet";
+  const std::string out = Paintbrush(train, &status);
+  ASSERT_EQ(status, 0) << out;
+  for (const char* f : {"prior.json", "stage1.pt", "stage2.pt", "log.csv", "data.png", "samples.png"})
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  const Image data = ReadImage(dir / "data.png").value();
+  EXPECT_EQ(data.width, 8 * 64 + 7 * 4);
+  std::ifstream legend(dir / "data.png.txt");
+  std::string first;
+  std::getline(legend, first);
+  EXPECT_THAT(first, HasSubstr("row 1 column 1: a 3d render of a"));
+
+  const std::string png = dir / "grid.png";
+  const std::string sample = Paintbrush("sample-prior --weights " + dir.path() + " --count 3 --steps 2 --out " + png +
+                                     " --prompt 'a 3d render of a gray creature with yellow tail|a 3d render of a creature with yellow head'",
+                                 &status);
+  ASSERT_EQ(status, 0) << sample;
+  const Image grid = ReadImage(png).value();
+  EXPECT_EQ(grid.width, 3 * 64 + 2 * 4);
+  EXPECT_EQ(grid.height, 4 * 64 + 3 * 4) << "two rows per prompt";
+  std::ifstream rows(png + ".txt");
+  std::stringstream text;
+  text << rows.rdbuf();
+  EXPECT_THAT(text.str(), HasSubstr("rows 3-4 (stage 1, stage 2): a 3d render of a creature with yellow head"));
+
+  EXPECT_NE((Paintbrush("train-prior --examples 32", &status), status), 0);
+  EXPECT_THAT(Paintbrush("train-prior --out " + dir.path() + " --steps1 0", &status), HasSubstr("--steps1"));
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(Paintbrush("sample-prior --weights /nonexistent --out " + png, &status), HasSubstr("/nonexistent/prior.json"));
+  EXPECT_NE(status, 0);
+}
+
+TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
+  test_support::ScratchDir dir;
+  const std::string tasks = dir.Write("tasks.json", R"({"tasks": [
+    {"name": "tail-blue", "mesh_seed": 1000011, "part": "tail", "style": "blue"},
+    {"name": "body-red-stripes", "mesh_seed": 1000012, "part": "body", "style": "red striped"}]})");
+  int status = -1;
+  const std::string out = Paintbrush("bench-edits --out " + (dir / "bench") + " --tasks " + tasks +
+                                  " --steps 3 --methods sds,csd --quiet",
+                              &status);
+  ASSERT_EQ(status, 0) << out;
+  std::ifstream csv_file(dir / "bench/table.csv");
+  std::string line;
+  std::vector<std::vector<std::string>> rows;
+  while (std::getline(csv_file, line)) rows.push_back(absl::StrSplit(line, ','));
+  ASSERT_EQ(rows.size(), 1u + 4 + 2) << "header, 2 tasks x 2 methods, 2 means";
+  EXPECT_EQ(rows[0][2], "iou");
+  for (size_t i = 1; i <= 4; ++i) {
+    const double iou = std::stod(rows[i][2]);
+    EXPECT_GE(iou, 0);
+    EXPECT_LE(iou, 1);
+    EXPECT_EQ(rows[i][5].empty(), rows[i][0] == "tail-blue") << "pattern score only for the patterned task";
+  }
+  EXPECT_EQ(rows[1][1], "sds");
+  EXPECT_EQ(rows[2][1], "csd");
+  EXPECT_EQ(rows[5][0], "all");
+  std::ifstream md(dir / "bench/table.md");
+  std::stringstream text;
+  text << md.rdbuf();
+  EXPECT_THAT(text.str(), HasSubstr("| body-red-stripes | csd |"));
+  EXPECT_THAT(text.str(), HasSubstr("method (mean over tasks)"));
+  EXPECT_TRUE(fs::exists(dir / "bench/tail-blue/csd/result.glb"));
+  EXPECT_TRUE(fs::exists(dir / "bench/tail-blue/sds/edit.json"));
+
+  EXPECT_THAT(Paintbrush("bench-edits --out " + (dir / "x") + " --methods csd,magic", &status), HasSubstr("unknown method \"magic\""));
+  EXPECT_NE(status, 0);
+  EXPECT_THAT(Paintbrush("bench-edits --out " + (dir / "x") + " --tasks " + (dir / "none.json"), &status), HasSubstr("none.json"));
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(Paintbrush("bench-edits --print-tasks", &status), HasSubstr("\"mesh_seed\": 1000001"));
+}
+
+}  // namespace
+}  // namespace pb

@@ -1,0 +1,241 @@
+// The tiny prior's machinery on a prior trained here for a few steps: folder format, tokens,
+// resumable deterministic training, the `tiny` backend's contract and the sampler.
+#include "scorer/tiny_prior.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <filesystem>
+
+#include "common/atomic_file.h"
+#include "renderer/prior_dataset.h"
+#include "scorer/cascade_stage.h"
+#include "scorer/tiny_unet.h"
+#include "tests/support/scratch_dir.h"
+
+namespace pb {
+namespace {
+
+using ::testing::HasSubstr;
+namespace fs = std::filesystem;
+
+const PriorDataset& MicroData() {
+  static const PriorDataset* data = [] {
+    PriorDatasetOptions o;
+    o.examples = 48;
+    o.mesh_seeds = 3;
+    o.seed = 1;
+    o.held_out_captions = {"a 3d render of a gray creature with red tail"};
+    return new PriorDataset(MakePriorDataset(o).value());
+  }();
+  return *data;
+}
+
+PriorTrainingData Training() {
+  PriorTrainingData d;
+  d.resolution = MicroData().resolution;
+  d.pixels = &MicroData().pixels;
+  d.captions = &MicroData().captions;
+  d.held_out_captions = {"a 3d render of a gray creature with red tail"};
+  return d;
+}
+
+PriorTrainingOptions MicroOptions(const std::string& out) {
+  PriorTrainingOptions o;
+  o.out = out;
+  o.seed = 9;
+  o.steps = {6, 6};
+  o.batch = {4, 2};
+  o.warmup = 2;
+  o.checkpoint_every = 2;
+  o.quiet = true;
+  return o;
+}
+
+// One micro prior for the suite (trained once).
+const std::string& MicroPrior() {
+  static const std::string* folder = [] {
+    static test_support::ScratchDir dir;
+    EXPECT_TRUE(TrainTinyPrior(Training(), MicroOptions(dir.path())).ok());
+    return new std::string(dir.path());
+  }();
+  return *folder;
+}
+
+std::vector<torch::Tensor> Weights(const std::string& folder, int stage) {
+  const TinyPriorConfig prior = ReadTinyPriorConfig(folder).value();
+  TinyStageNet net = LoadTinyStage(folder, prior, stage).value();
+  std::vector<torch::Tensor> out;
+  for (const auto& p : net->parameters()) out.push_back(p.detach().clone());
+  return out;
+}
+
+TEST(TinyPriorTokens, MapWordsToIdsPadAndTruncate) {
+  TinyPriorConfig c = DefaultTinyPriorConfig({"a", "creature", "gray", "render", "tail", "with", "yellow"});
+  c.max_tokens = 6;
+  EXPECT_EQ(c.vocabulary[0], "<pad>");
+  EXPECT_EQ(c.vocabulary[1], "<unk>");
+  const std::vector<int64_t> ids = TokenizePrompt(c, "A gray creature with a WING");
+  EXPECT_EQ(ids, (std::vector<int64_t>{2, 4, 3, 7, 2, 1}));  // case-folded; wing is unknown
+  EXPECT_EQ(TokenizePrompt(c, "tail"), (std::vector<int64_t>{6, 0, 0, 0, 0, 0}));
+  EXPECT_EQ(TokenizePrompt(c, ""), std::vector<int64_t>(6, 0));
+  EXPECT_EQ(TokenizePrompt(c, "a a a a a a a a").size(), 6u);
+}
+
+TEST(TinyPriorFolder, ConfigRoundTripsAndBadFilesAreNamed) {
+  test_support::ScratchDir dir;
+  TinyPriorConfig c = DefaultTinyPriorConfig({"tail"});
+  c.seed = 42;
+  c.trained_steps = {3, 4};
+  c.held_out_captions = {"x"};
+  ASSERT_TRUE(WriteTinyPriorConfig(c, dir.path()).ok());
+  const TinyPriorConfig r = ReadTinyPriorConfig(dir.path()).value();
+  EXPECT_EQ(r.vocabulary, c.vocabulary);
+  EXPECT_EQ(r.stages[1].space_to_depth, 2);
+  EXPECT_EQ(r.stages[1].lower_resolution, 16);
+  EXPECT_EQ(r.seed, 42u);
+  EXPECT_EQ(r.trained_steps, (std::vector<int>{3, 4}));
+  EXPECT_EQ(r.held_out_captions, (std::vector<std::string>{"x"}));
+
+  dir.Write("prior.json", "{\"format\": \"something-else\"}");
+  EXPECT_THAT(std::string(ReadTinyPriorConfig(dir.path()).status().message()),
+              HasSubstr("format is not paintbrush-tiny-prior/1"));
+  dir.Write("prior.json", "{nope");
+  EXPECT_THAT(std::string(ReadTinyPriorConfig(dir.path()).status().message()), HasSubstr("prior.json"));
+  EXPECT_FALSE(ReadTinyPriorConfig(dir / "missing").ok());
+}
+
+TEST(TinyPriorTraining, WritesTheFolderAndAnInterruptedRunResumesToTheSameWeights) {
+  const std::string& straight = MicroPrior();
+  for (const char* f : {"prior.json", "stage1.pt", "stage2.pt", "log.csv", "checkpoint/stage1-train.pt"})
+    EXPECT_TRUE(fs::exists(fs::path(straight) / f)) << f;
+  const TinyPriorConfig prior = ReadTinyPriorConfig(straight).value();
+  EXPECT_EQ(prior.trained_steps, (std::vector<int>{6, 6}));
+  EXPECT_EQ(prior.dataset_size, 48);
+  EXPECT_EQ(prior.held_out_captions, (std::vector<std::string>{"a 3d render of a gray creature with red tail"}));
+
+  test_support::ScratchDir dir;
+  std::atomic<int> asked{0};
+  const absl::Status stopped = TrainTinyPrior(Training(), MicroOptions(dir.path()), [&] { return ++asked > 7; });
+  ASSERT_EQ(stopped.code(), absl::StatusCode::kCancelled) << stopped;
+  EXPECT_THAT(std::string(stopped.message()), HasSubstr("resumes"));
+  ASSERT_TRUE(TrainTinyPrior(Training(), MicroOptions(dir.path())).ok());
+  for (int stage : {1, 2}) {
+    const auto a = Weights(straight, stage), b = Weights(dir.path(), stage);
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) EXPECT_TRUE(torch::equal(a[i], b[i])) << "stage " << stage << " tensor " << i;
+  }
+  // The weights moved away from the zero-initialized output.
+  const auto w = Weights(straight, 1);
+  EXPECT_GT(w.back().abs().sum().item<double>(), 0);
+}
+
+TEST(TinyPriorTraining, RefusesToResumeOnOtherDataAndBadOptions) {
+  test_support::ScratchDir dir;
+  PriorTrainingOptions o = MicroOptions(dir.path());
+  o.steps = {1, 1};
+  ASSERT_TRUE(TrainTinyPrior(Training(), o).ok());
+  std::vector<std::string> captions = MicroData().captions;
+  captions[0] = "a 3d render of a gray creature with zebra tail";
+  PriorTrainingData other = Training();
+  other.captions = &captions;
+  EXPECT_EQ(TrainTinyPrior(other, o).code(), absl::StatusCode::kFailedPrecondition);
+  o.steps = {1};
+  EXPECT_THAT(std::string(TrainTinyPrior(Training(), o).message()), HasSubstr("one positive number per stage"));
+  PriorTrainingData empty;
+  EXPECT_FALSE(TrainTinyPrior(empty, MicroOptions(dir.path())).ok());
+}
+
+StageConfig TinyConfig(int stage, const std::string& folder) {
+  StageConfig c;
+  c.type = "tiny";
+  c.stage = stage;
+  c.resolution = stage == 1 ? 16 : 64;
+  c.lower_resolution = stage == 1 ? 0 : 16;
+  c.params = {{"weights", folder}};
+  return c;
+}
+
+TEST(TinyBackend, ChecksItsConfigAgainstTheWeights) {
+  RegisterTinyBackend();
+  EXPECT_TRUE(MakeStage(TinyConfig(1, MicroPrior())).ok());
+  StageConfig wrong = TinyConfig(1, MicroPrior());
+  wrong.resolution = 64;
+  EXPECT_THAT(std::string(MakeStage(wrong).status().message()), HasSubstr("use stage resolutions 16,64"));
+  StageConfig param = TinyConfig(2, MicroPrior());
+  param.params["temperature"] = "1";
+  EXPECT_THAT(std::string(MakeStage(param).status().message()), HasSubstr("unknown key 'temperature'"));
+  StageConfig g = TinyConfig(2, MicroPrior());
+  g.params["guidance_scale"] = "-3";
+  EXPECT_THAT(std::string(MakeStage(g).status().message()), HasSubstr("params.guidance_scale"));
+  StageConfig missing = TinyConfig(1, "/nonexistent/prior");
+  EXPECT_THAT(std::string(MakeStage(missing).status().message()), HasSubstr("/nonexistent/prior/prior.json"));
+  StageConfig three = TinyConfig(1, MicroPrior());
+  three.stage = 3;
+  EXPECT_FALSE(MakeStage(three).ok());
+  // Weights that do not match prior.json are refused with the file named.
+  test_support::ScratchDir dir;
+  fs::copy(fs::path(MicroPrior()) / "prior.json", dir / "prior.json");
+  fs::copy(fs::path(MicroPrior()) / "stage1.pt", dir / "stage2.pt");
+  EXPECT_THAT(std::string(MakeStage(TinyConfig(2, dir.path())).status().message()), HasSubstr("stage2.pt"));
+}
+
+ScoreRequest Request(int stage, int batch) {
+  ScoreRequest r;
+  r.stage = stage;
+  const int res = stage == 1 ? 16 : 64;
+  r.images = ImageBatch(batch, 3, res, res, 0.5f);
+  for (size_t i = 0; i < r.images.data.size(); ++i) r.images.data[i] = float(i % 17) / 17.f;
+  if (stage > 1) r.lower_images = ImageBatch(batch, 3, 16, 16, 0.3f);
+  for (int b = 0; b < batch; ++b) {
+    r.t.push_back(300 + 50 * b);
+    if (stage > 1) r.s.push_back(100 + 20 * b);
+    r.noise_seeds.push_back(77 + b);
+  }
+  r.prompt = "a 3d render of a gray creature with yellow tail";
+  return r;
+}
+
+TEST(TinyBackend, ScoresDeterministicallyAndBatchesExactly) {
+  RegisterTinyBackend();
+  for (int stage : {1, 2}) {
+    auto s = MakeStage(TinyConfig(stage, MicroPrior())).value();
+    EXPECT_EQ(s->info().resolution, stage == 1 ? 16 : 64);
+    EXPECT_THAT(s->info().model_id, HasSubstr("tiny:"));
+    const ScoreRequest a = Request(stage, 2), b = Request(stage, 3);
+    const ImageBatch ra = s->Score(a).value(), rb = s->Score(b).value();
+    EXPECT_EQ(ra.batch, 2);
+    EXPECT_EQ(ra.height, stage == 1 ? 16 : 64);
+    EXPECT_EQ(ra.data, s->Score(a).value().data) << "same request, same residual";
+    const auto many = s->ScoreMany({&a, &b});
+    ASSERT_TRUE(many[0].ok() && many[1].ok());
+    for (size_t i = 0; i < ra.data.size(); ++i) ASSERT_NEAR(many[0]->data[i], ra.data[i], 1e-5);
+    for (size_t i = 0; i < rb.data.size(); ++i) ASSERT_NEAR(many[1]->data[i], rb.data[i], 1e-5);
+    ScoreRequest bad = a;
+    bad.t[0] = 5000;
+    const auto mixed = s->ScoreMany({&bad, &a});
+    EXPECT_FALSE(mixed[0].ok());
+    EXPECT_TRUE(mixed[1].ok()) << "a bad request fails alone";
+  }
+}
+
+TEST(TinySampler, GivesBothStagesInRangeAndRepeatsWithTheSeed) {
+  PriorSampleOptions o;
+  o.steps = 3;
+  o.seed = 5;
+  const auto a = SampleTinyPrior(MicroPrior(), "a 3d render of a gray creature with yellow tail", 2, o).value();
+  ASSERT_EQ(a.size(), 2u);
+  EXPECT_EQ(a[0].height, 16);
+  EXPECT_EQ(a[1].height, 64);
+  EXPECT_EQ(a[1].batch, 2);
+  for (const ImageBatch& b : a)
+    for (float v : b.data) ASSERT_TRUE(v >= 0 && v <= 1);
+  EXPECT_EQ(SampleTinyPrior(MicroPrior(), "a 3d render of a gray creature with yellow tail", 2, o).value()[1].data,
+            a[1].data);
+  o.steps = 0;
+  EXPECT_FALSE(SampleTinyPrior(MicroPrior(), "x", 2, o).ok());
+}
+
+}  // namespace
+}  // namespace pb

@@ -1,0 +1,97 @@
+// `paintbrush bench-edits`: the held-out local-edit benchmark of the tiny prior.
+#include <cstdio>
+
+#include "absl/strings/str_split.h"
+#include "common/atomic_file.h"
+#include "coordinator/edit_benchmark.h"
+#include "scorer/tiny_prior.h"
+#include "tools/cli/args.h"
+#include "tools/cli/commands.h"
+
+namespace pb::cli {
+namespace {
+
+int Fail(int code, const absl::Status& st) {
+  std::fprintf(stderr, "paintbrush bench-edits: %s\n", std::string(st.message()).c_str());
+  return code;
+}
+
+}  // namespace
+
+int BenchEditsCommand(int argc, char** argv) {
+  RegisterTinyBackend();
+  Args args("bench-edits",
+            "Runs held-out local edits on builtin:creature with the tiny prior, once per method\n"
+            "(sds, csd, series, independent, no-background), scores each against the ground-truth\n"
+            "part and pattern, and writes OUT/table.md and OUT/table.csv (docs/benchmark.md).");
+  args.Value("out", "DIR", "output folder")
+      .Value("tasks", "FILE", "task list (JSON, the format --print-tasks shows); default: the held-out list")
+      .Value("methods", "LIST", "comma-separated subset of sds,csd,series,independent,no-background")
+      .Value("config", "FILE", "edit settings (JSON/YAML, as paintbrush edit --config) over preset tiny")
+      .Value("steps", "N", "optimization steps per edit (default: preset tiny's)")
+      .Value("seed", "S", "seed of every edit", "0")
+      .Value("weights", "DIR", "tiny prior folder", DefaultTinyPriorFolder())
+      .Value("guidance", "G", "classifier-free guidance scale (default: the prior's)")
+      .Value("jobs", "N", "edits run side by side (each with --threads threads)", "1")
+      .Value("threads", "N", "CPU threads per edit (0 = all cores; default 1 with --jobs > 1)")
+      .Switch("no-outputs", "keep only the tables (no per-edit folders)")
+      .Switch("print-tasks", "print the default task list and exit")
+      .Switch("quiet", "no progress bars");
+  if (absl::Status st = args.Parse(argc, argv); !st.ok()) return Fail(2, st);
+  if (args.help()) {
+    std::printf("%s", args.Usage().c_str());
+    return 0;
+  }
+  if (args.On("print-tasks")) {
+    std::printf("%s", DefaultBenchTasksJson().c_str());
+    return 0;
+  }
+  BenchOptions options;
+  options.out = args.Get("out");
+  if (options.out.empty()) return Fail(2, absl::InvalidArgumentError("--out DIR is required"));
+  std::string text = DefaultBenchTasksJson(), source = "default tasks";
+  if (args.Has("tasks")) {
+    absl::StatusOr<std::string> file = ReadFile(args.Get("tasks"));
+    if (!file.ok()) return Fail(2, file.status());
+    text = *file;
+    source = args.Get("tasks");
+  }
+  absl::StatusOr<std::vector<BenchTask>> tasks = ParseBenchTasks(text, source);
+  if (!tasks.ok()) return Fail(2, tasks.status());
+  options.tasks = *tasks;
+  if (args.Has("methods")) options.methods = absl::StrSplit(args.Get("methods"), ',', absl::SkipWhitespace());
+  if (absl::Status st = ApplyPreset("tiny", options.base); !st.ok()) return Fail(1, st);
+  if (args.Has("config"))
+    if (absl::Status st = LoadEditConfigFile(args.Get("config"), options.base); !st.ok()) return Fail(2, st);
+  auto seed = args.GetInt("seed", 0, 1 << 30);
+  if (!seed.ok()) return Fail(2, seed.status());
+  options.base.seed = uint64_t(*seed);
+  if (args.Has("steps")) {
+    auto steps = args.GetInt("steps", 1, 1000000);
+    if (!steps.ok()) return Fail(2, steps.status());
+    options.base.steps = *steps;
+  }
+  options.base.stage_params.assign(options.base.stage_resolutions.size(), {{"weights", args.Get("weights")}});
+  if (args.Has("guidance")) {
+    auto g = args.GetDouble("guidance");
+    if (!g.ok()) return Fail(2, g.status());
+    for (auto& p : options.base.stage_params) p["guidance_scale"] = args.Get("guidance");
+  }
+  auto jobs = args.GetInt("jobs", 1, 64);
+  if (!jobs.ok()) return Fail(2, jobs.status());
+  options.jobs = *jobs;
+  options.base.model.threads = *jobs > 1 ? 1 : 0;
+  if (args.Has("threads")) {
+    auto threads = args.GetInt("threads", 0, 256);
+    if (!threads.ok()) return Fail(2, threads.status());
+    options.base.model.threads = *threads;
+  }
+  options.keep_outputs = !args.On("no-outputs");
+  options.quiet = args.On("quiet");
+  absl::StatusOr<std::string> table = RunEditBenchmark(options);
+  if (!table.ok()) return Fail(1, table.status());
+  std::printf("%s\nwrote %s/table.md and %s/table.csv\n", table->c_str(), options.out.c_str(), options.out.c_str());
+  return 0;
+}
+
+}  // namespace pb::cli
