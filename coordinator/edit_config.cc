@@ -338,6 +338,10 @@ absl::Status ApplyPreset(const std::string& name, EditConfig& c) {
     c.guidance_scale = 100;  // chosen on validation tasks apart from bench-edits (docs/benchmark.md)
     // Its stage 2 learned to read the low-resolution image noised at s < 400 (prior.json augment_max).
     c.distillation.s_max = 380;
+    // lambda_2 ramps 0 -> 0.2, not the paper's 0.8: a 64^2 stage-2 gradient reaches each surface
+    // point with 16 times the weight of the 16^2 stage-1 one, and this small stage 2 is the noisier
+    // of the two. Chosen on validation tasks apart from bench-edits (docs/benchmark.md).
+    c.lambdas = {{1.0, 1.0}, {0.0, 0.2}};
     c.steps = 400;
     c.checkpoint_every = 100;
     c.export_resolution = 256;
