@@ -63,14 +63,14 @@ void RegisterTinyBackend();
 struct PriorTrainingOptions {
   std::string out;                 // folder: prior.json, stage*.pt, checkpoint/, samples.png, log.csv
   uint64_t seed = 0;
-  std::vector<int> steps{6000, 4000};  // per stage
-  std::vector<int> batch{64, 24};
+  std::vector<int> steps{6000, 7000};  // per stage
+  std::vector<int> batch{64, 32};
   double learning_rate = 1e-3;
   int warmup = 200;
   double cfg_dropout = 0.1;        // captions replaced by the empty prompt
   int augment_max = 400;           // stage 2: s drawn in [0, augment_max)
   double ema_decay = 0.999;
-  int checkpoint_every = 500;      // steps per stage
+  int checkpoint_every = 500;      // steps per stage (the defaults are the committed weights' run)
   int threads_per_stage = 1;       // the stages train side by side, one thread pool each
   bool quiet = false;
   std::string command;             // recorded in prior.json

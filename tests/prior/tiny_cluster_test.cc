@@ -1,6 +1,7 @@
 // The tiny prior served by real `paintbrush scorer --backend tiny` processes (one per stage) gives
 // the in-process backend's edit. Not bit for bit: the servers batch views differently, and a
-// convolution's float sums depend on the batch.
+// convolution's float sums depend on the batch. Guidance is the scorer's setting, so the servers
+// get preset tiny's.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -21,9 +22,9 @@ const std::string kBinary = std::string(PB_BINARY_DIR) + "/paintbrush";
 
 TEST(TinyCluster, ServedStagesGiveTheInProcessEdit) {
   test_support::ChildProcess s1({"scorer", "--backend", "tiny", "--stage", "1", "--host", "127.0.0.1", "--port", "0",
-                                 "--metrics-port", "-1", "--param", "num_threads=1"});
+                                 "--metrics-port", "-1", "--param", "num_threads=1", "--param", "guidance_scale=100"});
   test_support::ChildProcess s2({"scorer", "--backend", "tiny", "--stage", "2", "--host", "127.0.0.1", "--port", "0",
-                                 "--metrics-port", "-1", "--param", "num_threads=1"});
+                                 "--metrics-port", "-1", "--param", "num_threads=1", "--param", "guidance_scale=100"});
   ASSERT_TRUE(s1.AwaitListening(absl::Seconds(60))) << s1.listening_line();
   ASSERT_TRUE(s2.AwaitListening(absl::Seconds(60))) << s2.listening_line();
   test_support::ScratchDir dir;
