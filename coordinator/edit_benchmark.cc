@@ -19,22 +19,13 @@
 #include "coordinator/edit_loop.h"
 #include "nlohmann/json.hpp"
 #include "renderer/prior_dataset.h"
+#include "scorer/colour_words.h"
 
 namespace pb {
 namespace {
 
 using Json = nlohmann::json;
 namespace fs = std::filesystem;
-
-constexpr Vec3 kGray{0.71f, 0.71f, 0.71f};  // ModelConfig::gray
-
-Vec3 StyleRgb(const std::string& colour) {
-  // The same colours the training renders paint (renderer/prior_dataset.cc).
-  static const std::map<std::string, Vec3> kRgb = {{"red", {0.9f, 0.1f, 0.1f}},    {"green", {0.1f, 0.7f, 0.2f}},
-                                                   {"blue", {0.1f, 0.3f, 0.9f}},    {"purple", {0.5f, 0.2f, 0.7f}},
-                                                   {"orange", {1.0f, 0.5f, 0.0f}}, {"black", {0.0f, 0.0f, 0.0f}}};
-  return kRgb.at(colour);
-}
 
 // Weighted Pearson correlation of a and b (0 when either is constant).
 double Correlation(const std::vector<double>& a, const std::vector<double>& b, const std::vector<double>& w) {
@@ -96,7 +87,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
     return absl::InternalError("field function returned the wrong number of samples");
   EditScores s;
   double inter = 0, uni = 0, outside_w = 0, leak = 0;
-  const Vec3 c = StyleRgb(colour), white = kPatternSecondColour;
+  const Vec3 c = StyleColourRgb(colour), white = kPatternSecondColour;
   Vec3 fg_sum{0, 0, 0}, all_sum{0, 0, 0};
   double fg_w = 0, part_w = 0;
   std::vector<double> a, wa;
@@ -111,7 +102,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
     const Vec3 tex = v.texture[i];
     if (!inside[i]) {
       outside_w += w;
-      leak += w * v.p[i] * Length(tex - kGray);
+      leak += w * v.p[i] * Length(tex - kGrayColour);
       continue;
     }
     part_w += w;

@@ -20,16 +20,6 @@ namespace {
 constexpr Vec3 kHighlight{0.8f, 1.0f, 0.0f};  // ModelConfig::highlight
 constexpr Vec3 kGray{0.71f, 0.71f, 0.71f};      // ModelConfig::gray
 
-// The colour words' RGB (as scorer/colour_words.cc has them).
-Vec3 StyleColour(const std::string& name) {
-  static const std::vector<std::pair<std::string, Vec3>> kColours = {
-      {"red", {0.9f, 0.1f, 0.1f}},    {"green", {0.1f, 0.7f, 0.2f}},  {"blue", {0.1f, 0.3f, 0.9f}},
-      {"purple", {0.5f, 0.2f, 0.7f}}, {"orange", {1.0f, 0.5f, 0.0f}}, {"black", {0.0f, 0.0f, 0.0f}}};
-  for (const auto& [n, c] : kColours)
-    if (n == name) return c;
-  return kGray;
-}
-
 float Frac(float x) { return x - std::floor(x); }
 
 Vec3 HsvToRgb(float h, float s, float v) {
@@ -53,6 +43,15 @@ Vec3 Clamp01(Vec3 c) {
 const std::vector<std::string>& StyleColourNames() {
   static const std::vector<std::string> names = {"red", "green", "blue", "purple", "orange", "black"};
   return names;
+}
+
+Vec3 StyleColourRgb(const std::string& name) {
+  static const std::vector<std::pair<std::string, Vec3>> kColours = {
+      {"red", {0.9f, 0.1f, 0.1f}},    {"green", {0.1f, 0.7f, 0.2f}},  {"blue", {0.1f, 0.3f, 0.9f}},
+      {"purple", {0.5f, 0.2f, 0.7f}}, {"orange", {1.0f, 0.5f, 0.0f}}, {"black", {0.0f, 0.0f, 0.0f}}};
+  for (const auto& [n, c] : kColours)
+    if (n == name) return c;
+  return kGray;
 }
 
 const std::vector<std::string>& PatternWords() {
@@ -204,7 +203,7 @@ absl::StatusOr<Image> RenderPainted(const Mesh& mesh, uint64_t mesh_seed, const 
   RasterOptions ro;
   ro.threads = 1;
   const RasterBuffers rb = Rasterize(mesh, camera, resolution, resolution, ro);
-  const Vec3 style = StyleColour(spec.colour);
+  const Vec3 style = StyleColourRgb(spec.colour);
   Image image(resolution, resolution, 3, 1.f);
   for (int i = 0; i < resolution * resolution; ++i) {
     const int f = rb.face[i];

@@ -30,6 +30,9 @@ enum class Pattern { kSolid, kStriped, kDotted, kCheckered };
 const std::vector<std::string>& StyleColourNames();
 const std::vector<std::string>& PatternWords();  // index = Pattern
 const std::vector<std::string>& SemanticPartNames();
+/// RGB of a style colour (the values of scorer/colour_words.cc); gray for a name not in
+/// StyleColourNames().
+Vec3 StyleColourRgb(const std::string& name);
 /// The second colour of every pattern ("blue striped" = blue and white stripes).
 inline constexpr Vec3 kPatternSecondColour{1.f, 1.f, 1.f};
 
