@@ -1,6 +1,7 @@
 # Torch-free helpers shared by every process: status, images and their files, progress, RNG.
 add_library(pb_common STATIC
   image_io.cc
+  machine_memory.cc
   atomic_file.cc
   progress.cc
 )
@@ -33,3 +34,8 @@ if(NOT pb_git_sha)
 endif()
 set_source_files_properties(metrics_endpoint.cc PROPERTIES COMPILE_DEFINITIONS
   "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_git_sha}\"")
+
+# The bounded JSON/YAML parsers every outside document goes through (configs, state files,
+# task lists).
+add_library(pb_structured_text STATIC structured_text.cc)
+target_link_libraries(pb_structured_text PUBLIC pb_common nlohmann_json::nlohmann_json PRIVATE yaml-cpp absl::strings)

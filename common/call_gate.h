@@ -27,6 +27,19 @@ class CallGate {
     --count_;
     refused_.erase(call);
   }
+  /// Arrive now, Leave at the end of the scope, however the call ends.
+  class Visit {
+   public:
+    Visit(CallGate& gate, Call call) : gate_(gate), call_(call) { gate_.Arrive(call_); }
+    ~Visit() { gate_.Leave(call_); }
+    Visit(const Visit&) = delete;
+    Visit& operator=(const Visit&) = delete;
+
+   private:
+    CallGate& gate_;
+    const Call call_;
+  };
+
   /// True for a call that arrived after BeginDrain.
   bool Refused(Call call) const {
     absl::MutexLock lock(&mutex_);

@@ -1,12 +1,13 @@
 # The edit loop and its control plane: config, prompts, timestep schedule, CSD weighting.
 add_library(pb_coordinator STATIC
+  checkpoint_state.cc
   edit_config.cc
   edit_loop.cc
   edit_renderer.cc
   prompts.cc
   score_distillation.cc
 )
-target_link_libraries(pb_coordinator PUBLIC pb_model pb_scorer pb_scorer_service PRIVATE nlohmann_json::nlohmann_json yaml-cpp)
+target_link_libraries(pb_coordinator PUBLIC pb_model pb_scorer pb_scorer_service pb_structured_text PRIVATE nlohmann_json::nlohmann_json)
 
 # The durable job records, apart so that their tests and tools need neither torch nor gRPC.
 find_package(SQLite3 REQUIRED)

@@ -1,7 +1,5 @@
 #include "coordinator/edit_config.h"
 
-#include <yaml-cpp/yaml.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -12,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "common/atomic_file.h"
+#include "common/structured_text.h"
 
 namespace pb {
 namespace {
@@ -295,34 +294,6 @@ const Json& ConfigShape() {
   return *shape;
 }
 
-Json YamlToJson(const YAML::Node& node) {
-  switch (node.Type()) {
-    case YAML::NodeType::Map: {
-      Json j = Json::object();
-      for (const auto& kv : node) j[kv.first.as<std::string>()] = YamlToJson(kv.second);
-      return j;
-    }
-    case YAML::NodeType::Sequence: {
-      Json j = Json::array();
-      for (const auto& v : node) j.push_back(YamlToJson(v));
-      return j;
-    }
-    case YAML::NodeType::Scalar: {
-      const std::string s = node.Scalar();
-      if (node.Tag() == "!") return s;  // quoted
-      if (s == "true" || s == "True") return true;
-      if (s == "false" || s == "False") return false;
-      if (int64_t i = 0; absl::SimpleAtoi(s, &i)) return i;
-      if (uint64_t u = 0; absl::SimpleAtoi(s, &u)) return u;
-      // Digits required: YAML spells infinity and NaN .inf and .nan, a plain "nan" is text.
-      if (double d = 0; s.find_first_of("0123456789") != std::string::npos && absl::SimpleAtod(s, &d)) return d;
-      return s;
-    }
-    default:
-      return nullptr;
-  }
-}
-
 }  // namespace
 
 const char* StageSelectionName(StageSelection s) { return NameOf(kStages, s); }
@@ -368,21 +339,14 @@ absl::Status ApplyPreset(const std::string& name, EditConfig& c) {
   return absl::OkStatus();
 }
 
-std::string EditConfigToJson(const EditConfig& config, int indent) { return ToJson(config).dump(indent); }
+// Never throws: strings are checked for UTF-8 at entry, and anything that slipped past is
+// written with U+FFFD rather than aborting after an edit's whole optimization.
+std::string EditConfigToJson(const EditConfig& config, int indent) {
+  return ToJson(config).dump(indent, ' ', false, Json::error_handler_t::replace);
+}
 
 absl::Status MergeEditConfig(const std::string& text, const std::string& source, EditConfig& config) {
-  Json in;
-  try {
-    const size_t first = text.find_first_not_of(" \t\r\n");
-    if (first != std::string::npos && text[first] == '{') {
-      in = Json::parse(text);
-    } else {
-      in = YamlToJson(YAML::Load(text));
-      if (in.is_null()) in = Json::object();
-    }
-  } catch (const std::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(source, ": not valid JSON or YAML: ", e.what()));
-  }
+  ASSIGN_OR_RETURN(const Json in, ParseJsonOrYamlText(text, source));
   Json merged = ToJson(config);
   absl::Status st = StrictMerge(merged, in, ConfigShape(), "");
   if (!st.ok()) return absl::InvalidArgumentError(absl::StrCat(source, ": ", st.message()));
@@ -411,49 +375,148 @@ ModelConfig ModelConfigFor(const EditConfig& config, std::vector<int> stage_reso
   return model;
 }
 
+absl::Status CheckEditMemory(const EditConfig& config, int64_t budget_bytes, const std::string& budget_name) {
+  // The process itself (torch, gRPC, the mesh) comes on top of the edit's own estimate.
+  constexpr int64_t kProcessBytes = int64_t(512) << 20;
+  const int64_t estimate =
+      EstimateEditBytes(ModelConfigFor(config, config.stage_resolutions), config.views) + kProcessBytes;
+  if (estimate <= budget_bytes) return absl::OkStatus();
+  auto mib = [](int64_t b) { return (b + (1 << 20) - 1) >> 20; };
+  return absl::ResourceExhaustedError(absl::StrCat(
+      "this edit needs an estimated ", mib(estimate), " MiB (fields ", config.model.texture.width, " wide, ",
+      config.views, " views at ", config.stage_resolutions.back(), " px), over the memory budget of ",
+      mib(budget_bytes), " MiB (", budget_name, "); use --preset fast or tiny, fewer views, narrower fields "
+      "or smaller stage resolutions"));
+}
+
+namespace {
+
+template <typename... Parts>
+absl::Status Bad(const Parts&... parts) {
+  return absl::InvalidArgumentError(absl::StrCat(parts...));
+}
+
+absl::Status InRange(const std::string& key, int64_t v, Range r) {
+  if (v < r.lo || v > r.hi) return Bad(key, ": must be in [", r.lo, ", ", r.hi, "], got ", v);
+  return absl::OkStatus();
+}
+
+absl::Status InRange(const std::string& key, double v, double lo, double hi) {
+  if (!(v >= lo && v <= hi)) return Bad(key, ": must be a number in [", lo, ", ", hi, "], got ", v);
+  return absl::OkStatus();
+}
+
+absl::Status CheckField(const FieldConfig& f, const std::string& name) {
+  const std::string key = absl::StrCat("fields.", name);
+  RETURN_IF_ERROR(InRange(key + ".fourier_features", f.fourier_features, config_range::kFourierFeatures));
+  RETURN_IF_ERROR(InRange(key + ".width", f.width, config_range::kFieldWidth));
+  RETURN_IF_ERROR(InRange(key + ".depth", f.depth, config_range::kFieldDepth));
+  return InRange(key + ".sigma", f.sigma, 1e-6, 1e4);
+}
+
+absl::Status CheckColour(const std::string& key, const Vec3& v) {
+  for (float x : {v.x, v.y, v.z})
+    if (!(x >= 0 && x <= 1)) return Bad(key, ": each channel must be in [0, 1], got ", x);
+  return absl::OkStatus();
+}
+
+// Every string of the config, by key: all must be UTF-8 (JSON and logs need it).
+absl::Status CheckStrings(const EditConfig& c) {
+  const std::pair<const char*, const std::string*> strings[] = {
+      {"mesh", &c.mesh},
+      {"object", &c.prompt.object},
+      {"edit", &c.prompt.edit},
+      {"style", &c.prompt.style},
+      {"prefix", &c.prompt.prefix},
+      {"prompts.localization", &c.prompt.localization},
+      {"prompts.texture", &c.prompt.texture},
+      {"prompts.background", &c.prompt.background},
+      {"guidance.scorer", &c.scorer},
+      {"guidance.schedule", &c.schedule}};
+  for (const auto& [key, value] : strings) RETURN_IF_ERROR(CheckUtf8(*value, key));
+  for (size_t i = 0; i < c.stage_types.size(); ++i)
+    RETURN_IF_ERROR(CheckUtf8(c.stage_types[i], absl::StrCat("guidance.stage_types[", i, "]")));
+  for (size_t i = 0; i < c.stage_addresses.size(); ++i)
+    RETURN_IF_ERROR(CheckUtf8(c.stage_addresses[i], absl::StrCat("guidance.stage_addresses[", i, "]")));
+  for (size_t i = 0; i < c.stage_params.size(); ++i)
+    for (const auto& [k, v] : c.stage_params[i]) {
+      RETURN_IF_ERROR(CheckUtf8(k, absl::StrCat("guidance.stage_params[", i, "]")));
+      RETURN_IF_ERROR(CheckUtf8(v, absl::StrCat("guidance.stage_params[", i, "].", k)));
+    }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::Status ValidateEditConfig(const EditConfig& c) {
-  auto bad = [](auto... parts) { return absl::InvalidArgumentError(absl::StrCat(parts...)); };
-  if (c.mesh.empty()) return bad("mesh: must name a file or builtin:NAME");
-  if (c.mesh_limits.max_faces < 1 || c.mesh_limits.max_file_bytes < 1)
-    return bad("mesh_limits: max_faces and max_file_bytes must be >= 1");
-  if (c.steps <= 0) return bad("steps: must be > 0, got ", c.steps);
-  if (c.views < 1 || c.views > 64) return bad("views: must be in [1, 64], got ", c.views);
-  if (c.checkpoint_every < 0) return bad("checkpoint_every: must be >= 0 (0 = only at the end)");
-  if (c.snapshots < 0 || c.snapshots > 64) return bad("snapshots: must be in [0, 64]");
-  if (c.export_resolution < 8 || c.export_resolution > 8192) return bad("export.resolution: must be in [8, 8192]");
-  if (!(c.export_options.threshold >= 0 && c.export_options.threshold <= 1)) return bad("export.threshold: must be in [0, 1]");
+  namespace r = config_range;
+  RETURN_IF_ERROR(CheckStrings(c));
+  if (c.mesh.empty()) return Bad("mesh: must name a file or builtin:NAME");
+  RETURN_IF_ERROR(InRange("mesh_limits.max_faces", c.mesh_limits.max_faces, r::kMaxFaces));
+  RETURN_IF_ERROR(InRange("mesh_limits.max_file_bytes", c.mesh_limits.max_file_bytes, r::kMaxFileBytes));
+  RETURN_IF_ERROR(InRange("steps", c.steps, r::kSteps));
+  RETURN_IF_ERROR(InRange("views", c.views, r::kViews));
+  RETURN_IF_ERROR(InRange("checkpoint_every", c.checkpoint_every, r::kCheckpointEvery));
+  RETURN_IF_ERROR(InRange("snapshots", c.snapshots, r::kSnapshots));
+  RETURN_IF_ERROR(InRange("export.resolution", c.export_resolution, r::kExportResolution));
+  RETURN_IF_ERROR(InRange("export.threshold", c.export_options.threshold, 0, 1));
+  RETURN_IF_ERROR(InRange("export.dilate_texels", c.export_options.dilate_texels, r::kDilateTexels));
+  const ModelConfig& m = c.model;
+  RETURN_IF_ERROR(CheckField(m.localization, "localization"));
+  RETURN_IF_ERROR(CheckField(m.texture, "texture"));
+  RETURN_IF_ERROR(CheckField(m.background, "background"));
+  RETURN_IF_ERROR(InRange("render.texture_resolution", m.texture_resolution, r::kTextureResolution));
+  RETURN_IF_ERROR(InRange("render.supersample", m.supersample, r::kSupersample));
+  RETURN_IF_ERROR(InRange("render.threads", m.threads, r::kThreads));
+  RETURN_IF_ERROR(InRange("render.atlas_gutter_texels", m.atlas.gutter_texels, r::kGutterTexels));
+  RETURN_IF_ERROR(CheckColour("render.highlight", m.highlight));
+  RETURN_IF_ERROR(CheckColour("render.gray", m.gray));
+  RETURN_IF_ERROR(InRange("render.normalize_scale", m.normalize.scale, 1e-6, 1e6));
+  for (float x : {m.normalize.offset.x, m.normalize.offset.y, m.normalize.offset.z})
+    RETURN_IF_ERROR(InRange("render.normalize_offset", x, -1e6, 1e6));
+  RETURN_IF_ERROR(InRange("optim.learning_rate", m.learning_rate, 1e-12, 10));
   if (c.stage_resolutions.empty() || c.stage_resolutions.size() > 4)
-    return bad("guidance.stage_resolutions: between 1 and 4 stages");
+    return Bad("guidance.stage_resolutions: between 1 and 4 stages, got ", c.stage_resolutions.size());
+  for (size_t i = 0; i < c.stage_resolutions.size(); ++i)
+    RETURN_IF_ERROR(InRange(absl::StrCat("guidance.stage_resolutions[", i, "]"), c.stage_resolutions[i],
+                            r::kStageResolution));
   if (!c.stage_types.empty() && c.stage_types.size() != c.stage_resolutions.size())
-    return bad("guidance.stage_types: ", c.stage_types.size(), " types for ", c.stage_resolutions.size(), " stages");
+    return Bad("guidance.stage_types: ", c.stage_types.size(), " types for ", c.stage_resolutions.size(), " stages");
   const bool remote = c.scorer == "grpc" ||
                       std::find(c.stage_types.begin(), c.stage_types.end(), "grpc") != c.stage_types.end();
   if (remote && c.stage_addresses.size() != c.stage_resolutions.size())
-    return bad("guidance.stage_addresses: scorer grpc needs one address list per stage (--stage1 ADDRS --stage2 ADDRS), got ",
+    return Bad("guidance.stage_addresses: scorer grpc needs one address list per stage (--stage1 ADDRS --stage2 ADDRS), got ",
                c.stage_addresses.size(), " for ", c.stage_resolutions.size(), " stages");
   for (size_t i = 0; i < c.stage_addresses.size(); ++i)
-    if (remote && c.stage_addresses[i].empty()) return bad("guidance.stage_addresses[", i, "]: empty");
+    if (remote && c.stage_addresses[i].empty()) return Bad("guidance.stage_addresses[", i, "]: empty");
   if (!c.stage_params.empty() && c.stage_params.size() != c.stage_resolutions.size())
-    return bad("guidance.stage_params: ", c.stage_params.size(), " entries for ", c.stage_resolutions.size(), " stages");
+    return Bad("guidance.stage_params: ", c.stage_params.size(), " entries for ", c.stage_resolutions.size(), " stages");
   if (c.lambdas.size() != c.stage_resolutions.size())
-    return bad("guidance.lambdas: ", c.lambdas.size(), " ramps for ", c.stage_resolutions.size(), " stages");
+    return Bad("guidance.lambdas: ", c.lambdas.size(), " ramps for ", c.stage_resolutions.size(), " stages");
   for (size_t i = 0; i < c.lambdas.size(); ++i)
     for (double v : {c.lambdas[i].start, c.lambdas[i].end})
-      if (!std::isfinite(v) || v < 0) return bad("guidance.lambdas[", i, "]: must be finite and >= 0, got ", v);
+      RETURN_IF_ERROR(InRange(absl::StrCat("guidance.lambdas[", i, "]"), v, 0, 1e4));
   if (c.stages == StageSelection::kStage2Only && c.stage_resolutions.size() < 2)
-    return bad("guidance.stages = stage2 needs at least two stages");
+    return Bad("guidance.stages = stage2 needs at least two stages");
   const auto& d = c.distillation;
-  if (d.t_min < 0 || d.t_max < d.t_min || d.t_max > 999) return bad("guidance.t_range: need 0 <= min <= max <= 999");
-  if (d.s_min < 0 || d.s_max < d.s_min || d.s_max > 999) return bad("guidance.s_range: need 0 <= min <= max <= 999");
-  if (!std::isfinite(d.grad_clip) || d.grad_clip < 0) return bad("guidance.grad_clip: must be >= 0 (0 = off)");
-  if (!std::isfinite(c.guidance_scale) || c.guidance_scale < 0) return bad("guidance.guidance_scale: must be >= 0");
+  if (d.t_min < 0 || d.t_max < d.t_min || d.t_max > 999)
+    return Bad("guidance.t_range: need 0 <= min <= max <= 999, got [", d.t_min, ", ", d.t_max, "]");
+  if (d.s_min < 0 || d.s_max < d.s_min || d.s_max > 999)
+    return Bad("guidance.s_range: need 0 <= min <= max <= 999, got [", d.s_min, ", ", d.s_max, "]");
+  RETURN_IF_ERROR(InRange("guidance.grad_clip", d.grad_clip, 0, 1e9));
+  RETURN_IF_ERROR(InRange("guidance.guidance_scale", c.guidance_scale, 0, 1e4));
   const auto& cam = c.cameras;
-  if (!(cam.radius_min > 0 && cam.radius_max >= cam.radius_min)) return bad("cameras.radius: need 0 < min <= max");
-  if (!(cam.elevation_max >= cam.elevation_min)) return bad("cameras.elevation: need min <= max");
-  if (!(cam.fov_y_deg > 1 && cam.fov_y_deg < 179)) return bad("cameras.fov_y: must be in (1, 179) degrees");
-  if (c.composition == Composition::kInSeries && c.steps < 2) return bad("ablation.composition in_series needs >= 2 steps");
+  RETURN_IF_ERROR(InRange("cameras.radius", cam.radius_min, 1e-3, 1e4));
+  RETURN_IF_ERROR(InRange("cameras.radius", cam.radius_max, cam.radius_min, 1e4));
+  RETURN_IF_ERROR(InRange("cameras.elevation", cam.elevation_min, -360, 360));
+  RETURN_IF_ERROR(InRange("cameras.elevation", cam.elevation_max, cam.elevation_min, 360));
+  RETURN_IF_ERROR(InRange("cameras.azimuth", cam.azimuth_min, -3600, 3600));
+  RETURN_IF_ERROR(InRange("cameras.azimuth", cam.azimuth_max, cam.azimuth_min, 3600));
+  RETURN_IF_ERROR(InRange("cameras.azimuth_offset", cam.azimuth_offset, -3600, 3600));
+  if (!(cam.fov_y_deg > 1 && cam.fov_y_deg < 179)) return Bad("cameras.fov_y: must be in (1, 179) degrees, got ", cam.fov_y_deg);
+  if (c.composition == Composition::kInSeries && c.steps < 2) return Bad("ablation.composition in_series needs >= 2 steps");
   if (!c.model.background_branch && c.model.background_from_texture)
-    return bad("ablation.background_from_texture needs background_branch");
+    return Bad("ablation.background_from_texture needs background_branch");
   ASSIGN_OR_RETURN(BranchPrompts prompts, BuildPrompts(c.prompt));
   (void)prompts;
   return absl::OkStatus();

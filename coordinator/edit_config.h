@@ -16,6 +16,30 @@
 
 namespace pb {
 
+/// An inclusive range of a bounded setting. Files, flags and Submit are checked against the
+/// same ranges, and each error names the key and the range.
+struct Range {
+  int64_t lo, hi;
+};
+namespace config_range {
+inline constexpr Range kSteps{1, 1'000'000};
+inline constexpr Range kViews{1, 64};
+inline constexpr Range kCheckpointEvery{0, 1'000'000};
+inline constexpr Range kSnapshots{0, 64};
+inline constexpr Range kExportResolution{8, 8192};
+inline constexpr Range kDilateTexels{0, 64};
+inline constexpr Range kFourierFeatures{1, 4096};
+inline constexpr Range kFieldWidth{1, 4096};
+inline constexpr Range kFieldDepth{0, 32};
+inline constexpr Range kTextureResolution{8, 8192};
+inline constexpr Range kSupersample{1, 8};
+inline constexpr Range kGutterTexels{0, 64};
+inline constexpr Range kThreads{0, 256};  // 0 = every core
+inline constexpr Range kStageResolution{4, 4096};
+inline constexpr Range kMaxFaces{1, 50'000'000};
+inline constexpr Range kMaxFileBytes{1, int64_t(4) << 30};
+}  // namespace config_range
+
 /// Which cascade stages supervise the edit (the paper's CSD ablation).
 enum class StageSelection { kCascade, kStage1Only, kStage2Only };
 /// How localization and texture are optimized (the paper's Fig. "simultaneous").
@@ -66,6 +90,11 @@ absl::Status LoadEditConfigFile(const std::string& path, EditConfig& config);
 /// resolutions (reported by the scorers), and the texture masking its composition needs. One
 /// place, so the in-process loop and the renderer service build the same model.
 ModelConfig ModelConfigFor(const EditConfig& config, std::vector<int> stage_resolutions);
+
+/// The memory the edit's fields and renders need (EstimateEditBytes) against `budget_bytes`:
+/// ResourceExhausted with the estimate, the budget and `budget_name` (what sets it) when it
+/// cannot fit, so it is refused before any work instead of killed halfway.
+absl::Status CheckEditMemory(const EditConfig& config, int64_t budget_bytes, const std::string& budget_name);
 
 /// Range and consistency checks run once before an edit starts.
 absl::Status ValidateEditConfig(const EditConfig& config);

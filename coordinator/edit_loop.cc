@@ -10,9 +10,11 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/atomic_file.h"
+#include "common/exception_guard.h"
 #include "common/image_io.h"
 #include "common/progress.h"
 #include "common/rng.h"
+#include "coordinator/checkpoint_state.h"
 #include "absl/strings/match.h"
 #include "renderer/preview.h"
 #include "scorer/scorer_client.h"
@@ -116,15 +118,18 @@ struct EditLoop::State {
     return absl::OkStatus();
   }
 
-  Json StateJson() const {
-    Json losses = Json::array();
-    for (const auto& stage : last.losses) losses.push_back({stage[0], stage[1], stage[2]});
-    return Json{{"step", step},
-                {"losses", losses},
-                {"grad_norm", last.grad_norm},
-                {"timings", {{"render", timings.render}, {"stage", timings.stage}, {"apply", timings.apply},
-                             {"checkpoint", timings.checkpoint}, {"snapshot", timings.snapshot}}},
-                {"snapshot_rows", snapshot_rows.size()}};
+  CheckpointState ToCheckpointState() const {
+    CheckpointState st;
+    st.step = step;
+    st.losses = last.losses;
+    st.grad_norm = last.grad_norm;
+    st.render_seconds = timings.render;
+    st.stage_seconds = timings.stage;
+    st.apply_seconds = timings.apply;
+    st.checkpoint_seconds = timings.checkpoint;
+    st.snapshot_seconds = timings.snapshot;
+    st.snapshot_rows = int(snapshot_rows.size());
+    return st;
   }
 
   absl::Status WriteCheckpoint(const std::string& out_dir) {
@@ -139,10 +144,10 @@ struct EditLoop::State {
       if (!fs::exists(row)) RETURN_IF_ERROR(WritePng(row.string(), snapshot_rows[r]));
     }
     // state.json is the commit point: it names the model file, written completely before it.
-    Json state = StateJson();
-    state["model"] = model_name;
-    state["config"] = Json::parse(EditConfigToJson(config));
-    RETURN_IF_ERROR(WriteFileAtomic((dir / "state.json").string(), state.dump(2)));
+    CheckpointState state = ToCheckpointState();
+    state.model_file = model_name;
+    state.config_json = EditConfigToJson(config);
+    RETURN_IF_ERROR(WriteFileAtomic((dir / "state.json").string(), CheckpointStateToJson(state)));
     for (const auto& entry : fs::directory_iterator(dir)) {
       const std::string name = entry.path().filename().string();
       if (name.rfind("model-", 0) == 0 && name != model_name) fs::remove(entry.path());
@@ -245,13 +250,10 @@ absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& con
 absl::StatusOr<EditConfig> EditLoop::ReadCheckpointConfig(const std::string& dir) {
   const std::string path = (fs::path(dir) / "checkpoint" / "state.json").string();
   ASSIGN_OR_RETURN(const std::string text, ReadFile(path));
+  ASSIGN_OR_RETURN(const CheckpointState state, ParseCheckpointState(text, path));
   EditConfig config;
-  try {
-    const Json state = Json::parse(text);
-    RETURN_IF_ERROR(MergeEditConfig(state.at("config").dump(), path, config));
-  } catch (const std::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.what()));
-  }
+  if (absl::Status st = MergeEditConfig(state.config_json, path + ": config", config); !st.ok())
+    return absl::DataLossError(st.message());
   return config;
 }
 
@@ -260,31 +262,32 @@ absl::Status EditLoop::Resume(const std::string& dir) {
   const fs::path cdir = fs::path(dir) / "checkpoint";
   const std::string path = (cdir / "state.json").string();
   ASSIGN_OR_RETURN(const std::string text, ReadFile(path));
-  try {
-    const Json state = Json::parse(text);
-    ASSIGN_OR_RETURN(const std::string bytes, ReadFile((cdir / state.at("model").get<std::string>()).string()));
-    RETURN_IF_ERROR(s.model->LoadCheckpoint(bytes));
-    s.step = state.at("step");
-    if (s.step != s.model->step())
-      return absl::DataLossError(absl::StrCat(path, ": step ", s.step, " but the model file is at ", s.model->step()));
-    const Json& t = state.at("timings");
-    s.timings.render = t.at("render");
-    s.timings.stage = t.at("stage").get<std::vector<double>>();
-    s.timings.apply = t.at("apply");
-    s.timings.checkpoint = t.at("checkpoint");
-    s.timings.snapshot = t.at("snapshot");
-    s.last.losses.clear();
-    for (const Json& l : state.at("losses")) s.last.losses.push_back({l[0], l[1], l[2]});
-    s.last.grad_norm = state.at("grad_norm");
-    s.snapshot_rows.clear();
-    for (int r = 0; r < state.at("snapshot_rows").get<int>(); ++r) {
-      ASSIGN_OR_RETURN(Image row, ReadImage((cdir / absl::StrCat("snapshot-", r, ".png")).string()));
-      s.snapshot_rows.push_back(std::move(row));
-    }
-  } catch (const std::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.what()));
+  // Everything is checked and read before anything changes, so a refused checkpoint leaves the
+  // loop as it was.
+  ASSIGN_OR_RETURN(const CheckpointState state, ParseCheckpointState(text, path));
+  RETURN_IF_ERROR(CheckCheckpointFitsEdit(state, int(s.stages.size()), s.config.steps, path));
+  const std::string model_path = (cdir / state.model_file).string();
+  ASSIGN_OR_RETURN(const std::string bytes, ReadFile(model_path));
+  std::vector<Image> rows;
+  for (int r = 0; r < state.snapshot_rows; ++r) {
+    const std::string row = (cdir / absl::StrCat("snapshot-", r, ".png")).string();
+    auto image = ReadImage(row);
+    if (!image.ok()) return absl::DataLossError(absl::StrCat(path, ": snapshot_rows: ", image.status().message()));
+    rows.push_back(std::move(image).value());
   }
-  if (s.timings.stage.size() != s.stages.size()) return absl::DataLossError(absl::StrCat(path, ": stage count differs"));
+  if (absl::Status st = s.model->LoadCheckpoint(bytes); !st.ok())
+    return absl::DataLossError(absl::StrCat(model_path, ": ", st.message()));
+  if (state.step != s.model->step())
+    return absl::DataLossError(absl::StrCat(path, ": step ", state.step, " but the model file is at ", s.model->step()));
+  s.step = state.step;
+  s.timings.render = state.render_seconds;
+  s.timings.stage = state.stage_seconds;
+  s.timings.apply = state.apply_seconds;
+  s.timings.checkpoint = state.checkpoint_seconds;
+  s.timings.snapshot = state.snapshot_seconds;
+  s.last.losses = state.losses;
+  s.last.grad_norm = state.grad_norm;
+  s.snapshot_rows = std::move(rows);
   return absl::OkStatus();
 }
 
@@ -452,7 +455,8 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
       {"final_grad_norm", s.last.grad_norm},
       {"timings_seconds", timings},
   };
-  RETURN_IF_ERROR(WriteFileAtomic((fs::path(options.out_dir) / "edit.json").string(), edit.dump(2)));
+  RETURN_IF_ERROR(WriteFileAtomic((fs::path(options.out_dir) / "edit.json").string(),
+                                  edit.dump(2, ' ', false, Json::error_handler_t::replace)));
   result.finished = true;
   result.timings = s.timings;
   return result;
@@ -460,10 +464,12 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
 
 absl::StatusOr<EditResult> RunLocalEdit(const EditConfig& config, const RunOptions& options,
                                         const std::string& resume_dir, const ClientOptions& remote) {
-  ASSIGN_OR_RETURN(auto stages, MakeLocalStages(config, remote));
-  ASSIGN_OR_RETURN(auto loop, EditLoop::Create(config, std::move(stages)));
-  if (!resume_dir.empty()) RETURN_IF_ERROR(loop->Resume(resume_dir));
-  return loop->Run(options);
+  return GuardExceptions("edit", [&]() -> absl::StatusOr<EditResult> {
+    ASSIGN_OR_RETURN(auto stages, MakeLocalStages(config, remote));
+    ASSIGN_OR_RETURN(auto loop, EditLoop::Create(config, std::move(stages)));
+    if (!resume_dir.empty()) RETURN_IF_ERROR(loop->Resume(resume_dir));
+    return loop->Run(options);
+  });
 }
 
 }  // namespace pb

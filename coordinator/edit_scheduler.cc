@@ -16,6 +16,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
 #include "common/atomic_file.h"
+#include "common/exception_guard.h"
 #include "coordinator/edit_config.h"
 #include "coordinator/edit_loop.h"
 #include "coordinator/prompts.h"
@@ -210,7 +211,13 @@ struct EditScheduler::Impl {
         ++running;
         changed.notify_all();  // queue positions moved
       }
-      RunEdit(id);
+      // An exception would end the process and every edit in it: it fails this edit only.
+      if (absl::Status thrown = GuardExceptions("coordinator", [&] {
+            RunEdit(id);
+            return absl::OkStatus();
+          });
+          !thrown.ok())
+        Finish(id, EditState::kFailed, std::string(thrown.message()));
       std::lock_guard<std::mutex> lock(mutex);
       --running;
       changed.notify_all();

@@ -12,6 +12,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "common/call_gate.h"
+#include "common/exception_guard.h"
 #include "paintbrush/v1/coordinator.grpc.pb.h"
 
 namespace pb {
@@ -100,6 +101,16 @@ class EditServiceImpl final : public v1::EditService::Service {
 
   grpc::Status Watch(grpc::ServerContext* context, const v1::WatchRequest* request,
                      grpc::ServerWriter<v1::EditStatus>* writer) override {
+    grpc::Status status;
+    const absl::Status thrown = GuardExceptions("Watch", [&] {
+      status = DoWatch(context, request, writer);
+      return absl::OkStatus();
+    });
+    return thrown.ok() ? status : ToGrpc(thrown);
+  }
+
+  grpc::Status DoWatch(grpc::ServerContext* context, const v1::WatchRequest* request,
+                       grpc::ServerWriter<v1::EditStatus>* writer) {
     if (absl::Status auth = CheckBearerToken(*context, tokens_, "Watch"); !auth.ok()) {
       return ToGrpc(auth);
     }
@@ -184,11 +195,9 @@ class EditServiceImpl final : public v1::EditService::Service {
     if (absl::Status auth = CheckBearerToken(context, tokens_, method); !auth.ok()) {
       return ToGrpc(auth);
     }
-    calls_->Arrive(&context);
-    const absl::Status status =
-        calls_->Refused(&context) ? absl::UnavailableError("coordinator is shutting down") : body();
-    calls_->Leave(&context);
-    return ToGrpc(status);
+    CallGate::Visit visit(*calls_, &context);
+    return ToGrpc(calls_->Refused(&context) ? absl::UnavailableError("coordinator is shutting down")
+                                            : GuardExceptions(method, body));
   }
 
   EditScheduler* scheduler_;

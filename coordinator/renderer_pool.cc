@@ -41,10 +41,12 @@ std::vector<std::string> ResolveDns(const std::string& target) {
   return out;
 }
 
-// Errors that say the renderer (or the way to it) failed, not the edit.
+// Errors that say the renderer (or the way to it) failed, not the edit. Deterministic
+// refusals are not among them: INVALID_ARGUMENT, and RESOURCE_EXHAUSTED for an edit over a
+// renderer's whole budget (a renderer that is only full answers UNAVAILABLE).
 bool RendererFault(const absl::Status& s) {
   return absl::IsUnavailable(s) || absl::IsDeadlineExceeded(s) || absl::IsCancelled(s) || absl::IsAborted(s) ||
-         absl::IsResourceExhausted(s) || absl::IsUnknown(s) || absl::IsNotFound(s);
+         absl::IsUnknown(s) || absl::IsNotFound(s);
 }
 
 }  // namespace

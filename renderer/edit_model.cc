@@ -12,6 +12,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "common/exception_guard.h"
 #include "renderer/neural_field.h"
 #include "renderer/rasterizer.h"
 #include "renderer/shading.h"
@@ -193,155 +194,161 @@ EditModel::EditModel(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 EditModel::~EditModel() = default;
 
 absl::StatusOr<std::unique_ptr<EditModel>> EditModel::Create(Mesh mesh, const ModelConfig& config) {
-  RETURN_IF_ERROR(ValidateConfig(config));
-  RETURN_IF_ERROR(ValidateMesh(mesh));
-  auto impl = std::make_unique<Impl>();
-  impl->config = config;
-  impl->normalization = NormalizeMesh(mesh, config.normalize);
-  if (mesh.normals.empty()) ComputeNormals(mesh);
-  impl->source = mesh;
-  const bool reatlas = config.atlas_mode == AtlasMode::kAlways ||
-                       (config.atlas_mode == AtlasMode::kAuto && !UvsUsable(mesh));
-  if (config.atlas_mode == AtlasMode::kNever && !mesh.has_uvs())
-    return absl::InvalidArgumentError(absl::StrCat(mesh.source, ": mesh has no UVs and atlas_mode is never"));
-  if (reatlas) {
-    impl->atlas_stats = BuildUvAtlas(mesh, config.atlas);
-  } else {
-    impl->atlas_stats.charts = -1;  // the mesh's own UVs
-  }
-  impl->mesh = std::move(mesh);
-  UseIntraOpThreads(config);
+  // torch throws (bad sizes, out of memory): the edit gets a Status, the process lives on.
+  return GuardExceptions("EditModel::Create", [&]() -> absl::StatusOr<std::unique_ptr<EditModel>> {
+    RETURN_IF_ERROR(ValidateConfig(config));
+    RETURN_IF_ERROR(ValidateMesh(mesh));
+    auto impl = std::make_unique<Impl>();
+    impl->config = config;
+    impl->normalization = NormalizeMesh(mesh, config.normalize);
+    if (mesh.normals.empty()) ComputeNormals(mesh);
+    impl->source = mesh;
+    const bool reatlas = config.atlas_mode == AtlasMode::kAlways ||
+                         (config.atlas_mode == AtlasMode::kAuto && !UvsUsable(mesh));
+    if (config.atlas_mode == AtlasMode::kNever && !mesh.has_uvs())
+      return absl::InvalidArgumentError(absl::StrCat(mesh.source, ": mesh has no UVs and atlas_mode is never"));
+    if (reatlas) {
+      impl->atlas_stats = BuildUvAtlas(mesh, config.atlas);
+    } else {
+      impl->atlas_stats.charts = -1;  // the mesh's own UVs
+    }
+    impl->mesh = std::move(mesh);
+    UseIntraOpThreads(config);
 
-  {
-    std::lock_guard<std::mutex> lock(CreationMutex());
-    torch::manual_seed(config.seed);
-    impl->loc = NeuralField(config.localization, 2);
-    impl->tex = NeuralField(config.texture, 3);
-    impl->bg = NeuralField(config.background, 3);
-  }
-  const auto adam = torch::optim::AdamOptions(config.learning_rate);
-  impl->opt_loc = std::make_unique<torch::optim::Adam>(impl->loc->parameters(), adam);
-  impl->opt_tex = std::make_unique<torch::optim::Adam>(impl->tex->parameters(), adam);
-  impl->opt_bg = std::make_unique<torch::optim::Adam>(impl->bg->parameters(), adam);
+    {
+      std::lock_guard<std::mutex> lock(CreationMutex());
+      torch::manual_seed(config.seed);
+      impl->loc = NeuralField(config.localization, 2);
+      impl->tex = NeuralField(config.texture, 3);
+      impl->bg = NeuralField(config.background, 3);
+    }
+    const auto adam = torch::optim::AdamOptions(config.learning_rate);
+    impl->opt_loc = std::make_unique<torch::optim::Adam>(impl->loc->parameters(), adam);
+    impl->opt_tex = std::make_unique<torch::optim::Adam>(impl->tex->parameters(), adam);
+    impl->opt_bg = std::make_unique<torch::optim::Adam>(impl->bg->parameters(), adam);
 
-  if (config.sampling == SamplingMode::kTexel) {
-    impl->texel_map = std::make_unique<TexelMap>(BuildTexelMap(impl->mesh, config.texture_resolution));
-    const TexelMap& tm = *impl->texel_map;
-    impl->texel_points = torch::empty({tm.size(), 3});
-    std::memcpy(impl->texel_points.data_ptr<float>(), tm.point.data(), sizeof(float) * 3 * tm.size());
-  }
-  return std::unique_ptr<EditModel>(new EditModel(std::move(impl)));
+    if (config.sampling == SamplingMode::kTexel) {
+      impl->texel_map = std::make_unique<TexelMap>(BuildTexelMap(impl->mesh, config.texture_resolution));
+      const TexelMap& tm = *impl->texel_map;
+      impl->texel_points = torch::empty({tm.size(), 3});
+      std::memcpy(impl->texel_points.data_ptr<float>(), tm.point.data(), sizeof(float) * 3 * tm.size());
+    }
+    return std::unique_ptr<EditModel>(new EditModel(std::move(impl)));
+  });
 }
 
 absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& cameras) {
-  UseIntraOpThreads(impl_->config);
-  Impl& m = *impl_;
-  if (cameras.empty()) return absl::InvalidArgumentError("Render: no cameras");
-  const int B = int(cameras.size());
-  const int top = m.config.stage_resolutions.back();
-  const int R = top * m.config.supersample;
-  const bool texel = m.config.sampling == SamplingMode::kTexel;
-  const int RT = texel ? m.texel_map->resolution : 0;
+  // torch throws (bad sizes, out of memory): the edit gets a Status, the process lives on.
+  return GuardExceptions("Render", [&]() -> absl::StatusOr<BranchImages> {
+    UseIntraOpThreads(impl_->config);
+    Impl& m = *impl_;
+    if (cameras.empty()) return absl::InvalidArgumentError("Render: no cameras");
+    const int B = int(cameras.size());
+    const int top = m.config.stage_resolutions.back();
+    const int R = top * m.config.supersample;
+    const bool texel = m.config.sampling == SamplingMode::kTexel;
+    const int RT = texel ? m.texel_map->resolution : 0;
 
-  // Rasterize every view and gather the visible pixels.
-  std::vector<int64_t> pixel;     // b*R*R + row*R + col
-  std::vector<float> points;      // surface mode: 3 per pixel
-  std::vector<float> light;       // 1 per pixel, SH lighting from the camera-space normal
-  std::vector<int64_t> corner;    // texel mode: 4 mapped-texel indices per pixel
-  std::vector<float> weight;      // texel mode: 4 bilinear weights per pixel
-  m.coverage.assign(B, 0);
-  const auto t_raster = std::chrono::steady_clock::now();
-  RasterOptions ro;
-  ro.threads = m.config.threads;
-  for (int b = 0; b < B; ++b) {
-    const RasterBuffers rb = Rasterize(m.mesh, cameras[b], R, R, ro);
-    for (int i = 0; i < R * R; ++i) {
-      const int f = rb.face[i];
-      if (f < 0) continue;
-      ++m.coverage[b];
-      pixel.push_back(int64_t(b) * R * R + i);
-      const Vec3 n = rb.normal[i];
-      light.push_back(ShLight(n));
-      if (!texel) {
-        points.insert(points.end(), {rb.point[i].x, rb.point[i].y, rb.point[i].z});
-        continue;
-      }
-      const float* bc = &rb.bary[size_t(i) * 3];
-      Vec2 uv{0, 0};
-      for (int k = 0; k < 3; ++k) uv = uv + m.mesh.uvs[m.mesh.face_uvs[f][k]] * bc[k];
-      const float x = uv.x * RT - 0.5f, y = (1.f - uv.y) * RT - 0.5f;
-      const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
-      const float fx = x - x0, fy = y - y0;
-      const int xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
-      float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
-      int64_t idx[4];
-      float total = 0;
-      for (int k = 0; k < 4; ++k) {
-        const int cx = std::clamp(xs[k], 0, RT - 1), cy = std::clamp(ys[k], 0, RT - 1);
-        idx[k] = m.texel_map->lookup[size_t(cy) * RT + cx];
-        if (idx[k] < 0) w[k] = 0;
-        total += w[k];
-      }
-      // The texel map's gutter makes every neighbour mapped; guard anyway.
-      int64_t fallback = -1;
-      for (int k = 0; k < 4; ++k)
-        if (idx[k] >= 0) fallback = idx[k];
-      if (fallback < 0) return absl::InternalError("texel map: pixel samples an unmapped texel block");
-      for (int k = 0; k < 4; ++k) {
-        corner.push_back(idx[k] >= 0 ? idx[k] : fallback);
-        weight.push_back(total > 0 ? w[k] / total : 0.25f);
+    // Rasterize every view and gather the visible pixels.
+    std::vector<int64_t> pixel;     // b*R*R + row*R + col
+    std::vector<float> points;      // surface mode: 3 per pixel
+    std::vector<float> light;       // 1 per pixel, SH lighting from the camera-space normal
+    std::vector<int64_t> corner;    // texel mode: 4 mapped-texel indices per pixel
+    std::vector<float> weight;      // texel mode: 4 bilinear weights per pixel
+    m.coverage.assign(B, 0);
+    const auto t_raster = std::chrono::steady_clock::now();
+    RasterOptions ro;
+    ro.threads = m.config.threads;
+    for (int b = 0; b < B; ++b) {
+      const RasterBuffers rb = Rasterize(m.mesh, cameras[b], R, R, ro);
+      for (int i = 0; i < R * R; ++i) {
+        const int f = rb.face[i];
+        if (f < 0) continue;
+        ++m.coverage[b];
+        pixel.push_back(int64_t(b) * R * R + i);
+        const Vec3 n = rb.normal[i];
+        light.push_back(ShLight(n));
+        if (!texel) {
+          points.insert(points.end(), {rb.point[i].x, rb.point[i].y, rb.point[i].z});
+          continue;
+        }
+        const float* bc = &rb.bary[size_t(i) * 3];
+        Vec2 uv{0, 0};
+        for (int k = 0; k < 3; ++k) uv = uv + m.mesh.uvs[m.mesh.face_uvs[f][k]] * bc[k];
+        const float x = uv.x * RT - 0.5f, y = (1.f - uv.y) * RT - 0.5f;
+        const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
+        const float fx = x - x0, fy = y - y0;
+        const int xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
+        float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+        int64_t idx[4];
+        float total = 0;
+        for (int k = 0; k < 4; ++k) {
+          const int cx = std::clamp(xs[k], 0, RT - 1), cy = std::clamp(ys[k], 0, RT - 1);
+          idx[k] = m.texel_map->lookup[size_t(cy) * RT + cx];
+          if (idx[k] < 0) w[k] = 0;
+          total += w[k];
+        }
+        // The texel map's gutter makes every neighbour mapped; guard anyway.
+        int64_t fallback = -1;
+        for (int k = 0; k < 4; ++k)
+          if (idx[k] >= 0) fallback = idx[k];
+        if (fallback < 0) return absl::InternalError("texel map: pixel samples an unmapped texel block");
+        for (int k = 0; k < 4; ++k) {
+          corner.push_back(idx[k] >= 0 ? idx[k] : fallback);
+          weight.push_back(total > 0 ? w[k] / total : 0.25f);
+        }
       }
     }
-  }
-  m.timings.rasterize += SecondsSince(t_raster);
-  const auto t_forward = std::chrono::steady_clock::now();
-  const int64_t N = int64_t(pixel.size());
-  if (N == 0) return absl::FailedPreconditionError("Render: the object is not visible from any camera");
+    m.timings.rasterize += SecondsSince(t_raster);
+    const auto t_forward = std::chrono::steady_clock::now();
+    const int64_t N = int64_t(pixel.size());
+    if (N == 0) return absl::FailedPreconditionError("Render: the object is not visible from any camera");
 
-  auto from = [](auto& v, std::vector<int64_t> shape, c10::ScalarType type) {
-    return torch::from_blob(v.data(), shape, type).clone();
-  };
-  const torch::Tensor pix = from(pixel, {N}, torch::kInt64);
-  const torch::Tensor lit = from(light, {N, 1}, torch::kFloat32);
+    auto from = [](auto& v, std::vector<int64_t> shape, c10::ScalarType type) {
+      return torch::from_blob(v.data(), shape, type).clone();
+    };
+    const torch::Tensor pix = from(pixel, {N}, torch::kInt64);
+    const torch::Tensor lit = from(light, {N, 1}, torch::kFloat32);
 
-  std::array<torch::Tensor, kNumBranches> colours;
-  if (!texel) {
-    colours = m.Composite(m.Evaluate(from(points, {N, 3}, torch::kFloat32)));
-  } else {
-    // Evaluate only the texels this step's pixels read: the same maps, a fraction of the work.
-    const torch::Tensor corners = from(corner, {N * 4}, torch::kInt64);
-    auto [unique, inverse] = torch::_unique(corners, /*sorted=*/true, /*return_inverse=*/true);
-    const auto texel_colours = m.Composite(m.Evaluate(m.texel_points.index_select(0, unique)));
-    const torch::Tensor w = from(weight, {N, 4, 1}, torch::kFloat32);
+    std::array<torch::Tensor, kNumBranches> colours;
+    if (!texel) {
+      colours = m.Composite(m.Evaluate(from(points, {N, 3}, torch::kFloat32)));
+    } else {
+      // Evaluate only the texels this step's pixels read: the same maps, a fraction of the work.
+      const torch::Tensor corners = from(corner, {N * 4}, torch::kInt64);
+      auto [unique, inverse] = torch::_unique(corners, /*sorted=*/true, /*return_inverse=*/true);
+      const auto texel_colours = m.Composite(m.Evaluate(m.texel_points.index_select(0, unique)));
+      const torch::Tensor w = from(weight, {N, 4, 1}, torch::kFloat32);
+      for (int br = 0; br < kNumBranches; ++br) {
+        if (!texel_colours[br].defined()) continue;
+        colours[br] = (texel_colours[br].index_select(0, inverse).view({N, 4, 3}) * w).sum(1);
+      }
+    }
+    if (m.config.shade_localization)
+      colours[kLocalizationBranch] = (colours[kLocalizationBranch].clamp(0, 1) * lit).clamp(0, 1);
+
+    BranchImages out;
+    for (auto& p : m.pending) p.clear();
+    const int stages = int(m.config.stage_resolutions.size());
     for (int br = 0; br < kNumBranches; ++br) {
-      if (!texel_colours[br].defined()) continue;
-      colours[br] = (texel_colours[br].index_select(0, inverse).view({N, 4, 3}) * w).sum(1);
+      if (!colours[br].defined()) continue;
+      // White background, object pixels scattered in; index_copy keeps the graph to `colours`.
+      torch::Tensor img = torch::ones({int64_t(B) * R * R, 3}).index_copy(0, pix, colours[br]);
+      img = img.view({B, R, R, 3}).permute({0, 3, 1, 2});
+      if (m.config.supersample > 1) img = torch::avg_pool2d(img, m.config.supersample);
+      img = img.contiguous();
+      m.pending[br].resize(stages);
+      out.images[br].resize(stages);
+      for (int s = stages - 1; s >= 0; --s) {
+        const int factor = top / m.config.stage_resolutions[s];
+        m.pending[br][s] = factor == 1 ? img : torch::avg_pool2d(img, factor);
+        out.images[br][s] = ToImageBatch(m.pending[br][s]);
+      }
     }
-  }
-  if (m.config.shade_localization)
-    colours[kLocalizationBranch] = (colours[kLocalizationBranch].clamp(0, 1) * lit).clamp(0, 1);
-
-  BranchImages out;
-  for (auto& p : m.pending) p.clear();
-  const int stages = int(m.config.stage_resolutions.size());
-  for (int br = 0; br < kNumBranches; ++br) {
-    if (!colours[br].defined()) continue;
-    // White background, object pixels scattered in; index_copy keeps the graph to `colours`.
-    torch::Tensor img = torch::ones({int64_t(B) * R * R, 3}).index_copy(0, pix, colours[br]);
-    img = img.view({B, R, R, 3}).permute({0, 3, 1, 2});
-    if (m.config.supersample > 1) img = torch::avg_pool2d(img, m.config.supersample);
-    img = img.contiguous();
-    m.pending[br].resize(stages);
-    out.images[br].resize(stages);
-    for (int s = stages - 1; s >= 0; --s) {
-      const int factor = top / m.config.stage_resolutions[s];
-      m.pending[br][s] = factor == 1 ? img : torch::avg_pool2d(img, factor);
-      out.images[br][s] = ToImageBatch(m.pending[br][s]);
-    }
-  }
-  m.has_pending = true;
-  m.timings.forward += SecondsSince(t_forward);
-  return out;
+    m.has_pending = true;
+    m.timings.forward += SecondsSince(t_forward);
+    return out;
+  });
 }
 
 // Runs backward for `gradients` against the pending render; parameter .grad() holds the result.
@@ -379,35 +386,41 @@ absl::Status EditModel::Impl::Backprop(const BranchImages& gradients) {
 }
 
 absl::StatusOr<ApplyStats> EditModel::Apply(const BranchImages& gradients, const ApplyOptions& options) {
-  Impl& m = *impl_;
-  UseIntraOpThreads(m.config);
-  RETURN_IF_ERROR(m.Backprop(gradients));
-  ApplyStats stats;
-  double sq = 0;
-  for (const auto& p : m.Parameters())
-    if (p.grad().defined()) sq += p.grad().pow(2).sum().item<double>();
-  stats.grad_norm = std::sqrt(sq);
-  const auto t0 = std::chrono::steady_clock::now();
-  if (options.update_localization) m.opt_loc->step();
-  if (options.update_texture) m.opt_tex->step();
-  if (options.update_background && m.config.background_branch && !m.config.background_from_texture)
-    m.opt_bg->step();
-  m.timings.adam += SecondsSince(t0);
-  stats.step = ++m.step;
-  return stats;
+  // torch throws (bad sizes, out of memory): the edit gets a Status, the process lives on.
+  return GuardExceptions("Apply", [&]() -> absl::StatusOr<ApplyStats> {
+    Impl& m = *impl_;
+    UseIntraOpThreads(m.config);
+    RETURN_IF_ERROR(m.Backprop(gradients));
+    ApplyStats stats;
+    double sq = 0;
+    for (const auto& p : m.Parameters())
+      if (p.grad().defined()) sq += p.grad().pow(2).sum().item<double>();
+    stats.grad_norm = std::sqrt(sq);
+    const auto t0 = std::chrono::steady_clock::now();
+    if (options.update_localization) m.opt_loc->step();
+    if (options.update_texture) m.opt_tex->step();
+    if (options.update_background && m.config.background_branch && !m.config.background_from_texture)
+      m.opt_bg->step();
+    m.timings.adam += SecondsSince(t0);
+    stats.step = ++m.step;
+    return stats;
+  });
 }
 
 absl::StatusOr<std::vector<float>> EditModel::Backward(const BranchImages& gradients) {
-  UseIntraOpThreads(impl_->config);
-  Impl& m = *impl_;
-  RETURN_IF_ERROR(m.Backprop(gradients));
-  std::vector<float> flat;
-  for (const auto& p : m.Parameters()) {
-    const torch::Tensor g = p.grad().defined() ? p.grad().contiguous() : torch::zeros_like(p);
-    flat.insert(flat.end(), g.data_ptr<float>(), g.data_ptr<float>() + g.numel());
-  }
-  for (torch::optim::Adam* o : {m.opt_loc.get(), m.opt_tex.get(), m.opt_bg.get()}) o->zero_grad();
-  return flat;
+  // torch throws (bad sizes, out of memory): the edit gets a Status, the process lives on.
+  return GuardExceptions("Backward", [&]() -> absl::StatusOr<std::vector<float>> {
+    UseIntraOpThreads(impl_->config);
+    Impl& m = *impl_;
+    RETURN_IF_ERROR(m.Backprop(gradients));
+    std::vector<float> flat;
+    for (const auto& p : m.Parameters()) {
+      const torch::Tensor g = p.grad().defined() ? p.grad().contiguous() : torch::zeros_like(p);
+      flat.insert(flat.end(), g.data_ptr<float>(), g.data_ptr<float>() + g.numel());
+    }
+    for (torch::optim::Adam* o : {m.opt_loc.get(), m.opt_tex.get(), m.opt_bg.get()}) o->zero_grad();
+    return flat;
+  });
 }
 
 std::vector<float> EditModel::FlatParameters() const {
@@ -522,56 +535,59 @@ EditModel::FieldSamples EditModel::EvaluateFields(const std::vector<Vec3>& point
 }
 
 absl::StatusOr<TextureMaps> EditModel::BakeMaps(int resolution) {
-  UseIntraOpThreads(impl_->config);
-  Impl& m = *impl_;
-  if (resolution < 8 || resolution > 8192) return absl::InvalidArgumentError("BakeMaps: resolution must be in [8, 8192]");
-  const TexelMap tm = BuildTexelMap(m.mesh, resolution);
-  TextureMaps maps;
-  maps.resolution = resolution;
-  const Vec3 g = m.config.gray;
-  maps.localization = Image(resolution, resolution, 1, 0.f);
-  maps.texture = Image(resolution, resolution, 3);
-  maps.background = Image(resolution, resolution, 3);
-  maps.base = Image(resolution, resolution, 3);
-  maps.coverage = Image(resolution, resolution, 1, 0.f);
-  for (Image* img : {&maps.texture, &maps.background, &maps.base})
-    for (size_t i = 0; i < img->data.size(); i += 3) img->data[i] = g.x, img->data[i + 1] = g.y, img->data[i + 2] = g.z;
+  // torch throws (bad sizes, out of memory): the edit gets a Status, the process lives on.
+  return GuardExceptions("BakeMaps", [&]() -> absl::StatusOr<TextureMaps> {
+    UseIntraOpThreads(impl_->config);
+    Impl& m = *impl_;
+    if (resolution < 8 || resolution > 8192) return absl::InvalidArgumentError("BakeMaps: resolution must be in [8, 8192]");
+    const TexelMap tm = BuildTexelMap(m.mesh, resolution);
+    TextureMaps maps;
+    maps.resolution = resolution;
+    const Vec3 g = m.config.gray;
+    maps.localization = Image(resolution, resolution, 1, 0.f);
+    maps.texture = Image(resolution, resolution, 3);
+    maps.background = Image(resolution, resolution, 3);
+    maps.base = Image(resolution, resolution, 3);
+    maps.coverage = Image(resolution, resolution, 1, 0.f);
+    for (Image* img : {&maps.texture, &maps.background, &maps.base})
+      for (size_t i = 0; i < img->data.size(); i += 3) img->data[i] = g.x, img->data[i + 1] = g.y, img->data[i + 2] = g.z;
 
-  torch::NoGradGuard no_grad;
-  for (int64_t begin = 0; begin < tm.size(); begin += kBakeChunk) {
-    const int64_t n = std::min<int64_t>(kBakeChunk, tm.size() - begin);
-    torch::Tensor pts = torch::from_blob(const_cast<Vec3*>(tm.point.data() + begin), {n, 3}, torch::kFloat32);
-    const Impl::FieldValues v = m.Evaluate(pts);
-    const torch::Tensor p = v.p.contiguous(), t = v.tex.contiguous();
-    const torch::Tensor b = v.bg.defined() ? v.bg.contiguous() : t;
-    const float *pp = p.data_ptr<float>(), *tp = t.data_ptr<float>(), *bp = b.data_ptr<float>();
-    for (int64_t i = 0; i < n; ++i) {
-      const int texel = tm.texel[begin + i];
-      maps.localization.data[texel] = pp[i];
-      maps.coverage.data[texel] = tm.inside[begin + i] ? 1.f : 0.5f;
-      for (int c = 0; c < 3; ++c) {
-        maps.texture.data[texel * 3 + c] = tp[i * 3 + c];
-        maps.background.data[texel * 3 + c] = bp[i * 3 + c];
+    torch::NoGradGuard no_grad;
+    for (int64_t begin = 0; begin < tm.size(); begin += kBakeChunk) {
+      const int64_t n = std::min<int64_t>(kBakeChunk, tm.size() - begin);
+      torch::Tensor pts = torch::from_blob(const_cast<Vec3*>(tm.point.data() + begin), {n, 3}, torch::kFloat32);
+      const Impl::FieldValues v = m.Evaluate(pts);
+      const torch::Tensor p = v.p.contiguous(), t = v.tex.contiguous();
+      const torch::Tensor b = v.bg.defined() ? v.bg.contiguous() : t;
+      const float *pp = p.data_ptr<float>(), *tp = t.data_ptr<float>(), *bp = b.data_ptr<float>();
+      for (int64_t i = 0; i < n; ++i) {
+        const int texel = tm.texel[begin + i];
+        maps.localization.data[texel] = pp[i];
+        maps.coverage.data[texel] = tm.inside[begin + i] ? 1.f : 0.5f;
+        for (int c = 0; c < 3; ++c) {
+          maps.texture.data[texel * 3 + c] = tp[i * 3 + c];
+          maps.background.data[texel * 3 + c] = bp[i * 3 + c];
+        }
       }
     }
-  }
-  // The mesh's own texture, carried into the (possibly new) atlas through (face, barycentrics).
-  const Mesh& src = m.source;
-  const bool has_texture = src.base_color.has_value() && src.has_uvs();
-  for (int i = 0; i < tm.size(); ++i) {
-    Vec3 c = g;
-    if (has_texture) {
-      Vec2 uv{0, 0};
-      for (int k = 0; k < 3; ++k) uv = uv + src.uvs[src.face_uvs[tm.face[i]][k]] * tm.bary[i * 3 + k];
-      c = SampleWrapped(*src.base_color, uv);
+    // The mesh's own texture, carried into the (possibly new) atlas through (face, barycentrics).
+    const Mesh& src = m.source;
+    const bool has_texture = src.base_color.has_value() && src.has_uvs();
+    for (int i = 0; i < tm.size(); ++i) {
+      Vec3 c = g;
+      if (has_texture) {
+        Vec2 uv{0, 0};
+        for (int k = 0; k < 3; ++k) uv = uv + src.uvs[src.face_uvs[tm.face[i]][k]] * tm.bary[i * 3 + k];
+        c = SampleWrapped(*src.base_color, uv);
+      }
+      const Vec3 f = src.base_color_factor;
+      const int texel = tm.texel[i];
+      maps.base.data[texel * 3 + 0] = c.x * f.x;
+      maps.base.data[texel * 3 + 1] = c.y * f.y;
+      maps.base.data[texel * 3 + 2] = c.z * f.z;
     }
-    const Vec3 f = src.base_color_factor;
-    const int texel = tm.texel[i];
-    maps.base.data[texel * 3 + 0] = c.x * f.x;
-    maps.base.data[texel * 3 + 1] = c.y * f.y;
-    maps.base.data[texel * 3 + 2] = c.z * f.z;
-  }
-  return maps;
+    return maps;
+  });
 }
 
 const std::vector<int>& EditModel::last_coverage() const { return impl_->coverage; }
@@ -587,5 +603,41 @@ int64_t EditModel::num_parameters() const {
   for (const auto& p : impl_->Parameters()) n += p.numel();
   return n;
 }
+
+namespace {
+
+int64_t FieldParameters(const FieldConfig& field, int outputs) {
+  const int64_t w = field.width;
+  return 2 * int64_t(field.fourier_features) * w + w + field.depth * (w * w + w) + w * outputs +
+         outputs;
+}
+
+// Bytes of autograd state per rendered pixel and per activation float of the fields. Measured
+// peak RSS on builtin:sphere (2 threads): 7 to 12 bytes over Fourier fields of width 64 and 256
+// at 128 and 256 px; the upper end, so the estimate errs on the side of refusing.
+constexpr int64_t kBytesPerActivation = 12;
+// Renders of fewer views still cost this many: the edit loop's progress snapshots render three.
+constexpr int kMinRenderViews = 3;
+
+}  // namespace
+
+int64_t EstimateEditBytes(const ModelConfig& model, int views) {
+  const bool background = model.background_branch && !model.background_from_texture;
+  const int64_t parameters = FieldParameters(model.localization, 1) +
+                             FieldParameters(model.texture, 3) +
+                             (background ? FieldParameters(model.background, 3) : 0);
+  const int64_t side = int64_t(model.stage_resolutions.back()) * model.supersample;
+  const int64_t pixels = std::max(views, kMinRenderViews) * side * side;
+  auto activations = [](const FieldConfig& f) {
+    return 2 * int64_t(f.fourier_features) + int64_t(f.width) * (f.depth + 2);
+  };
+  const int64_t per_pixel = activations(model.localization) + activations(model.texture) +
+                            (background ? activations(model.background) : 0) + kNumBranches * 3;
+  const int64_t texels = model.sampling == SamplingMode::kTexel
+                             ? int64_t(model.texture_resolution) * model.texture_resolution
+                             : 0;
+  return parameters * 4 * 4 + pixels * per_pixel * kBytesPerActivation + texels * 32;
+}
+
 
 }  // namespace pb

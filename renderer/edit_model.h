@@ -64,6 +64,11 @@ struct ModelConfig {
   int threads = 0;  // torch and rasterizer threads; 0 = all cores
 };
 
+/// Peak memory one edit needs beyond the mesh, estimated before it exists: the fields with
+/// gradients and Adam moments, the activations autograd keeps for every rendered pixel, and the
+/// texel map. The renderer service's budget and local edits refuse a config over it up front.
+int64_t EstimateEditBytes(const ModelConfig& model, int views);
+
 enum Branch : int { kLocalizationBranch = 0, kTextureBranch = 1, kBackgroundBranch = 2 };
 constexpr int kNumBranches = 3;
 const char* BranchName(int branch);

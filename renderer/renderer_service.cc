@@ -21,6 +21,7 @@
 #include "absl/synchronization/notification.h"
 #include "common/atomic_file.h"
 #include "common/call_gate.h"
+#include "common/exception_guard.h"
 #include "coordinator/edit_config.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
 #include "renderer/edit_model.h"
@@ -69,33 +70,6 @@ class TempDir {
   explicit TempDir(std::string path) : path_(std::move(path)) {}
   std::string path_;
 };
-
-int64_t FieldParameters(const FieldConfig& field, int outputs) {
-  const int64_t w = field.width;
-  return 2 * int64_t(field.fourier_features) * w + w + field.depth * (w * w + w) + w * outputs +
-         outputs;
-}
-
-// An upper-bound style estimate of one edit's memory, made before the model exists: fields
-// with gradients and both Adam moments, the activations autograd keeps for every rendered
-// pixel, the branch images and, in texel mode, the texel map.
-int64_t EstimateEditBytes(const ModelConfig& model, int views) {
-  const bool background = model.background_branch && !model.background_from_texture;
-  const int64_t parameters = FieldParameters(model.localization, 1) +
-                             FieldParameters(model.texture, 3) +
-                             (background ? FieldParameters(model.background, 3) : 0);
-  const int64_t side = int64_t(model.stage_resolutions.back()) * model.supersample;
-  const int64_t pixels = std::max(views, 1) * side * side;
-  auto activations = [](const FieldConfig& f) {
-    return 2 * int64_t(f.fourier_features) + int64_t(f.width) * (f.depth + 2);
-  };
-  const int64_t per_pixel = activations(model.localization) + activations(model.texture) +
-                            (background ? activations(model.background) : 0) + kNumBranches * 3;
-  const int64_t texels = model.sampling == SamplingMode::kTexel
-                             ? int64_t(model.texture_resolution) * model.texture_resolution
-                             : 0;
-  return parameters * 4 * 4 + pixels * per_pixel * 4 + texels * 32;
-}
 
 absl::StatusOr<Vec3> DecodeVec3(const google::protobuf::RepeatedField<float>& values,
                                 const std::string& field) {
@@ -200,6 +174,17 @@ class ComputeSlots {
     absl::MutexLock lock(&mutex_);
     ++free_;
   }
+  // Holds a slot for its scope, so a failing or throwing call cannot leak one.
+  class Lease {
+   public:
+    explicit Lease(ComputeSlots& slots) : slots_(slots) { slots_.Acquire(); }
+    ~Lease() { slots_.Release(); }
+    Lease(const Lease&) = delete;
+    Lease& operator=(const Lease&) = delete;
+
+   private:
+    ComputeSlots& slots_;
+  };
 
  private:
   absl::Mutex mutex_;
@@ -330,7 +315,7 @@ class RendererService final : public v1::Renderer::Service {
     const absl::Status status =
         state_->gate.Refused(static_cast<const grpc::ServerContextBase*>(context))
             ? absl::UnavailableError(kDraining)
-            : body();
+            : GuardExceptions("renderer", body);
     return ToGrpcStatus(Prefixed(edit_id, status));
   }
 
@@ -347,10 +332,8 @@ class RendererService final : public v1::Renderer::Service {
       }
       std::lock_guard<std::mutex> lock(edit->mutex);
       if (edit->model == nullptr) return NotFound();
-      state_->slots.Acquire();
-      const absl::Status status = body(*edit);
-      state_->slots.Release();
-      return status;
+      ComputeSlots::Lease slot(state_->slots);
+      return body(*edit);
     });
   }
 
@@ -408,8 +391,15 @@ class RendererService final : public v1::Renderer::Service {
             "already open on this renderer; Close it first or Open with replace");
       }
       const int64_t in_use = used_ - (open ? it->second->memory_bytes : 0);
-      if (in_use + estimate > budget_) {
+      // Never fits: deterministic, so RESOURCE_EXHAUSTED, which the coordinator does not retry.
+      if (estimate > budget_) {
         return absl::ResourceExhaustedError(absl::StrCat(
+            "needs an estimated ", estimate, " bytes, over this renderer's whole memory budget of ",
+            budget_, " bytes; make the fields, views or stage resolutions smaller"));
+      }
+      // Fits once other edits close: transient, so UNAVAILABLE (another renderer, or later).
+      if (in_use + estimate > budget_) {
+        return absl::UnavailableError(absl::StrCat(
             "needs an estimated ", estimate, " bytes, but ", in_use, " of the memory budget of ",
             budget_, " bytes are in use by ", edits_.size() - (open ? 1 : 0), " other edits"));
       }
@@ -419,7 +409,8 @@ class RendererService final : public v1::Renderer::Service {
       PublishLocked();
     }
     if (replaced != nullptr) FreeModel(*replaced);
-    absl::Status created = CreateModel(request, config, model, *edit);
+    // Guarded here too, so a throw cannot leave the reservation above behind.
+    absl::Status created = GuardExceptions("Open", [&] { return CreateModel(request, config, model, *edit); });
     if (!created.ok()) {
       std::lock_guard<std::mutex> lock(mutex_);
       auto it = edits_.find(request.edit_id());

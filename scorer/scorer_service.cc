@@ -73,9 +73,20 @@ class ScoreReactor final : public grpc::ServerUnaryReactor {
     state_->metrics->AddPending(1);
   }
 
-  void Begin(grpc::CallbackServerContext* context, const v1::ScoreRequest* message,
-             v1::ScoreResponse* response) {
+  // The request arrives as bytes so that bytes which are no ScoreRequest get INVALID_ARGUMENT
+  // with a reason (gRPC's own decode answers UNIMPLEMENTED, with none).
+  void Begin(grpc::CallbackServerContext* context, const grpc::ByteBuffer* bytes, grpc::ByteBuffer* out) {
+    out_ = out;
     if (absl::Status available = Availability(*state_); !available.ok()) return Reply(available);
+    grpc::ByteBuffer copy(*bytes);  // Deserialize consumes its buffer; the copy shares the slices
+    const size_t size = copy.Length();
+    if (!grpc::SerializationTraits<v1::ScoreRequest>::Deserialize(&copy, &message_).ok()) {
+      return Reply(absl::InvalidArgumentError(absl::StrCat(
+          "request: ", size, " bytes that are not a paintbrush.v1.ScoreRequest (malformed protobuf, "
+          "or a string field that is not UTF-8)")));
+    }
+    const v1::ScoreRequest* message = &message_;
+    v1::ScoreResponse* response = &response_;
     absl::StatusOr<ScoreRequest> request = DecodeScoreRequest(*message);
     if (!request.ok()) return Reply(request.status());
     if (absl::Status valid = ValidateScoreRequest(state_->info, *request); !valid.ok()) {
@@ -140,25 +151,32 @@ class ScoreReactor final : public grpc::ServerUnaryReactor {
     Reply(absl::OkStatus());
   }
 
-  void Reply(const absl::Status& status) {
+  void Reply(absl::Status status) {
+    if (status.ok()) {
+      bool own = false;
+      const grpc::Status serialized = grpc::SerializationTraits<v1::ScoreResponse>::Serialize(response_, out_, &own);
+      if (!serialized.ok()) status = absl::InternalError(absl::StrCat("response: ", serialized.error_message()));
+    }
     state_->metrics->RecordRequest(status.code(), absl::Now() - arrival_);
     state_->metrics->AddPending(-1);
     Finish(ToGrpcStatus(status));
   }
 
   ServingState* const state_;
+  v1::ScoreRequest message_;
+  v1::ScoreResponse response_;
+  grpc::ByteBuffer* out_ = nullptr;
   const absl::Time arrival_;
   absl::Time deadline_ = absl::InfiniteFuture();
   std::atomic<DynamicBatcher::Ticket> ticket_{0};
 };
 
-class ScorerService final : public v1::Scorer::CallbackService {
+class ScorerService final : public v1::Scorer::WithRawCallbackMethod_Score<v1::Scorer::CallbackService> {
  public:
   explicit ScorerService(ServingState* state) : state_(state) {}
 
-  grpc::ServerUnaryReactor* Score(grpc::CallbackServerContext* context,
-                                  const v1::ScoreRequest* request,
-                                  v1::ScoreResponse* response) override {
+  grpc::ServerUnaryReactor* Score(grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+                                  grpc::ByteBuffer* response) override {
     auto* reactor = new ScoreReactor(state_);
     reactor->Begin(context, request, response);
     return reactor;

@@ -329,6 +329,12 @@ TEST(EditCliTest, BadInputsFailCleanlyWithoutOutputs) {
       {"unknown_flag", {"--colour", "red"}, {"--colour"}},
       {"unknown_config_key", {"--config", bad_config}, {bad_config, "fields.texture.widht"}},
       {"missing_config", {"--config", dir / "none.yaml"}, {dir / "none.yaml"}},
+      {"alias_cycle", {"--config", dir.Write("cycle.yaml", "&a [*a]")}, {"cycle.yaml", "cycle"}},
+      {"non_utf8_style", {"--style", "\xff red"}, {"style: not valid UTF-8"}},
+      {"texture_res_named_as_flag", {"--texture-res", "5"}, {"--texture-res", "[8, 8192]"}},
+      {"negative_threads", {"--config", dir.Write("threads.yaml", "render:\n  threads: -4\n")},
+       {"render.threads", "[0, 256]"}},
+      {"over_the_memory_budget", {"--memory-budget-mb", "64"}, {"estimated", "memory budget of 64 MiB"}},
   };
   std::vector<std::vector<std::string>> commands;
   for (const Case& c : cases) {
@@ -348,6 +354,18 @@ TEST(EditCliTest, BadInputsFailCleanlyWithoutOutputs) {
     EXPECT_THAT(ListFiles(dir / c.name), IsEmpty());
   }
   EXPECT_EQ(ReadBytes(plain_file), "not a folder");
+}
+
+// A coordinator address where nothing listens: the error names the address and says that
+// nothing answers there, not just "Deadline Exceeded".
+TEST(SubmitCliTest, AClosedPortSaysNothingAnswersThere) {
+  // Port 1 on loopback: privileged and unused, so the connection is refused.
+  const std::vector<CommandResult> results = RunCommands({Paintbrush(
+      {"submit", "--coordinator", "127.0.0.1:1", "--preset", "tiny", "--timeout-seconds", "2", "--quiet"})});
+  const CommandResult& r = results[0];
+  EXPECT_GT(r.exit_code, 0) << Describe(r);
+  EXPECT_THAT(r.err, HasSubstr("coordinator 127.0.0.1:1"));
+  EXPECT_THAT(r.err, HasSubstr("nothing answers at that address"));
 }
 
 TEST(EditCliTest, PresetTinyAndTheLearnedBackendFlags) {

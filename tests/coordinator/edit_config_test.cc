@@ -474,5 +474,51 @@ TEST(ValidateEditConfigTest, RejectsBadPromptsNamingTheWord) {
   ExpectInvalid([](EditConfig& c) { c.prompt.style = "a\nb"; }, "style");
 }
 
+TEST(ValidateEditConfigTest, EveryBoundedNumberNamesItsKeyAndRange) {
+  ExpectInvalid([](EditConfig& c) { c.model.texture.width = 1000000; }, "fields.texture.width: must be in [1, 4096]");
+  ExpectInvalid([](EditConfig& c) { c.model.localization.depth = 33; }, "fields.localization.depth");
+  ExpectInvalid([](EditConfig& c) { c.model.background.fourier_features = 0; }, "fields.background.fourier_features");
+  ExpectInvalid([](EditConfig& c) { c.model.texture.sigma = float(kNaN); }, "fields.texture.sigma");
+  ExpectInvalid([](EditConfig& c) { c.model.threads = -4; }, "render.threads: must be in [0, 256], got -4");
+  ExpectInvalid([](EditConfig& c) { c.model.texture_resolution = 100000; }, "render.texture_resolution");
+  ExpectInvalid([](EditConfig& c) { c.model.supersample = 9; }, "render.supersample");
+  ExpectInvalid([](EditConfig& c) { c.model.atlas.gutter_texels = -1; }, "render.atlas_gutter_texels");
+  ExpectInvalid([](EditConfig& c) { c.model.gray.y = 2; }, "render.gray");
+  ExpectInvalid([](EditConfig& c) { c.model.normalize.scale = 0; }, "render.normalize_scale");
+  ExpectInvalid([](EditConfig& c) { c.model.learning_rate = -1; }, "optim.learning_rate");
+  ExpectInvalid([](EditConfig& c) { c.stage_resolutions = {64, 100000}; }, "guidance.stage_resolutions[1]");
+  ExpectInvalid([](EditConfig& c) { c.export_options.dilate_texels = 1000; }, "export.dilate_texels");
+  ExpectInvalid([](EditConfig& c) { c.mesh_limits.max_faces = int64_t(1) << 40; }, "mesh_limits.max_faces");
+  ExpectInvalid([](EditConfig& c) { c.steps = 2'000'000; }, "steps: must be in [1, 1000000]");
+  ExpectInvalid([](EditConfig& c) { c.cameras.azimuth_offset = float(kNaN); }, "cameras.azimuth_offset");
+  ExpectInvalid([](EditConfig& c) { c.guidance_scale = 1e9; }, "guidance.guidance_scale");
+}
+
+TEST(ValidateEditConfigTest, EveryStringMustBeUtf8) {
+  ExpectInvalid([](EditConfig& c) { c.prompt.style = "\xff red"; }, "style: not valid UTF-8");
+  ExpectInvalid([](EditConfig& c) { c.mesh = "m\xc3.obj"; }, "mesh: not valid UTF-8");
+  ExpectInvalid([](EditConfig& c) { c.stage_params = {{{"weights", "\xfe"}}, {}}; }, "guidance.stage_params[0].weights");
+  // And the config's JSON never throws, whatever a caller put in it.
+  EditConfig c;
+  c.prompt.style = "\xff";
+  EXPECT_NE(EditConfigToJson(c).find("\"style\""), std::string::npos);
+}
+
+TEST(MergeEditConfigTest, HostileYamlIsRefusedNotFollowed) {
+  ExpectMergeFails("&a [*a]", {"cycle"});
+  ExpectMergeFails("steps: 3\nsteps: 4\n", {"duplicate key \"steps\""});
+  ExpectMergeFails("fields: " + std::string(100, '[') + std::string(100, ']'), {"deeper than"});
+}
+
+TEST(CheckEditMemoryTest, RefusesWhatCannotFitNamingTheEstimateAndBudget) {
+  EditConfig c;  // the paper's fields at 4 views of 256 px
+  const absl::Status st = CheckEditMemory(c, int64_t(8) << 30, "--memory-budget-mb");
+  EXPECT_EQ(st.code(), absl::StatusCode::kResourceExhausted) << st;
+  EXPECT_THAT(std::string(st.message()), HasSubstr("over the memory budget of 8192 MiB (--memory-budget-mb)"));
+  EXPECT_THAT(std::string(st.message()), HasSubstr("estimated"));
+  ASSERT_TRUE(ApplyPreset("tiny", c).ok());
+  EXPECT_TRUE(CheckEditMemory(c, int64_t(8) << 30, "--memory-budget-mb").ok());
+}
+
 }  // namespace
 }  // namespace pb

@@ -48,9 +48,11 @@ Cluster::Cluster(const std::string& dir, const Options& options) : dir_(dir), op
         absl::StrCat(dir, "/stage2-", r, ".log")));
   }
   for (int r = 0; r < options.renderers; ++r)
-    renderers_.push_back(std::make_unique<test_support::ChildProcess>(
-        std::vector<std::string>{"renderer", "--host", "127.0.0.1", "--grace-seconds", "1"},
-        absl::StrCat(dir, "/renderer-", r, ".log")));
+  {
+    std::vector<std::string> args{"renderer", "--host", "127.0.0.1", "--grace-seconds", "1"};
+    args.insert(args.end(), options.renderer_flags.begin(), options.renderer_flags.end());
+    renderers_.push_back(std::make_unique<test_support::ChildProcess>(args, absl::StrCat(dir, "/renderer-", r, ".log")));
+  }
   for (auto* group : {&stage1_, &stage2_, &renderers_})
     for (auto& p : *group)
       if (!p->AwaitListening(absl::Seconds(60))) {

@@ -506,5 +506,23 @@ TEST_F(Distributed, BadSpecsAreRefusedAtSubmitAndLeaveNothing) {
   EXPECT_EQ(AwaitStatus(cluster.client(), "same", IsTerminal, absl::Seconds(120)).state(), v1::SUCCEEDED);
 }
 
+// A renderer that can never hold the edit (over its whole memory budget) refuses it for good:
+// the coordinator fails the edit on its first attempt instead of retrying it, and keeps serving.
+TEST_F(Distributed, AnEditOverEveryRenderersBudgetFailsOnceNotRetried) {
+  Cluster::Options options;
+  options.replicas_per_stage = 1;
+  options.renderer_flags = {"--memory-budget-mb", "1"};
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string id = Submit(cluster.client(), ReferenceConfigJson());
+  const v1::EditStatus end = AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(60));
+  EXPECT_EQ(end.state(), v1::FAILED) << end.error();
+  EXPECT_EQ(end.attempts(), 1) << end.error();
+  EXPECT_NE(end.error().find("whole memory budget"), std::string::npos) << end.error();
+  // The coordinator still answers, and the renderer holds nothing.
+  EXPECT_EQ(GetStatus(cluster.client(), id).state(), v1::FAILED);
+}
+
 }  // namespace
 }  // namespace pb::test

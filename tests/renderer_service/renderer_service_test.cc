@@ -151,7 +151,7 @@ TEST_F(RendererServiceTest, OpenOverTheMemoryBudgetIsRefused) {
   auto refused = OpenRemote(target, "a", test::TinyConfig());
   ASSERT_FALSE(refused.ok());
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted);
-  EXPECT_NE(refused.status().message().find("budget of 1000 bytes"), std::string::npos)
+  EXPECT_NE(refused.status().message().find("whole memory budget of 1000 bytes"), std::string::npos)
       << refused.status();
   EXPECT_EQ(small.num_edits(), 0);
   EXPECT_EQ(small.memory_bytes(), 0);
@@ -165,9 +165,12 @@ TEST_F(RendererServiceTest, OpenOverTheMemoryBudgetIsRefused) {
   const std::string sized_target = StartServer(sized, one + one / 2);
   auto a = OpenRemote(sized_target, "a", test::TinyConfig());
   ASSERT_TRUE(a.ok()) << a.status();
+  // Over what is free but not over the whole budget: transient (UNAVAILABLE, worth another
+  // renderer); an edit over the whole budget above is deterministic (RESOURCE_EXHAUSTED).
   auto b = OpenRemote(sized_target, "b", test::TinyConfig());
   ASSERT_FALSE(b.ok());
-  EXPECT_EQ(b.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_EQ(b.status().code(), absl::StatusCode::kUnavailable) << b.status();
+  EXPECT_NE(b.status().message().find("in use by 1 other edits"), std::string::npos) << b.status();
   ASSERT_TRUE((*a)->Close().ok());
   EXPECT_EQ(sized.memory_bytes(), 0);
   EXPECT_TRUE(OpenRemote(sized_target, "b", test::TinyConfig()).ok());

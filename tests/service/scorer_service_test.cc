@@ -2,6 +2,7 @@
 // in-process stage, batching, deadlines, cancellation, health and bad requests.
 #include "scorer/scorer_service.h"
 
+#include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 
 #include <cmath>
@@ -485,6 +486,40 @@ TEST(ScorerServiceTest, BadRequestsAreRefusedWithTheFieldAndTheServerGoesOn) {
     EXPECT_EQ(response.batch_size(), 2);
   }
   EXPECT_EQ(RequestsWithCode(*running.server, "INVALID_ARGUMENT", 2), 10);
+}
+
+// Bytes that are no ScoreRequest at all (garbage, a truncated message, a string that is not
+// UTF-8) get INVALID_ARGUMENT with a reason, not gRPC's bare UNIMPLEMENTED; a good call follows.
+TEST(ScorerServiceTest, BytesThatAreNoRequestAreInvalidArgument) {
+  Running running = Serve(Mock("gaussian", kStage1));
+  auto channel = grpc::CreateChannel(running.target, grpc::InsecureChannelCredentials());
+  grpc::GenericStub generic(channel);
+  std::string truncated;
+  ASSERT_TRUE(Encoded(Request(kStage1, 1)).SerializeToString(&truncated));
+  truncated.resize(truncated.size() / 2);
+  v1::ScoreRequest bad_utf8 = Encoded(Request(kStage1, 1));
+  bad_utf8.set_prompt("\xff\xfe");
+  std::string bad_utf8_bytes;
+  ASSERT_TRUE(bad_utf8.SerializeToString(&bad_utf8_bytes));
+  for (const std::string& bytes : {std::string("\x07garbage\xff\xff\xff"), truncated, bad_utf8_bytes}) {
+    grpc::Slice slice(bytes);
+    grpc::ByteBuffer request(&slice, 1), response;
+    grpc::ClientContext context;
+    context.set_deadline(absl::ToChronoTime(absl::Now() + kWait));
+    absl::Notification done;
+    grpc::Status status;
+    generic.UnaryCall(&context, "/paintbrush.v1.Scorer/Score", grpc::StubOptions(), &request, &response,
+                      [&](grpc::Status s) {
+                        status = std::move(s);
+                        done.Notify();
+                      });
+    done.WaitForNotification();
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+    EXPECT_THAT(status.error_message(), HasSubstr("not a paintbrush.v1.ScoreRequest"));
+    EXPECT_THAT(status.error_message(), HasSubstr(absl::StrCat(bytes.size(), " bytes")));
+    v1::ScoreResponse good;
+    EXPECT_TRUE(RawScore(running.target, Encoded(Request(kStage1, 1)), &good).ok());
+  }
 }
 
 TEST(ScorerClientTest, ErrorsCarryTheServerCodeAndMessage) {

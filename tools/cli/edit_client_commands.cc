@@ -32,20 +32,28 @@ int Fail(const std::string& command, int code, const absl::Status& status) {
   return code;
 }
 
-absl::Status FromGrpc(const grpc::Status& s, const std::string& target) {
-  if (s.ok()) return absl::OkStatus();
-  return absl::Status(absl::StatusCode(int(s.error_code())),
-                      absl::StrCat("coordinator ", target, ": ", s.error_message()));
-}
-
 // A channel to the coordinator, and the bearer token every call carries.
 struct Coordinator {
   std::string target;
   std::string token;
+  std::shared_ptr<grpc::Channel> channel;
   std::unique_ptr<v1::EditService::Stub> stub;
 
   void Authorize(grpc::ClientContext& context) const {
     if (!token.empty()) context.AddMetadata(kAuthorizationMetadata, BearerValue(token));
+  }
+
+  // A call's status, the coordinator named. A deadline that passed while the channel never
+  // connected says so: nothing answers at the address (calls wait for a coordinator to come up).
+  absl::Status FromCall(const grpc::Status& s) const {
+    if (s.ok()) return absl::OkStatus();
+    const grpc_connectivity_state state = channel->GetState(/*try_to_connect=*/false);
+    if (s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED &&
+        (state == GRPC_CHANNEL_TRANSIENT_FAILURE || state == GRPC_CHANNEL_CONNECTING || state == GRPC_CHANNEL_IDLE))
+      return absl::UnavailableError(absl::StrCat(
+          "coordinator ", target, ": could not connect before the deadline (--timeout-seconds): nothing answers at "
+          "that address (refused or unreachable); is the coordinator running, and is --coordinator right?"));
+    return absl::Status(absl::StatusCode(int(s.error_code())), absl::StrCat("coordinator ", target, ": ", s.error_message()));
   }
 };
 
@@ -62,9 +70,8 @@ absl::StatusOr<Coordinator> Connect(const Args& flags) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(kMaxMessageBytes);
   args.SetMaxSendMessageSize(kMaxMessageBytes);
-  ASSIGN_OR_RETURN(std::shared_ptr<grpc::Channel> channel,
-                   MakeChannel(coordinator.target, tls, std::move(args)));
-  coordinator.stub = v1::EditService::NewStub(std::move(channel));
+  ASSIGN_OR_RETURN(coordinator.channel, MakeChannel(coordinator.target, tls, std::move(args)));
+  coordinator.stub = v1::EditService::NewStub(coordinator.channel);
   return coordinator;
 }
 
@@ -139,7 +146,7 @@ absl::StatusOr<v1::EditStatus> Follow(const Coordinator& coordinator, const std:
     const bool retry = end.ok() || end.error_code() == grpc::StatusCode::UNAVAILABLE ||
                        end.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
                        end.error_code() == grpc::StatusCode::CANCELLED;
-    if (!retry) return FromGrpc(end, coordinator.target);
+    if (!retry) return coordinator.FromCall(end);
     if (absl::Now() > give_up)
       return absl::UnavailableError(
           absl::StrCat("coordinator ", coordinator.target, ": no answer for ",
@@ -161,7 +168,7 @@ absl::Status FetchOutputs(const Coordinator& coordinator, const std::string& id,
   request.set_edit_id(id);
   request.set_include_files(true);
   v1::GetResponse response;
-  RETURN_IF_ERROR(FromGrpc(coordinator.stub->Get(&context, request, &response), target));
+  RETURN_IF_ERROR(coordinator.FromCall(coordinator.stub->Get(&context, request, &response)));
   RETURN_IF_ERROR(EnsureWritableDir(out));
   for (const v1::File& f : response.files()) {
     if (f.name().empty() || f.name().find('/') != std::string::npos || f.name() == "..")
@@ -230,7 +237,7 @@ int SubmitCommand(int argc, char** argv) {
     context.set_wait_for_ready(true);
     coordinator->Authorize(context);
     if (absl::Status st =
-            FromGrpc(coordinator->stub->Submit(&context, request, &response), coordinator->target);
+            coordinator->FromCall(coordinator->stub->Submit(&context, request, &response));
         !st.ok())
       return Fail("submit", absl::IsInvalidArgument(st) || absl::IsAlreadyExists(st) ? 2 : 1, st);
   }
@@ -311,7 +318,7 @@ int EditsCommand(int argc, char** argv) {
     coordinator->Authorize(context);
     v1::ListResponse response;
     if (absl::Status st =
-            FromGrpc(coordinator->stub->List(&context, request, &response), coordinator->target);
+            coordinator->FromCall(coordinator->stub->List(&context, request, &response));
         !st.ok())
       return Fail("edits", 1, st);
     for (const v1::EditStatus& e : response.edits()) {
@@ -351,7 +358,7 @@ int CancelCommand(int argc, char** argv) {
   request.set_edit_id(argv[2]);
   v1::CancelResponse response;
   if (absl::Status st =
-          FromGrpc(coordinator->stub->Cancel(&context, request, &response), coordinator->target);
+          coordinator->FromCall(coordinator->stub->Cancel(&context, request, &response));
       !st.ok())
     return Fail("cancel", absl::IsNotFound(st) ? 2 : 1, st);
   std::printf("%s %s\n", argv[2], StateName(response.status().state()));

@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "common/atomic_file.h"
+#include "common/machine_memory.h"
 #include "coordinator/edit_config.h"
 #include "coordinator/edit_loop.h"
 #include "scorer/scorer_client.h"
@@ -45,6 +46,7 @@ int EditCommand(int argc, char** argv) {
   args.Value("out", "DIR", "output folder")
       .Value("resume", "DIR",
              "continue the run whose outputs are in DIR (its checkpoint and config)")
+      .Value("memory-budget-mb", "N", "refuse an edit whose estimated memory is over N MiB (default: 80% of the machine's)")
       .Switch("print-config", "print the full config (defaults + preset + file + flags) and exit")
       .Switch("quiet", "no progress bar");
   AddClientTlsFlags(args);
@@ -88,6 +90,16 @@ int EditCommand(int argc, char** argv) {
     std::printf("%s\n", EditConfigToJson(config).c_str());
     return 0;
   }
+  // Refused before anything is written, rather than killed for memory halfway through.
+  int64_t budget = DefaultMemoryBudgetBytes();
+  std::string budget_name = "--memory-budget-mb, by default 80% of this machine's memory";
+  if (args.Has("memory-budget-mb")) {
+    auto mb = args.GetInt("memory-budget-mb", 1, 1 << 24);
+    if (!mb.ok()) return Fail(mb.status(), 2);
+    budget = int64_t(*mb) << 20;
+    budget_name = "--memory-budget-mb";
+  }
+  if (absl::Status st = CheckEditMemory(config, budget, budget_name); !st.ok()) return Fail(st, 2);
   std::string out = args.Get("out");
   if (out.empty()) out = resume;
   if (out.empty()) return Fail(absl::InvalidArgumentError("--out DIR is required"), 2);

@@ -21,6 +21,11 @@ absl::Status ParseRamp(const std::string& flag, const std::string& text, LambdaR
   return absl::OkStatus();
 }
 
+// A flag that sets a bounded config value is checked against the same range, under its own name.
+absl::StatusOr<int> IntFlag(const Args& args, const std::string& flag, Range range) {
+  return args.GetInt(flag, int(range.lo), int(range.hi));
+}
+
 // Reads the file a flag names, when given, so that a bad one fails at start naming the flag.
 absl::Status CheckPemFlag(const Args& args, const std::string& flag, PemContent content) {
   if (!args.Has(flag)) return absl::OkStatus();
@@ -42,7 +47,7 @@ absl::Status ApplyFlags(const Args& args, EditConfig& c) {
   if (args.Has("style")) c.prompt.style = args.Get("style");
   if (args.Has("prefix")) c.prompt.prefix = args.Get("prefix");
   if (args.Has("steps")) {
-    ASSIGN_OR_RETURN(c.steps, args.GetInt("steps"));
+    ASSIGN_OR_RETURN(c.steps, IntFlag(args, "steps", config_range::kSteps));
   }
   if (args.Has("seed")) {
     uint64_t seed = 0;
@@ -52,20 +57,20 @@ absl::Status ApplyFlags(const Args& args, EditConfig& c) {
     c.seed = seed;
   }
   if (args.Has("views")) {
-    ASSIGN_OR_RETURN(c.views, args.GetInt("views"));
+    ASSIGN_OR_RETURN(c.views, IntFlag(args, "views", config_range::kViews));
   }
   if (args.Has("texture-res")) {
-    ASSIGN_OR_RETURN(c.model.texture_resolution, args.GetInt("texture-res"));
+    ASSIGN_OR_RETURN(c.model.texture_resolution, IntFlag(args, "texture-res", config_range::kTextureResolution));
     c.export_resolution = c.model.texture_resolution;
   }
   if (args.Has("export-res")) {
-    ASSIGN_OR_RETURN(c.export_resolution, args.GetInt("export-res"));
+    ASSIGN_OR_RETURN(c.export_resolution, IntFlag(args, "export-res", config_range::kExportResolution));
   }
   if (args.Has("checkpoint-every")) {
-    ASSIGN_OR_RETURN(c.checkpoint_every, args.GetInt("checkpoint-every"));
+    ASSIGN_OR_RETURN(c.checkpoint_every, IntFlag(args, "checkpoint-every", config_range::kCheckpointEvery));
   }
   if (args.Has("threads")) {
-    ASSIGN_OR_RETURN(c.model.threads, args.GetInt("threads"));
+    ASSIGN_OR_RETURN(c.model.threads, IntFlag(args, "threads", config_range::kThreads));
   }
   if (args.Has("scorer")) c.scorer = args.Get("scorer");
   for (int i = 1; i <= 2; ++i) {
