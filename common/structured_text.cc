@@ -177,12 +177,15 @@ class YamlToJson : public YAML::EventHandler {
 
 }  // namespace
 
-absl::StatusOr<Json> ParseJsonText(std::string_view text, const std::string& source, const TextLimits& limits) {
+namespace {
+
+template <typename J>
+absl::StatusOr<J> ParseJson(std::string_view text, const std::string& source, const TextLimits& limits) {
   RETURN_IF_ERROR(CheckSize(text, source, limits));
   int64_t nodes = 0;
   std::vector<std::set<std::string>> keys;  // per open object, for duplicates
-  auto callback = [&](int depth, Json::parse_event_t event, Json& parsed) {
-    using E = Json::parse_event_t;
+  auto callback = [&](int depth, typename J::parse_event_t event, J& parsed) {
+    using E = typename J::parse_event_t;
     if (depth > limits.max_depth)
       throw TextError{absl::StrCat(source, ": nested deeper than ", limits.max_depth, " levels")};
     if (event == E::object_start || event == E::array_start || event == E::value) {
@@ -192,17 +195,28 @@ absl::StatusOr<Json> ParseJsonText(std::string_view text, const std::string& sou
     }
     if (event == E::object_start) keys.emplace_back();
     if (event == E::object_end && !keys.empty()) keys.pop_back();
-    if (event == E::key && !keys.empty() && !keys.back().insert(parsed.get<std::string>()).second)
-      throw TextError{absl::StrCat(source, ": duplicate key \"", parsed.get<std::string>(), "\"")};
+    if (event == E::key && !keys.empty() && !keys.back().insert(parsed.template get<std::string>()).second)
+      throw TextError{absl::StrCat(source, ": duplicate key \"", parsed.template get<std::string>(), "\"")};
     return true;
   };
   try {
-    return Json::parse(text.begin(), text.end(), callback);
+    return J::parse(text.begin(), text.end(), callback);
   } catch (const TextError& e) {
     return absl::InvalidArgumentError(e.message);
   } catch (const std::exception& e) {
     return absl::InvalidArgumentError(absl::StrCat(source, ": not valid JSON: ", JsonWhat(e)));
   }
+}
+
+}  // namespace
+
+absl::StatusOr<Json> ParseJsonText(std::string_view text, const std::string& source, const TextLimits& limits) {
+  return ParseJson<Json>(text, source, limits);
+}
+
+absl::StatusOr<nlohmann::json> ParseJsonTextSorted(std::string_view text, const std::string& source,
+                                                   const TextLimits& limits) {
+  return ParseJson<nlohmann::json>(text, source, limits);
 }
 
 absl::StatusOr<Json> ParseYamlText(std::string_view text, const std::string& source, const TextLimits& limits) {

@@ -24,6 +24,10 @@ struct TextLimits {
 absl::StatusOr<nlohmann::ordered_json> ParseJsonText(std::string_view text, const std::string& source,
                                                      const TextLimits& limits = {});
 
+/// The same, into nlohmann::json (keys sorted), for readers that use that type.
+absl::StatusOr<nlohmann::json> ParseJsonTextSorted(std::string_view text, const std::string& source,
+                                                   const TextLimits& limits = {});
+
 /// A YAML document as JSON: plain scalars become booleans/integers/numbers where they read as
 /// one, quoted scalars stay strings, `~`/empty is null. One document; keys are scalars.
 absl::StatusOr<nlohmann::ordered_json> ParseYamlText(std::string_view text, const std::string& source,

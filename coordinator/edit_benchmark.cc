@@ -16,6 +16,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
 #include "common/atomic_file.h"
+#include "common/structured_text.h"
 #include "coordinator/edit_loop.h"
 #include "nlohmann/json.hpp"
 #include "renderer/prior_dataset.h"
@@ -299,12 +300,7 @@ const std::string& DefaultBenchTasksJson() {
 }
 
 absl::StatusOr<std::vector<BenchTask>> ParseBenchTasks(const std::string& json_text, const std::string& source) {
-  Json j;
-  try {
-    j = Json::parse(json_text);
-  } catch (const std::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(source, ": not JSON: ", e.what()));
-  }
+  ASSIGN_OR_RETURN(const Json j, ParseJsonTextSorted(json_text, source));
   if (!j.is_object() || !j.contains("tasks") || !j["tasks"].is_array() || j["tasks"].empty())
     return absl::InvalidArgumentError(absl::StrCat(source, ": expected {\"tasks\": [ ... ]} with at least one task"));
   std::vector<BenchTask> tasks;

@@ -13,6 +13,7 @@
 #include "absl/synchronization/notification.h"
 #include "common/call_gate.h"
 #include "common/exception_guard.h"
+#include "common/undecodable_request.h"
 #include "paintbrush/v1/coordinator.grpc.pb.h"
 
 namespace pb {
@@ -240,6 +241,9 @@ absl::StatusOr<int> CoordinatorServer::Start(const std::string& address,
   builder.RegisterService(impl_->service.get());
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(std::make_unique<UndecodableRequestInterceptorFactory>());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   impl_->server = builder.BuildAndStart();
   if (impl_->server == nullptr || port == 0)
     return absl::UnavailableError(absl::StrCat("coordinator: cannot listen on ", address,

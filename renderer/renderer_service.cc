@@ -22,6 +22,7 @@
 #include "common/atomic_file.h"
 #include "common/call_gate.h"
 #include "common/exception_guard.h"
+#include "common/undecodable_request.h"
 #include "coordinator/edit_config.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
 #include "renderer/edit_model.h"
@@ -576,6 +577,7 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> observers;
+  observers.push_back(std::make_unique<UndecodableRequestInterceptorFactory>());  // first: the observer sees its code
   observers.push_back(std::make_unique<CallObserverFactory>(impl_->state.get()));
   builder.experimental().SetInterceptorCreators(std::move(observers));
   impl_->server = builder.BuildAndStart();

@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/atomic_file.h"
+#include "common/structured_text.h"
 #include "nlohmann/json.hpp"
 #include "scorer/tiny_unet.h"
 
@@ -63,9 +64,10 @@ absl::Status WriteTinyPriorConfig(const TinyPriorConfig& c, const std::string& f
 absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder) {
   const std::string path = (fs::path(folder) / kConfigFile).string();
   ASSIGN_OR_RETURN(const std::string text, ReadFile(path));
+  ASSIGN_OR_RETURN(const auto parsed, ParseJsonTextSorted(text, path));
   TinyPriorConfig c;
   try {
-    const Json j = Json::parse(text);
+    const Json& j = parsed;
     if (j.value("format", "") != "paintbrush-tiny-prior/1")
       return absl::InvalidArgumentError(absl::StrCat(path, ": format is not paintbrush-tiny-prior/1"));
     c.vocabulary = j.at("vocabulary").get<std::vector<std::string>>();

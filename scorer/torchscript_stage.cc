@@ -18,6 +18,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "common/rng.h"
+#include "common/structured_text.h"
 #include "nlohmann/json.hpp"
 #include "scorer/text_encoder.h"
 
@@ -314,12 +315,7 @@ absl::StatusOr<TorchScriptManifest> ReadTorchScriptManifest(const std::string& f
   if (!file) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
   std::stringstream text;
   text << file.rdbuf();
-  Json json;
-  try {
-    json = Json::parse(text.str());
-  } catch (const Json::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.what()));
-  }
+  ASSIGN_OR_RETURN(const Json json, ParseJsonTextSorted(text.str(), path));
   ManifestReader reader(json, path);
   if (!json.is_object()) return reader.Error("expected a JSON object");
   static const std::vector<std::string> kKeys = {

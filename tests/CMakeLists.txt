@@ -12,9 +12,9 @@ add_library(pb_test_support STATIC
 target_include_directories(pb_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(pb_test_support PUBLIC GTest::gtest absl::strings absl::time)
 target_compile_definitions(pb_test_support PRIVATE PB_BINARY_DIR="${PROJECT_BINARY_DIR}")
-add_library(pb_test_support_grpc STATIC support/health_check.cc)
+add_library(pb_test_support_grpc STATIC support/health_check.cc support/raw_call.cc)
 target_link_libraries(pb_test_support_grpc PUBLIC pb_test_support absl::time
-  PRIVATE pb_proto gRPC::grpc++ absl::status)
+  PRIVATE pb_proto gRPC::grpc++ absl::status absl::synchronization)
 
 # One test executable per folder; each folder links the library it tests.
 function(pb_test_suite name folder)
@@ -65,7 +65,7 @@ if(TARGET prior_tests)
   add_dependencies(prior_tests paintbrush)
 endif()
 # The distributed trainer as real processes (scorers, renderers, coordinator) on loopback.
-pb_test_suite(distributed_tests distributed pb_proto gRPC::grpc++ nlohmann_json::nlohmann_json)
+pb_test_suite(distributed_tests distributed pb_proto gRPC::grpc++ nlohmann_json::nlohmann_json pb_test_support_grpc)
 if(TARGET distributed_tests)
   add_dependencies(distributed_tests paintbrush)
 endif()

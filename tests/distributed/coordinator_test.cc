@@ -20,6 +20,7 @@
 #include "tests/distributed/cluster_util.h"
 #include "tests/support/loopback.h"
 #include "tests/support/prometheus_text.h"
+#include "tests/support/raw_call.h"
 #include "tests/support/run_command.h"
 #include "tests/support/scratch_dir.h"
 
@@ -488,6 +489,12 @@ TEST_F(Distributed, BadSpecsAreRefusedAtSubmitAndLeaveNothing) {
     EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << c.want << ": " << st.error_message();
     EXPECT_NE(st.error_message().find(c.want), std::string::npos) << st.error_message();
   }
+  // Bytes that are no SubmitRequest: INVALID_ARGUMENT naming the method, not a bare INTERNAL.
+  const grpc::Status garbage = test_support::RawUnaryCall(
+      grpc::CreateChannel(cluster.coordinator().address(), grpc::InsecureChannelCredentials()),
+      "/paintbrush.v1.EditService/Submit", "\x0a\xff\xff\xff\xff\x0f garbage");
+  EXPECT_EQ(garbage.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << garbage.error_message();
+  EXPECT_NE(garbage.error_message().find("/paintbrush.v1.EditService/Submit"), std::string::npos);
   // Nothing was kept of them.
   EXPECT_TRUE(fs::is_empty(cluster.data_dir() + "/edits"));
 

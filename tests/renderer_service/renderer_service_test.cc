@@ -21,6 +21,7 @@
 #include "renderer/renderer_client.h"
 #include "tests/renderer_service/renderer_test_util.h"
 #include "tests/support/health_check.h"
+#include "tests/support/raw_call.h"
 #include "tests/support/scratch_dir.h"
 
 namespace pb {
@@ -247,6 +248,22 @@ TEST_F(RendererServiceTest, BadCallsGetTheRightCodes) {
   const grpc::Status close_missing = stub->Close(&close_context, close, &closed);
   EXPECT_EQ(close_missing.error_code(), grpc::StatusCode::NOT_FOUND);
   ExpectNamesEdit(close_missing, "nope");
+}
+
+// Bytes that are no request message at all get INVALID_ARGUMENT naming the method (gRPC's own
+// answer is INTERNAL with no text), and the edit open on the server is untouched.
+TEST_F(RendererServiceTest, BytesThatAreNoRequestAreInvalidArgument) {
+  auto remote = OpenRemote(target_, "a", test::TinyConfig());
+  ASSERT_TRUE(remote.ok()) << remote.status();
+  auto channel = grpc::CreateChannel(target_, grpc::InsecureChannelCredentials());
+  for (const char* method : {"Open", "Render", "Apply", "Close"}) {
+    const std::string path = std::string("/paintbrush.v1.Renderer/") + method;
+    const grpc::Status status = test_support::RawUnaryCall(channel, path, "\x0a\xff\xff\xff\xff garbage");
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << method << ": " << status.error_message();
+    EXPECT_NE(status.error_message().find(path), std::string::npos) << status.error_message();
+  }
+  EXPECT_EQ(server_.num_edits(), 1);
+  EXPECT_TRUE((*remote)->Render(cameras_).ok());
 }
 
 TEST_F(RendererServiceTest, ClientErrorsNameTheTargetTheCallAndTheEdit) {

@@ -2,7 +2,6 @@
 // in-process stage, batching, deadlines, cancellation, health and bad requests.
 #include "scorer/scorer_service.h"
 
-#include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 
 #include <cmath>
@@ -12,7 +11,6 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
-#include "absl/synchronization/notification.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "paintbrush/v1/scorer.grpc.pb.h"
@@ -21,6 +19,7 @@
 #include "tests/service/service_test_util.h"
 #include "tests/support/health_check.h"
 #include "tests/support/prometheus_text.h"
+#include "tests/support/raw_call.h"
 
 namespace pb {
 namespace {
@@ -493,7 +492,6 @@ TEST(ScorerServiceTest, BadRequestsAreRefusedWithTheFieldAndTheServerGoesOn) {
 TEST(ScorerServiceTest, BytesThatAreNoRequestAreInvalidArgument) {
   Running running = Serve(Mock("gaussian", kStage1));
   auto channel = grpc::CreateChannel(running.target, grpc::InsecureChannelCredentials());
-  grpc::GenericStub generic(channel);
   std::string truncated;
   ASSERT_TRUE(Encoded(Request(kStage1, 1)).SerializeToString(&truncated));
   truncated.resize(truncated.size() / 2);
@@ -502,18 +500,7 @@ TEST(ScorerServiceTest, BytesThatAreNoRequestAreInvalidArgument) {
   std::string bad_utf8_bytes;
   ASSERT_TRUE(bad_utf8.SerializeToString(&bad_utf8_bytes));
   for (const std::string& bytes : {std::string("\x07garbage\xff\xff\xff"), truncated, bad_utf8_bytes}) {
-    grpc::Slice slice(bytes);
-    grpc::ByteBuffer request(&slice, 1), response;
-    grpc::ClientContext context;
-    context.set_deadline(absl::ToChronoTime(absl::Now() + kWait));
-    absl::Notification done;
-    grpc::Status status;
-    generic.UnaryCall(&context, "/paintbrush.v1.Scorer/Score", grpc::StubOptions(), &request, &response,
-                      [&](grpc::Status s) {
-                        status = std::move(s);
-                        done.Notify();
-                      });
-    done.WaitForNotification();
+    const grpc::Status status = test_support::RawUnaryCall(channel, "/paintbrush.v1.Scorer/Score", bytes);
     EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
     EXPECT_THAT(status.error_message(), HasSubstr("not a paintbrush.v1.ScoreRequest"));
     EXPECT_THAT(status.error_message(), HasSubstr(absl::StrCat(bytes.size(), " bytes")));
