@@ -31,13 +31,8 @@ constexpr int64_t kBudget = int64_t(3) << 30;
 // polls the scrape until the sample reaches `want`; returns the last value read.
 double AwaitMetric(int port, const std::string& name,
                    const std::map<std::string, std::string>& labels, double want) {
-  const absl::Time deadline = absl::Now() + absl::Seconds(10);
-  double got = test_support::MetricValue(test_support::HttpGet(port, "/metrics"), name, labels);
-  while (got != want && absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(5));
-    got = test_support::MetricValue(test_support::HttpGet(port, "/metrics"), name, labels);
-  }
-  return got;
+  return test_support::AwaitMetric(
+      port, name, labels, [want](double got) { return got == want; }, absl::Seconds(30));
 }
 
 double Requests(int port, const char* method, const char* code, double want) {

@@ -88,7 +88,7 @@ TEST_F(RendererProcessTest, SigtermExitsPromptlyWithIdleClientsConnected) {
   ASSERT_EQ(test_support::CheckHealth(renderer->address(), ""), "SERVING");
 
   renderer->Signal(SIGTERM);
-  EXPECT_EQ(renderer->AwaitExit(absl::Seconds(30)), 0);
+  EXPECT_EQ(renderer->AwaitExit(absl::Seconds(30)), test_support::ProcessEnd::Exited(0));
 }
 
 }  // namespace

@@ -43,9 +43,10 @@ std::unique_ptr<test_support::ChildProcess> StartScorer(std::vector<std::string>
 }
 
 TEST(ScorerProcessTest, SigtermDrainsTheCallInFlightAndExitsZero) {
-  // The queue delay holds the lone request in the server until the drain flushes it.
+  // The queue delay (the longest allowed) holds the lone request in the server until the drain
+  // flushes it; the notice only has to let the pushed NOT_SERVING out before the listener closes.
   auto scorer = StartScorer(
-      {"--max-queue-delay-ms", "5000", "--drain-notice-ms", "300", "--grace-seconds", "10"});
+      {"--max-queue-delay-ms", "60000", "--drain-notice-ms", "1000", "--grace-seconds", "30"});
   ClientOptions options;
   options.connect_timeout = kStartup;
   absl::StatusOr<std::unique_ptr<CascadeStage>> client = ConnectScorer(scorer->address(), options);
@@ -54,25 +55,35 @@ TEST(ScorerProcessTest, SigtermDrainsTheCallInFlightAndExitsZero) {
   absl::StatusOr<ImageBatch> in_flight;
   std::thread call([&] { in_flight = (*client)->Score(request); });
 
-  const absl::Time deadline = absl::Now() + absl::Seconds(10);
-  while (test_support::MetricValue(test_support::HttpGet(scorer->metrics_port(), "/metrics"),
-                                   "paintbrush_scorer_pending_requests", {}) < 1 &&
-         absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(5));
-  }
+  // The call must be held in the server's queue before the signal.
+  EXPECT_EQ(test_support::AwaitMetric(
+                scorer->metrics_port(), "paintbrush_scorer_pending_requests", {},
+                [](double n) { return n >= 1; }, kStartup),
+            1)
+      << "the call never reached the scorer";
+  // Watched, not polled: the notice is short, and a poll may fall between its ends.
+  test_support::HealthWatch health(scorer->address(), "");
+  EXPECT_TRUE(health.AwaitSeen("SERVING", kStartup));
   scorer->Signal(SIGTERM);
-  EXPECT_EQ(test_support::AwaitHealth(scorer->address(), "", "NOT_SERVING", absl::Seconds(5)),
-            "NOT_SERVING");
+  EXPECT_TRUE(health.AwaitSeen("NOT_SERVING", kStartup));
   call.join();
   ASSERT_TRUE(in_flight.ok()) << in_flight.status();
   EXPECT_EQ(in_flight->data, Reference()->Score(request)->data);
-  EXPECT_EQ(scorer->AwaitExit(absl::Seconds(15)), 0);
+  EXPECT_EQ(scorer->AwaitExit(kStartup), test_support::ProcessEnd::Exited(0));
+  // SERVING, then NOT_SERVING from the signal on, until the stream closed with the server.
+  const std::vector<std::string> seen = health.seen();
+  ASSERT_GE(seen.size(), 3u) << ::testing::PrintToString(seen);
+  EXPECT_EQ(seen[0], "SERVING");
+  EXPECT_THAT(std::vector<std::string>(seen.begin() + 1, seen.end() - 1),
+              ::testing::Each("NOT_SERVING"))
+      << ::testing::PrintToString(seen);
+  EXPECT_THAT(seen.back(), HasSubstr("ended: "));
 }
 
 TEST(ScorerProcessTest, UnknownBackendFailsTheLoadAndExitsOne) {
   test_support::ChildProcess scorer(test::LoopbackScorerArgs({"--backend", "no-such-backend"}));
   ASSERT_TRUE(scorer.AwaitListening(kStartup));
-  EXPECT_EQ(scorer.AwaitExit(absl::Seconds(15)), 1);
+  EXPECT_EQ(scorer.AwaitExit(absl::Seconds(15)), test_support::ProcessEnd::Exited(1));
 }
 
 TEST(ScorerProcessTest, PythonGrpcClientSeesInfoScoreHealthAndReflection) {

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <cstdint>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -30,6 +31,20 @@ int PortOf(absl::string_view address) {
 }
 
 }  // namespace
+
+void PrintTo(const ProcessEnd& end, std::ostream* os) {
+  switch (end.kind) {
+    case ProcessEnd::Kind::kRunning:
+      *os << "still running";
+      break;
+    case ProcessEnd::Kind::kExited:
+      *os << "exited with code " << end.value;
+      break;
+    case ProcessEnd::Kind::kKilled:
+      *os << "killed by signal " << end.value << " (" << strsignal(end.value) << ")";
+      break;
+  }
+}
 
 ChildProcess::ChildProcess(const std::vector<std::string>& args, const std::string& log_path,
                            const std::vector<std::string>& prefix)
@@ -96,19 +111,20 @@ void ChildProcess::Signal(int signal) {
   if (pid_ > 0 && !exited_) kill(pid_, signal);
 }
 
-int ChildProcess::AwaitExit(absl::Duration timeout) {
+ProcessEnd ChildProcess::AwaitExit(absl::Duration timeout) {
   const absl::Time deadline = absl::Now() + timeout;
   while (pid_ > 0 && !exited_) {
     int status = 0;
     if (waitpid(pid_, &status, WNOHANG) == pid_) {
       exited_ = true;
-      exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+      end_ = WIFSIGNALED(status) ? ProcessEnd::Killed(WTERMSIG(status))
+                                 : ProcessEnd::Exited(WEXITSTATUS(status));
       break;
     }
-    if (absl::Now() >= deadline) return -1;
+    if (absl::Now() >= deadline) break;
     absl::SleepFor(absl::Milliseconds(10));
   }
-  return exit_code_;
+  return end_;
 }
 
 std::string ChildProcess::Log() const {

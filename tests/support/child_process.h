@@ -4,12 +4,30 @@
 
 #include <sys/types.h>
 
+#include <ostream>
 #include <string>
 #include <vector>
 
 #include "absl/time/time.h"
 
 namespace pb::test_support {
+
+/// What a child had come to when last waited for: still running, exited with a code, or
+/// killed by a signal. Compare with ==; gtest prints it as "exited with code 1" etc.
+struct ProcessEnd {
+  enum class Kind { kRunning, kExited, kKilled };
+  Kind kind = Kind::kRunning;
+  int value = 0;  ///< the exit code (kExited) or the signal number (kKilled)
+
+  static ProcessEnd Running() { return {Kind::kRunning, 0}; }
+  static ProcessEnd Exited(int code) { return {Kind::kExited, code}; }
+  static ProcessEnd Killed(int signal) { return {Kind::kKilled, signal}; }
+  bool operator==(const ProcessEnd& other) const {
+    return kind == other.kind && value == other.value;
+  }
+  bool operator!=(const ProcessEnd& other) const { return !(*this == other); }
+};
+void PrintTo(const ProcessEnd& end, std::ostream* os);
 
 /// `paintbrush ARGS...` whose first stdout line is "<what> listening on HOST:PORT metrics
 /// HOST:MPORT" (or "... metrics none"). SIGKILLed and reaped with the object, and killed by the
@@ -35,8 +53,8 @@ class ChildProcess {
   int metrics_port() const { return metrics_port_; }
 
   void Signal(int signal);
-  /// The exit code, or -1 when it did not exit within `timeout` or died of a signal.
-  int AwaitExit(absl::Duration timeout);
+  /// Waits up to `timeout` for the child to end; Running() when it has not.
+  ProcessEnd AwaitExit(absl::Duration timeout);
   /// The stderr log so far ("" when stderr is inherited).
   std::string Log() const;
 
@@ -44,7 +62,7 @@ class ChildProcess {
   pid_t pid_ = -1;
   int stdout_fd_ = -1;
   bool exited_ = false;
-  int exit_code_ = -1;
+  ProcessEnd end_;
   std::string log_path_, line_, address_;
   int port_ = 0, metrics_port_ = 0;
 };

@@ -6,6 +6,8 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/string_view.h"
+#include "absl/time/clock.h"
+#include "tests/support/loopback.h"
 
 namespace pb::test_support {
 namespace {
@@ -64,6 +66,30 @@ double MetricValue(const std::string& text, const std::string& name,
     }
   }
   return -1;
+}
+
+double ScrapeMetric(int port, const std::string& name,
+                    const std::map<std::string, std::string>& labels) {
+  return MetricValue(HttpGet(port, "/metrics"), name, labels);
+}
+
+double ScorerCallsServed(int port, int stage) {
+  const std::string text = HttpGet(port, "/metrics");
+  if (text.empty()) return -1;
+  return std::max(0.0, MetricValue(text, "paintbrush_scorer_requests_total",
+                                   {{"code", "OK"}, {"stage", std::to_string(stage)}}));
+}
+
+double AwaitMetric(int port, const std::string& name,
+                   const std::map<std::string, std::string>& labels,
+                   const std::function<bool(double)>& done, absl::Duration timeout) {
+  const absl::Time deadline = absl::Now() + timeout;
+  double value = ScrapeMetric(port, name, labels);
+  while (!done(value) && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(5));
+    value = ScrapeMetric(port, name, labels);
+  }
+  return value;
 }
 
 }  // namespace pb::test_support
