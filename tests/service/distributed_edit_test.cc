@@ -12,9 +12,11 @@
 #include <sstream>
 #include <thread>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_join.h"
 #include "tests/service/service_test_util.h"
 #include "tests/support/child_process.h"
+#include "tests/support/prometheus_text.h"
 #include "tests/support/run_command.h"
 
 extern char** environ;
@@ -112,19 +114,48 @@ TEST_F(DistributedEdit, RemoteScorersGiveTheLocalResultAndSurviveAReplicaKill) {
   ASSERT_EQ(WaitExit(Spawn(remote)), 0);
   ExpectSameOutputs("local", "remote");
 
-  // Kill one replica of each stage once the edit has checkpointed half way.
+  // Kill one replica of each stage once the edit has checkpointed half way. The edit is held
+  // (SIGSTOP) around the kill, calls to the victims still open, so that what the survivors
+  // answer after it can be told from what they answered before.
+  test_support::ChildProcess* const victims[] = {s1[0].get(), s2[1].get()};
+  test_support::ChildProcess* const survivors[] = {s1[1].get(), s2[0].get()};
+  const auto served = [](const test_support::ChildProcess* scorer, int stage) {
+    return test_support::ScorerCallsServed(scorer->metrics_port(), stage);
+  };
+  double before_edit[2];
+  for (int s = 0; s < 2; ++s) before_edit[s] = served(victims[s], s + 1);
   std::vector<std::string> faulty = EditArgs("faulty");
   faulty.insert(faulty.end(), {"--scorer", "grpc", "--stage1", addrs1, "--stage2", addrs2});
   const pid_t edit = Spawn(faulty);
+  absl::Cleanup resume = [edit] { kill(edit, SIGCONT); };
   const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
   while (!fs::exists(dir_ / "faulty" / "checkpoint" / "state.json") &&
          std::chrono::steady_clock::now() < give_up)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_EQ(kill(edit, SIGSTOP), 0);
   ASSERT_FALSE(fs::exists(dir_ / "faulty" / "edit.json")) << "the edit ended before the fault";
-  s1[0]->Signal(SIGKILL);
-  s2[1]->Signal(SIGKILL);
+  double at_kill[2];
+  for (int s = 0; s < 2; ++s) {
+    EXPECT_GT(served(victims[s], s + 1), before_edit[s])
+        << "stage " << s + 1 << ": the replica to kill served none of this edit";
+    victims[s]->Signal(SIGKILL);
+    EXPECT_EQ(victims[s]->AwaitExit(absl::Seconds(60)), test_support::ProcessEnd::Killed(SIGKILL));
+    // Whatever the survivor still had in flight is answered, so its count holds until the edit
+    // goes on.
+    EXPECT_EQ(test_support::AwaitMetric(
+                  survivors[s]->metrics_port(), "paintbrush_scorer_pending_requests", {},
+                  [](double n) { return n == 0; }, absl::Seconds(60)),
+              0);
+    at_kill[s] = served(survivors[s], s + 1);
+  }
+  std::move(resume).Invoke();
   ASSERT_EQ(WaitExit(edit), 0);
   ExpectSameOutputs("local", "faulty");
+  // The rest of the edit, retries of the calls the victims held included, was served by the
+  // other replica of each stage.
+  for (int s = 0; s < 2; ++s)
+    EXPECT_GT(served(survivors[s], s + 1), at_kill[s])
+        << "stage " << s + 1 << ": the surviving replica served nothing after the kill";
 }
 
 TEST_F(DistributedEdit, UnreachableOrWrongStageScorersAreClearErrors) {

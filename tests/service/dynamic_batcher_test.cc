@@ -97,31 +97,56 @@ TEST_F(DynamicBatcherTest, BatchesNeverExceedMaxBatchViewsAndKeepFifoOrder) {
 }
 
 TEST_F(DynamicBatcherTest, FullBatchGoesOutWithoutWaitingForTheDelay) {
-  DynamicBatcher batcher(stage_.get(), {2, absl::Hours(1), 16});
-  Outcome a, b;
+  DynamicBatcher batcher(stage_.get(), {3, absl::Hours(1), 16},
+                         [this](int views) { batches_.push_back(views); });
+  Outcome a, b, c;
   batcher.Submit(Request("a"), absl::InfiniteFuture(), a.Callback());
   batcher.Submit(Request("b"), absl::InfiniteFuture(), b.Callback());
-  ASSERT_TRUE(a.Wait());
-  ASSERT_TRUE(b.Wait());
-  EXPECT_EQ(a.result.batch_size, 2);
+  // Two of three views: nothing may go out before the hour is up (a batcher that did not
+  // wait would have computed "a" alone by the time "c" lands, and the sizes below would show it).
+  EXPECT_FALSE(a.done.HasBeenNotified());
+  batcher.Submit(Request("c"), absl::InfiniteFuture(), c.Callback());
+  for (Outcome* o : {&a, &b, &c}) ASSERT_TRUE(o->Wait());
+  EXPECT_THAT(batches_, ElementsAre(3));
+  EXPECT_EQ(stage_->score_many_calls(), 1);
+  for (Outcome* o : {&a, &b, &c}) {
+    ASSERT_TRUE(o->result.residuals.ok()) << o->result.residuals.status();
+    EXPECT_EQ(o->result.batch_size, 3);
+  }
+  // Served together, so the first one queued waited for the others.
+  EXPECT_GE(a.result.queue_time, b.result.queue_time);
+  EXPECT_GE(b.result.queue_time, c.result.queue_time);
 }
 
 TEST_F(DynamicBatcherTest, LoneRequestGoesOutAfterTheDelay) {
-  DynamicBatcher batcher(stage_.get(), {64, absl::Milliseconds(5), 16});
+  constexpr absl::Duration kDelay = absl::Milliseconds(50);
+  DynamicBatcher batcher(stage_.get(), {64, kDelay, 16},
+                         [this](int views) { batches_.push_back(views); });
   Outcome a;
   batcher.Submit(Request("a"), absl::InfiniteFuture(), a.Callback());
   ASSERT_TRUE(a.Wait());
   ASSERT_TRUE(a.result.residuals.ok());
   EXPECT_EQ(a.result.batch_size, 1);
+  EXPECT_THAT(batches_, ElementsAre(1));
+  // It waited out the window for company (a lower bound: a loaded machine only adds to it).
+  EXPECT_GE(a.result.queue_time, kDelay);
 }
 
 TEST_F(DynamicBatcherTest, DrainStopsWaitingForCompany) {
-  DynamicBatcher batcher(stage_.get(), {64, absl::Hours(1), 16});
-  Outcome a;
+  DynamicBatcher batcher(stage_.get(), {64, absl::Hours(1), 16},
+                         [this](int views) { batches_.push_back(views); });
+  Outcome a, b;
   batcher.Submit(Request("a"), absl::InfiniteFuture(), a.Callback());
+  batcher.Submit(Request("b"), absl::InfiniteFuture(), b.Callback());
+  EXPECT_FALSE(a.done.HasBeenNotified());  // an hour's window, 2 of 64 views
   batcher.Drain();
   ASSERT_TRUE(a.Wait());
+  ASSERT_TRUE(b.Wait());
   EXPECT_TRUE(a.result.residuals.ok());
+  // Both waited in the window and went out together when the drain began.
+  EXPECT_THAT(batches_, ElementsAre(2));
+  EXPECT_EQ(a.result.batch_size, 2);
+  EXPECT_EQ(b.result.batch_size, 2);
 }
 
 TEST_F(DynamicBatcherTest, ExpiredRequestIsAnsweredWithoutCompute) {

@@ -263,7 +263,10 @@ class QueuedRequestTest : public ::testing::Test {
 
 TEST_F(QueuedRequestTest, ExpiredWhileQueuedIsNotComputed) {
   ClientOptions impatient;
-  impatient.timeout = absl::Milliseconds(300);  // ample to arrive, then expire in the queue
+  impatient.timeout = absl::Seconds(2);  // ample to arrive, then expire in the queue
+  // One attempt, so the server's answer awaited below is the last: a retry still queued when
+  // the gate opens (its server-side deadline a little after the client's) would be computed.
+  impatient.attempts = 1;
   absl::StatusOr<ImageBatch> late =
       Connect(running_.target, impatient)->Score(Request(kStage1, 1, "late"));
   EXPECT_EQ(late.status().code(), absl::StatusCode::kDeadlineExceeded);
@@ -285,11 +288,13 @@ TEST_F(QueuedRequestTest, CancelledWhileQueuedIsNotComputed) {
   });
   // Cancel once the server holds it (pending: the occupant and this one).
   const absl::Time deadline = absl::Now() + kWait;
-  while (test_support::MetricValue(running_.server->metrics().Text(),
-                                   "paintbrush_scorer_pending_requests", {}) < 2 &&
+  double pending = 0;
+  while ((pending = test_support::MetricValue(running_.server->metrics().Text(),
+                                              "paintbrush_scorer_pending_requests", {})) < 2 &&
          absl::Now() < deadline) {
     absl::SleepFor(absl::Milliseconds(2));
   }
+  EXPECT_EQ(pending, 2) << "the call never reached the server's queue";
   context.TryCancel();
   cancelled.join();
   EXPECT_EQ(status.error_code(), grpc::StatusCode::CANCELLED);
@@ -508,7 +513,9 @@ TEST(ScorerClientTest, ErrorsCarryTheServerCodeAndMessage) {
 
 TEST(ScorerClientTest, DnsTargetsSkipAScorerThatIsNotServing) {
   ScorerServerOptions options;
-  options.drain_notice = absl::Seconds(1);  // NOT_SERVING, yet still answering
+  // NOT_SERVING, yet still answering: long enough for the two calls below on a loaded machine
+  // (Shutdown, and so the test, takes all of it).
+  options.drain_notice = absl::Seconds(5);
   Running running = Serve(Mock("gaussian", kStage1), options);
   ClientOptions quick;
   quick.timeout = absl::Milliseconds(300);
