@@ -15,6 +15,7 @@
 #include "paintbrush/v1/coordinator.grpc.pb.h"
 #include "scorer/cascade_stage.h"
 #include "tests/security/certificates_util.h"
+#include "tests/security/grpc_log_util.h"
 #include "tests/support/scratch_dir.h"
 
 namespace pb {
@@ -182,10 +183,17 @@ TEST_F(EditServiceAuthTest, HealthNeedsNoToken) {
 }
 
 TEST_F(EditServiceAuthTest, ClientWithoutCertificateNeverReachesTheService) {
+  test::GrpcLog log;
   auto stub =
       v1::EditService::NewStub(coordinator_.Channel(Certificates().Client(/*with_cert=*/false)));
   const grpc::Status status = List(*stub, absl::StrCat("Bearer ", kToken));
+  // The server dropped the handshake (its client is told only that the socket closed; a wrong
+  // port would be "Connection refused"), and gRPC logged why.
   EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE) << status.error_message();
+  EXPECT_THAT(status.error_message(), HasSubstr("Socket closed"));
+  EXPECT_TRUE(log.AwaitLine("peer did not return a certificate", absl::Seconds(30))) << log.Text();
+  // The fixture's client, with the certificate, reaches the same address.
+  EXPECT_TRUE(List(*stub_, absl::StrCat("Bearer ", kToken)).ok());
 }
 
 TEST(EditServicePlaintextAuthTest, TokensAreCheckedWithoutTlsToo) {

@@ -9,6 +9,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <memory>
 #include <string>
 #include <thread>
@@ -20,8 +21,10 @@
 #include "absl/time/clock.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "scorer/cascade_stage.h"
+#include "scorer/scorer_client.h"
 #include "scorer/scorer_service.h"
 #include "tests/security/certificates_util.h"
+#include "tests/security/grpc_log_util.h"
 #include "tests/support/run_command.h"
 #include "tests/support/scratch_dir.h"
 
@@ -67,17 +70,53 @@ std::unique_ptr<CascadeStage> Gaussian() {
   return MakeStage(config).value();
 }
 
+// One view for Gaussian().
+ScoreRequest Request() {
+  ScoreRequest request;
+  request.images = ImageBatch(1, 3, 16, 16, 0.5f);
+  request.t = {500};
+  request.prompt = "a creature with a blue tail";
+  request.noise_seeds = {1};
+  return request;
+}
+
+// Gaussian scores that, once Close()d (after the server's warm-up), block until Open(): a call
+// held in flight keeps a drain going, and health NOT_SERVING, for as long as the test needs.
+class GatedStage : public CascadeStage {
+ public:
+  const StageInfo& info() const override { return inner_->info(); }
+  absl::StatusOr<ImageBatch> Score(const ScoreRequest& request) override {
+    if (closed_.load()) {
+      entered_.Notify();
+      open_.WaitForNotification();
+    }
+    return inner_->Score(request);
+  }
+  void Close() { closed_.store(true); }
+  void Open() { open_.Notify(); }
+  bool AwaitEntered(absl::Duration timeout) {
+    return entered_.WaitForNotificationWithTimeout(timeout);
+  }
+
+ private:
+  std::unique_ptr<CascadeStage> inner_ = Gaussian();
+  std::atomic<bool> closed_{false};
+  absl::Notification entered_, open_;
+};
+
 // A scorer on loopback; Start() returns its "127.0.0.1:PORT" ("" and a test failure on error).
 class Scorer {
  public:
   explicit Scorer(StageLoader loader) : server_(std::move(loader)) {}
+  explicit Scorer(std::unique_ptr<CascadeStage> stage) : server_(std::move(stage)) {}
   Scorer() : server_(Gaussian()) {}
 
-  std::string Start(const TlsOptions& tls = {}, absl::Duration drain_notice = {}) {
+  std::string Start(const TlsOptions& tls = {}, absl::Duration drain_notice = {},
+                    absl::Duration drain_grace = {}) {
     ScorerServerOptions options;
     options.tls = tls;
     options.drain_notice = drain_notice;
-    options.drain_grace = absl::ZeroDuration();
+    options.drain_grace = drain_grace;
     const absl::StatusOr<int> port = server_.Start("127.0.0.1:0", options);
     EXPECT_TRUE(port.ok()) << port.status();
     return port.ok() ? absl::StrCat("127.0.0.1:", *port) : "";
@@ -161,15 +200,30 @@ TEST(HealthCommandTest, ScorerStillLoadingExitsOneUntilItServes) {
 }
 
 TEST(HealthCommandTest, DrainingScorerExitsOne) {
-  Scorer scorer;
-  const std::string address = scorer.Start({}, /*drain_notice=*/absl::Seconds(2));
+  auto gated = std::make_unique<GatedStage>();
+  GatedStage* stage = gated.get();
+  Scorer scorer(std::move(gated));
+  // No notice: the drain lasts while a call is in flight (up to the grace), i.e. until the
+  // gate opens, however long the probe process takes to start.
+  const std::string address = scorer.Start({}, absl::ZeroDuration(), absl::Seconds(120));
   ASSERT_TRUE(scorer.server().WaitUntilReady().ok());
+  stage->Close();
+  absl::StatusOr<ImageBatch> held;
+  std::thread call([&] {
+    absl::StatusOr<std::unique_ptr<CascadeStage>> client = ConnectScorer(address, {});
+    held = client.ok() ? (*client)->Score(Request()) : client.status();
+  });
+  const bool entered = stage->AwaitEntered(absl::Seconds(60));
+  EXPECT_TRUE(entered) << "the call never reached the stage";
   std::thread drain([&] { scorer.server().Shutdown(); });
-  ASSERT_TRUE(AwaitNotServing(address, absl::Seconds(2)));
+  EXPECT_TRUE(AwaitNotServing(address, absl::Seconds(60)));
   const Outcome draining = Health({"--address", address});
   EXPECT_EQ(draining.status, 1) << draining.output;
   EXPECT_THAT(draining.output, HasSubstr(absl::StrCat(address, ": NOT_SERVING")));
+  stage->Open();
+  call.join();
   drain.join();
+  EXPECT_TRUE(held.ok()) << held.status();  // the call in flight was served through the drain
 }
 
 TEST(HealthCommandTest, UnknownServiceExitsOne) {
@@ -210,6 +264,22 @@ class MutualTlsHealthTest : public ::testing::Test {
     return With({"--address", address_, "--service", kScorer}, tls);
   }
 
+  // A probe the server refused: exit 1; UNAVAILABLE and "Socket closed" from gRPC (the server
+  // dropped the handshake; nothing listening would be "Connection refused"), the probe's `hint`,
+  // and the server's `reason` in gRPC's log.
+  void ExpectRefused(const std::vector<std::string>& tls, const std::string& hint,
+                     const std::string& reason) {
+    test::GrpcLog log;
+    const Outcome got = Health(Probe(tls));
+    EXPECT_EQ(got.status, 1) << got.output;
+    EXPECT_THAT(got.output,
+                AllOf(HasSubstr(absl::StrCat(address_, " ", kScorer, ": UNAVAILABLE")),
+                      HasSubstr(absl::StrCat(address_, ": Socket closed")), HasSubstr(hint)));
+    EXPECT_TRUE(log.AwaitLine(reason, absl::Seconds(30)))
+        << "gRPC logged no \"" << reason << "\":\n"
+        << log.Text();
+  }
+
   Scorer scorer_;
   std::string address_;
 };
@@ -225,22 +295,22 @@ TEST_F(MutualTlsHealthTest, ProbeWithTheRightCertificatesExitsZero) {
 }
 
 TEST_F(MutualTlsHealthTest, ProbeWithoutTlsOrClientCertificateExitsOne) {
-  const Outcome plaintext = Health(Probe({}));
-  EXPECT_EQ(plaintext.status, 1) << plaintext.output;
-  EXPECT_THAT(plaintext.output,
-              AllOf(HasSubstr(address_), HasSubstr("UNAVAILABLE"), HasSubstr("pass --tls-ca")));
-  const Outcome no_certificate = Health(Probe({"--tls-ca", Certificates().ca}));
-  EXPECT_EQ(no_certificate.status, 1) << no_certificate.output;
-  EXPECT_THAT(no_certificate.output, HasSubstr("TLS handshake failed"));
+  ExpectRefused({}, "pass --tls-ca", "wrong version number");
+  ExpectRefused({"--tls-ca", Certificates().ca}, "TLS handshake failed",
+                "peer did not return a certificate");
 }
 
 TEST_F(MutualTlsHealthTest, ProbeWithAStrangersCertificateOrAnotherNameExitsOne) {
   const test::TestCertificates& c = Certificates();
-  const Outcome stranger = Health(Probe(ClientFlags(c.other_client_cert, c.other_client_key)));
-  EXPECT_EQ(stranger.status, 1) << stranger.output;
+  ExpectRefused(ClientFlags(c.other_client_cert, c.other_client_key), "TLS handshake failed",
+                "certificate verify failed");
+  // The probe itself refuses a server certificate without the name it asked for.
   const Outcome wrong_name = Health(
       Probe(With(ClientFlags(c.client_cert, c.client_key), {"--tls-server-name", "elsewhere"})));
   EXPECT_EQ(wrong_name.status, 1) << wrong_name.output;
+  EXPECT_THAT(wrong_name.output,
+              AllOf(HasSubstr(absl::StrCat(address_, " ", kScorer, ": UNAVAILABLE")),
+                    HasSubstr("Peer name elsewhere is not in peer certificate")));
 }
 
 // What k8s/components/tls does: the pod's own certificate, made for its Service's name with
@@ -280,6 +350,7 @@ TEST(HealthCommandTest, PodCertificateWithBothUsagesProbesItsOwnServer) {
   const Outcome unnamed = Health(
       With({"--address", address, "--service", kScorer}, ClientFlags(pod.cert_file, pod.key_file)));
   EXPECT_EQ(unnamed.status, 1) << unnamed.output;
+  EXPECT_THAT(unnamed.output, HasSubstr("Peer name 127.0.0.1 is not in peer certificate"));
 }
 
 TEST(HealthCommandTest, HelpListsTheFlags) {

@@ -1,5 +1,6 @@
 // The renderer link over mutual TLS: an in-process RendererServer on loopback, opened by
 // RemoteRenderer clients with and without the right client certificate.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <memory>
@@ -13,11 +14,14 @@
 #include "renderer/renderer_client.h"
 #include "renderer/renderer_service.h"
 #include "tests/security/certificates_util.h"
+#include "tests/security/grpc_log_util.h"
 
 namespace pb {
 namespace {
 
 using test::Certificates;
+using ::testing::AllOf;
+using ::testing::HasSubstr;
 
 // builtin:creature at 16 and 32 px with width-16 fields: an Open and a Render take milliseconds.
 EditConfig TinyConfig() {
@@ -97,19 +101,37 @@ TEST_F(RendererTlsTest, RefusesClientsWithoutTheRightCertificate) {
   stranger.key_file = Certificates().other_client_key;
   TlsOptions wrong_trust = Certificates().Client(/*with_cert=*/true);
   wrong_trust.ca_file = Certificates().other_ca;
+  // What the client is told (Open does not wait for a connection, so gRPC's own reason comes
+  // back), and what gRPC logs on the side that gave the handshake up. A server that drops the
+  // handshake leaves its client only "Socket closed"; a wrong port would be "Connection refused".
   const struct {
     const char* what;
     TlsOptions tls;
-  } clients[] = {{"plaintext", TlsOptions{}},
-                 {"no certificate", Certificates().Client(/*with_cert=*/false)},
-                 {"certificate from another CA", stranger},
-                 {"trusting another CA", wrong_trust}};
+    const char* told;
+    const char* logged;
+  } clients[] = {
+      {"plaintext", TlsOptions{}, "Socket closed", "wrong version number"},
+      {"no certificate", Certificates().Client(/*with_cert=*/false), "Socket closed",
+       "peer did not return a certificate"},
+      {"certificate from another CA", stranger, "Socket closed", "certificate verify failed"},
+      {"trusting another CA", wrong_trust, "Ssl handshake failed: SSL_ERROR_SSL",
+       "certificate verify failed"}};
   for (const auto& client : clients) {
+    test::GrpcLog log;
     absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote = Open("refused", client.tls);
-    EXPECT_FALSE(remote.ok()) << client.what;
-    EXPECT_NE(remote.status().message().find(target_), std::string::npos) << remote.status();
+    EXPECT_TRUE(absl::IsUnavailable(remote.status())) << client.what << ": " << remote.status();
+    EXPECT_THAT(remote.status().message(),
+                AllOf(HasSubstr(absl::StrCat("ipv4:", target_, ": ", client.told)),
+                      HasSubstr("failed to connect to all addresses")))
+        << client.what;
+    EXPECT_TRUE(log.AwaitLine(client.logged, absl::Seconds(30)))
+        << client.what << ": gRPC logged no \"" << client.logged << "\":\n"
+        << log.Text();
   }
   EXPECT_EQ(server_.num_edits(), 0);
+  // The same address admits the right certificate.
+  EXPECT_TRUE(Open("admitted", Certificates().Client(/*with_cert=*/true)).ok());
+  EXPECT_EQ(server_.num_edits(), 1);
 }
 
 }  // namespace

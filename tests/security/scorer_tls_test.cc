@@ -10,11 +10,13 @@
 #include "scorer/scorer_client.h"
 #include "scorer/scorer_service.h"
 #include "tests/security/certificates_util.h"
+#include "tests/security/grpc_log_util.h"
 
 namespace pb {
 namespace {
 
 using test::Certificates;
+using ::testing::AllOf;
 using ::testing::HasSubstr;
 
 constexpr int kResolution = 16;
@@ -59,6 +61,24 @@ class ScorerTlsTest : public ::testing::Test {
     return ConnectScorer(target_, options);
   }
 
+  // A refused connection: the client waited for one that never came (its message says where
+  // to look), gRPC logged the reason on the side that gave up the handshake, and a client with
+  // `admitted` credentials still gets in, so it was `refused` that failed, not the address.
+  void ExpectRefused(const TlsOptions& refused, const std::string& hint, const std::string& reason,
+                     const TlsOptions& admitted) {
+    test::GrpcLog log;
+    absl::StatusOr<std::unique_ptr<CascadeStage>> remote = Connect(refused);
+    EXPECT_TRUE(absl::IsDeadlineExceeded(remote.status())) << remote.status();
+    EXPECT_THAT(remote.status().message(),
+                AllOf(HasSubstr(absl::StrCat("scorer ", target_, ": no ready scorer within 1s")),
+                      HasSubstr(hint)));
+    EXPECT_TRUE(log.AwaitLine(reason, absl::Seconds(30)))
+        << "gRPC logged no \"" << reason << "\":\n"
+        << log.Text();
+    absl::StatusOr<std::unique_ptr<CascadeStage>> control = Connect(admitted);
+    EXPECT_TRUE(control.ok()) << control.status();
+  }
+
   std::unique_ptr<ScorerServer> server_;
   std::string target_;
 };
@@ -85,35 +105,31 @@ TEST_F(ScorerTlsTest, ServerOnlyTlsTakesClientsWithoutCertificates) {
   EXPECT_TRUE((*remote)->Score(Request()).ok());
 }
 
+// In the refusals below the server's OpenSSL reason is what tells them from a wrong address.
 TEST_F(ScorerTlsTest, PlaintextClientCannotTalkToTlsServer) {
   Start(Certificates().Server(/*mutual=*/false));
-  absl::StatusOr<std::unique_ptr<CascadeStage>> remote = Connect(TlsOptions{});
-  EXPECT_FALSE(remote.ok());
-  EXPECT_THAT(remote.status().message(), HasSubstr("or it serves TLS to this plaintext client"));
+  ExpectRefused(TlsOptions{}, "or it serves TLS to this plaintext client", "wrong version number",
+                Certificates().Client(/*with_cert=*/false));
 }
 
 TEST_F(ScorerTlsTest, TlsClientCannotTalkToPlaintextServer) {
   Start(TlsOptions{});
-  absl::StatusOr<std::unique_ptr<CascadeStage>> remote =
-      Connect(Certificates().Client(/*with_cert=*/false));
-  EXPECT_FALSE(remote.ok());
-  EXPECT_THAT(remote.status().message(), HasSubstr("or the TLS handshake failed"));
+  ExpectRefused(Certificates().Client(/*with_cert=*/false), "or the TLS handshake failed",
+                "wrong version number", TlsOptions{});
 }
 
 TEST_F(ScorerTlsTest, ClientTrustingAnotherCaRefusesTheServer) {
   Start(Certificates().Server(/*mutual=*/false));
   TlsOptions wrong_trust = Certificates().Client(/*with_cert=*/false);
   wrong_trust.ca_file = Certificates().other_ca;
-  absl::StatusOr<std::unique_ptr<CascadeStage>> remote = Connect(wrong_trust);
-  EXPECT_FALSE(remote.ok());
-  EXPECT_THAT(remote.status().message(), HasSubstr("or the TLS handshake failed"));
+  ExpectRefused(wrong_trust, "or the TLS handshake failed", "certificate verify failed",
+                Certificates().Client(/*with_cert=*/false));
 }
 
 TEST_F(ScorerTlsTest, MutualTlsRefusesClientWithoutCertificate) {
   Start(Certificates().Server(/*mutual=*/true));
-  absl::StatusOr<std::unique_ptr<CascadeStage>> remote =
-      Connect(Certificates().Client(/*with_cert=*/false));
-  EXPECT_FALSE(remote.ok());
+  ExpectRefused(Certificates().Client(/*with_cert=*/false), "or the TLS handshake failed",
+                "peer did not return a certificate", Certificates().Client(/*with_cert=*/true));
 }
 
 TEST_F(ScorerTlsTest, MutualTlsRefusesCertificateFromAnotherCa) {
@@ -121,8 +137,8 @@ TEST_F(ScorerTlsTest, MutualTlsRefusesCertificateFromAnotherCa) {
   TlsOptions stranger = Certificates().Client(/*with_cert=*/true);
   stranger.cert_file = Certificates().other_client_cert;
   stranger.key_file = Certificates().other_client_key;
-  absl::StatusOr<std::unique_ptr<CascadeStage>> remote = Connect(stranger);
-  EXPECT_FALSE(remote.ok());
+  ExpectRefused(stranger, "or the TLS handshake failed", "certificate verify failed",
+                Certificates().Client(/*with_cert=*/true));
 }
 
 TEST_F(ScorerTlsTest, AddressListNeedsTheServersName) {
