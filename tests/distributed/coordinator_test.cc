@@ -5,13 +5,13 @@
 #include <gtest/gtest.h>
 #include <grpcpp/grpcpp.h>
 #include <signal.h>
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <condition_variable>
 #include <filesystem>
+#include <map>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -34,21 +34,6 @@ using test_support::ScratchDir;
 constexpr int kSteps = 60, kCheckpointEvery = 10;
 
 std::string Binary() { return PB_BINARY_DIR "/paintbrush"; }
-
-// A port nothing listens on now (the kernel's pick for an ephemeral bind).
-int FreeLoopbackPort() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof(addr);
-  int port = 0;
-  if (bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0 &&
-      getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0)
-    port = ntohs(addr.sin_port);
-  close(fd);
-  return port;
-}
 
 // The reference: the same edit in one process (`paintbrush edit`), made once.
 class Distributed : public ::testing::Test {
@@ -177,11 +162,36 @@ TEST_F(Distributed, EditSurvivesScorerReplicaKills) {
     return s.step() >= 15 || IsTerminal(s);
   }, absl::Seconds(120));
   ASSERT_FALSE(IsTerminal(mid)) << "the edit ended before the fault";
-  cluster.stage(1)[0]->Signal(SIGKILL);
-  cluster.stage(2)[1]->Signal(SIGKILL);
+  // The coordinator is held (SIGSTOP) around the kill, its calls to the victims still open, so
+  // that what the survivors answer after it can be told from what they answered before.
+  test_support::ChildProcess* const victims[] = {cluster.stage(1)[0].get(),
+                                                 cluster.stage(2)[1].get()};
+  test_support::ChildProcess* const survivors[] = {cluster.stage(1)[1].get(),
+                                                   cluster.stage(2)[0].get()};
+  cluster.coordinator().Signal(SIGSTOP);
+  double at_kill[2];
+  for (int s = 0; s < 2; ++s) {
+    EXPECT_GT(test_support::ScorerCallsServed(victims[s]->metrics_port(), s + 1), 0)
+        << "stage " << s + 1 << ": the replica to kill served none of the edit";
+    victims[s]->Signal(SIGKILL);
+    EXPECT_EQ(victims[s]->AwaitExit(absl::Seconds(60)), test_support::ProcessEnd::Killed(SIGKILL));
+    // What the survivor still had in flight is answered, so its count holds until the
+    // coordinator goes on.
+    EXPECT_EQ(test_support::AwaitMetric(
+                  survivors[s]->metrics_port(), "paintbrush_scorer_pending_requests", {},
+                  [](double n) { return n == 0; }, absl::Seconds(60)),
+              0);
+    at_kill[s] = test_support::ScorerCallsServed(survivors[s]->metrics_port(), s + 1);
+  }
+  cluster.coordinator().Signal(SIGCONT);
   const v1::EditStatus end = AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(180));
   ASSERT_EQ(end.state(), v1::SUCCEEDED) << end.error() << cluster.coordinator().Log();
   ExpectReferenceResult(EditDir(cluster, id));
+  // The rest of the edit, retries of the calls the victims held included, was served by the
+  // other replica of each stage.
+  for (int s = 0; s < 2; ++s)
+    EXPECT_GT(test_support::ScorerCallsServed(survivors[s]->metrics_port(), s + 1), at_kill[s])
+        << "stage " << s + 1 << ": the surviving replica served nothing after the kill";
 }
 
 TEST_F(Distributed, EditMovesToAnotherRendererWhenItsRendererIsKilled) {
@@ -199,18 +209,39 @@ TEST_F(Distributed, EditMovesToAnotherRendererWhenItsRendererIsKilled) {
   for (int r = 0; r < 2; ++r)
     if (cluster.renderers()[r]->address() == mid.renderer()) victim = r;
   ASSERT_GE(victim, 0) << "edit runs on " << mid.renderer();
+  test_support::ChildProcess& survivor = *cluster.renderers()[1 - victim];
+  // The renderers' own counts, not only the coordinator's word: the edit had not been opened on
+  // the other renderer before the kill, and was opened and rendered there after it.
+  const auto calls = [&survivor](const char* method) {
+    return std::max(0.0, test_support::ScrapeMetric(survivor.metrics_port(),
+                                                    "paintbrush_renderer_requests_total",
+                                                    {{"method", method}, {"code", "OK"}}));
+  };
+  EXPECT_EQ(calls("Open"), 0);
+  EXPECT_GT(test_support::ScrapeMetric(cluster.renderers()[victim]->metrics_port(),
+                                       "paintbrush_renderer_requests_total",
+                                       {{"method", "Render"}, {"code", "OK"}}),
+            0);
+  const double renders_before = calls("Render");
   cluster.renderers()[victim]->Signal(SIGKILL);
+  EXPECT_EQ(cluster.renderers()[victim]->AwaitExit(absl::Seconds(60)),
+            test_support::ProcessEnd::Killed(SIGKILL));
   const v1::EditStatus end = AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(180));
   ASSERT_EQ(end.state(), v1::SUCCEEDED) << end.error() << cluster.coordinator().Log();
-  EXPECT_EQ(end.renderer(), cluster.renderers()[1 - victim]->address());
+  EXPECT_EQ(end.renderer(), survivor.address());
   EXPECT_GE(end.attempts(), 2);
+  EXPECT_GE(calls("Open"), 1);
+  EXPECT_GT(calls("Render"), renders_before);
   ExpectReferenceResult(EditDir(cluster, id));
 }
 
 TEST_F(Distributed, KilledCoordinatorResumesItsEditsOnRestart) {
-  // A fixed port, so the restarted coordinator is where the waiting client left it.
+  // A fixed port, so the restarted coordinator is where the waiting client left it; held by
+  // the test throughout, so nothing else takes it between the kill and the restart.
+  const test_support::ReservedPort port;
+  ASSERT_GT(port.port(), 0);
   Cluster::Options options;
-  options.coordinator_flags = {"--port", std::to_string(FreeLoopbackPort())};
+  options.coordinator_flags = {"--port", std::to_string(port.port())};
   Cluster cluster(dir_.path(), options);
   ASSERT_TRUE(cluster.ok());
   ASSERT_TRUE(cluster.StartCoordinator());
@@ -231,7 +262,8 @@ TEST_F(Distributed, KilledCoordinatorResumesItsEditsOnRestart) {
   }, absl::Seconds(120));
   EXPECT_FALSE(IsTerminal(mid)) << "the edit ended before the fault";
   cluster.coordinator().Signal(SIGKILL);
-  EXPECT_EQ(cluster.coordinator().AwaitExit(absl::Seconds(10)), -1);  // killed, not exited
+  EXPECT_EQ(cluster.coordinator().AwaitExit(absl::Seconds(30)),
+            test_support::ProcessEnd::Killed(SIGKILL));
   const bool restarted = cluster.StartCoordinator();
   submit.join();
   ASSERT_TRUE(restarted);
@@ -284,20 +316,38 @@ TEST_F(Distributed, EditSurvivesANetworkCutToOneScorerHost) {
     return s.step() >= 15 || IsTerminal(s);
   }, absl::Seconds(120));
   ASSERT_FALSE(IsTerminal(mid)) << "the edit ended before the fault";
+  const int metrics = cluster.coordinator().metrics_port();
+  const std::map<std::string, std::string> stage1 = {{"stage", "1"}};
+  const double retries_before = std::max(
+      0.0,
+      test_support::ScrapeMetric(metrics, "paintbrush_coordinator_stage_retries_total", stage1));
+  const int loopback = cluster.stage(1)[0]->metrics_port();
+  const double loopback_before = test_support::ScorerCallsServed(loopback, 1);
   RunCommand("ip link set " + host_if + " down", &status);
   ASSERT_EQ(status, 0);
-  absl::SleepFor(absl::Seconds(4));
-  const int during = GetStatus(cluster.client(), id).step();
+  // While the link is down: a call stuck on it runs into its deadline and is retried, and the
+  // edit then goes on (each step that picks the cut replica waits out one deadline).
+  const double retried = test_support::AwaitMetric(
+      metrics, "paintbrush_coordinator_stage_retries_total", stage1,
+      [&](double n) { return n > retries_before; }, absl::Seconds(120));
+  const int at_retry = GetStatus(cluster.client(), id).step();
+  const v1::EditStatus during = AwaitStatus(
+      cluster.client(), id,
+      [&](const v1::EditStatus& s) { return s.step() >= at_retry + 2 || IsTerminal(s); },
+      absl::Seconds(120));
+  const double loopback_during = test_support::ScorerCallsServed(loopback, 1);
   RunCommand("ip link set " + host_if + " up", &status);
   ASSERT_EQ(status, 0);
+  EXPECT_GT(retried, retries_before) << "no stage-1 call was retried while the link was down";
+  EXPECT_GE(during.step(), at_retry + 2) << "the edit stalled while the link was down";
+  EXPECT_GT(loopback_during, loopback_before)
+      << "the loopback replica served nothing during the cut";
   const v1::EditStatus end = AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(300));
   ASSERT_EQ(end.state(), v1::SUCCEEDED) << end.error() << cluster.coordinator().Log();
-  EXPECT_GT(during, mid.step()) << "the edit stalled while the link was down";
   ExpectReferenceResult(EditDir(cluster, id));
   // The cut cost retries on stage 1, and they were counted.
-  const std::string metrics = test_support::HttpGet(cluster.coordinator().metrics_port(), "/metrics");
-  EXPECT_GT(test_support::MetricValue(metrics, "paintbrush_coordinator_stage_retries_total", {{"stage", "1"}}), 0)
-      << metrics;
+  EXPECT_GT(
+      test_support::ScrapeMetric(metrics, "paintbrush_coordinator_stage_retries_total", stage1), 0);
 }
 
 TEST_F(Distributed, EightEditsAtOnceAndCancellingOneLeavesTheOthers) {
@@ -364,6 +414,109 @@ TEST_F(Distributed, EightEditsAtOnceAndCancellingOneLeavesTheOthers) {
   ASSERT_TRUE(cluster.client().List(&context, cancelled, &response).ok());
   ASSERT_EQ(response.edits_size(), 1);
   EXPECT_EQ(response.edits(0).edit_id(), ids[3]);
+}
+
+// A Watch of one edit read to its end on a thread of its own (deadline 120 s, so a stream
+// that never ends fails the test rather than hanging it).
+class Watcher {
+ public:
+  Watcher(v1::EditService::Stub& stub, const std::string& id) {
+    context_.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+    thread_ = std::thread([this, &stub, id] {
+      v1::WatchRequest request;
+      request.set_edit_id(id);
+      auto reader = stub.Watch(&context_, request);
+      for (v1::EditStatus s; reader->Read(&s);) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        seen_.push_back(s);
+        changed_.notify_all();
+      }
+      const grpc::Status status = reader->Finish();
+      std::lock_guard<std::mutex> lock(mutex_);
+      status_ = status;
+      ended_ = true;
+      changed_.notify_all();
+    });
+  }
+  ~Watcher() {
+    context_.TryCancel();
+    thread_.join();
+  }
+  // Waits for the first message; false after `timeout`.
+  bool AwaitFirst(absl::Duration timeout) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    return changed_.wait_for(lock, absl::ToChronoSeconds(timeout), [&] { return !seen_.empty(); });
+  }
+  // Waits for the stream's end; false after `timeout`.
+  bool AwaitEnd(absl::Duration timeout) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    return changed_.wait_for(lock, absl::ToChronoSeconds(timeout), [&] { return ended_; });
+  }
+  std::vector<v1::EditStatus> seen() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return seen_;
+  }
+  grpc::Status status() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return status_;
+  }
+
+ private:
+  grpc::ClientContext context_;
+  std::thread thread_;
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::vector<v1::EditStatus> seen_;
+  grpc::Status status_;
+  bool ended_ = false;
+};
+
+// Cancel while clients are in Watch: each stream ends by itself, its last message the edit's
+// final view (CANCELLED), for an edit that was running and for one still queued behind it.
+TEST_F(Distributed, CancelEndsTheWatchesOfTheEditWithTheCancelledView) {
+  Cluster::Options options;
+  options.replicas_per_stage = 1;
+  options.coordinator_flags = {"--max-running", "1"};
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  constexpr int kLong = 1000;  // far more steps than the test waits for
+  Submit(cluster.client(), TinyEditConfig(kLong, 0), "running");
+  Submit(cluster.client(), TinyEditConfig(kLong, 0), "queued");
+  const v1::EditStatus mid = AwaitStatus(
+      cluster.client(), "running",
+      [](const v1::EditStatus& s) { return s.step() >= 2 || IsTerminal(s); }, absl::Seconds(120));
+  ASSERT_EQ(mid.state(), v1::RUNNING);
+  Watcher running(cluster.client(), "running"), queued(cluster.client(), "queued");
+  ASSERT_TRUE(running.AwaitFirst(absl::Seconds(60)));
+  ASSERT_TRUE(queued.AwaitFirst(absl::Seconds(60)));
+  EXPECT_EQ(running.seen().front().state(), v1::RUNNING);
+  EXPECT_EQ(queued.seen().front().state(), v1::QUEUED);
+
+  for (const char* id : {"queued", "running"}) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    v1::CancelRequest request;
+    request.set_edit_id(id);
+    v1::CancelResponse response;
+    const grpc::Status cancelled = cluster.client().Cancel(&context, request, &response);
+    ASSERT_TRUE(cancelled.ok()) << id << ": " << cancelled.error_message();
+  }
+  for (Watcher* watcher : {&queued, &running}) {
+    ASSERT_TRUE(watcher->AwaitEnd(absl::Seconds(110))) << "a Watch did not end after Cancel";
+    EXPECT_TRUE(watcher->status().ok()) << watcher->status().error_message();
+    const std::vector<v1::EditStatus> seen = watcher->seen();
+    EXPECT_EQ(seen.back().state(), v1::CANCELLED) << seen.back().edit_id();
+    EXPECT_LT(seen.back().step(), kLong);
+    for (size_t i = 0; i + 1 < seen.size(); ++i)
+      EXPECT_FALSE(IsTerminal(seen[i]))
+          << seen.back().edit_id() << ": an end before the last message";
+  }
+  EXPECT_EQ(queued.seen().back().step(), 0);
+  EXPECT_GE(running.seen().back().step(), mid.step());
+  // Get agrees with the streams' last word.
+  EXPECT_EQ(GetStatus(cluster.client(), "running").state(), v1::CANCELLED);
+  EXPECT_EQ(GetStatus(cluster.client(), "queued").state(), v1::CANCELLED);
 }
 
 // An independent client (Python grpcio, messages generated from the .proto files at run time)
