@@ -32,6 +32,7 @@ Exit status: 0 all good, 1 problems (each printed as "FAIL ..."), 77 skipped (a 
 import argparse
 import copy
 import ctypes
+import datetime
 import json
 import math
 import os
@@ -39,7 +40,6 @@ import re
 import select
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -109,10 +109,13 @@ def _die_with_parent():
     _LIBC.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
 
 
-def free_port():
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+def scraped_at(stamp):
+    """Seconds since the epoch of a target's lastScrape (RFC 3339, nanoseconds cut to micro)."""
+    stamp = re.sub(r"(\.\d{6})\d+", r"\1", stamp)
+    try:
+        return datetime.datetime.fromisoformat(stamp).timestamp()
+    except ValueError:
+        return 0.0
 
 
 def http_get(url, timeout=10):
@@ -533,21 +536,29 @@ class Run:
         why, _ = promtool_check_config(path, self.work)
         if why:
             self.problems.append("promtool check config %s: %s" % (path, why))
-        for attempt in range(3):  # the free port may be taken before Prometheus binds it
-            port = free_port()
-            name = "prometheus-%s-%d" % (tag, attempt)
-            proc, _ = self.procs.start(name, [
-                PROMETHEUS, "--config.file=" + path,
-                "--storage.tsdb.path=" + os.path.join(self.work, "tsdb-" + name),
-                "--web.listen-address=127.0.0.1:%d" % port, "--log.level=warn"], None)
-            url = "http://127.0.0.1:%d" % port
-            deadline = time.time() + 30
-            while time.time() < deadline and proc.poll() is None:
+        # Port 0, read back from Prometheus' own "Listening on" log line: no port is picked
+        # before it binds, so none can be taken in between.
+        name = "prometheus-" + tag
+        proc, _ = self.procs.start(name, [
+            PROMETHEUS, "--config.file=" + path,
+            "--storage.tsdb.path=" + os.path.join(self.work, "tsdb-" + name),
+            "--web.listen-address=127.0.0.1:0", "--log.level=info"], None)
+        log = os.path.join(self.work, name + ".log")
+        url = None
+        deadline = time.time() + 60
+        while time.time() < deadline and proc.poll() is None:
+            if url is None:
+                with open(log, errors="replace") as fh:
+                    bound = re.search(r'msg="Listening on" address=127\.0\.0\.1:(\d+)', fh.read())
+                if bound:
+                    url = "http://127.0.0.1:" + bound.group(1)
+            if url is not None:
                 try:
                     http_get(url + "/-/ready", timeout=2)
                     return Prometheus(url)
                 except OSError:
-                    time.sleep(0.3)
+                    pass
+            time.sleep(0.3)
         raise RuntimeError("Prometheus did not become ready:\n" + self.procs.logs())
 
     def target_problems(self, prometheus, wait_s=45):
@@ -609,7 +620,15 @@ class Run:
         query = 'paintbrush_coordinator_edits{state="succeeded"} == 1'
         while time.time() < deadline and not self.prometheus.api("query", query=query)["result"]:
             time.sleep(0.5)
-        time.sleep(2)  # and the last scorer and renderer scrapes after it
+        # ... and has scraped every process once more since, so the scorer and renderer totals
+        # it holds are the final ones.
+        seen_end = time.time()
+        while time.time() < deadline:
+            targets = self.prometheus.api("targets", state="active")["activeTargets"]
+            up = [t for t in targets if t["health"] == "up"]
+            if up and all(scraped_at(t["lastScrape"]) > seen_end for t in up):
+                break
+            time.sleep(0.5)
 
     def scrape(self):
         """Each process's /metrics: promtool's lint, the names, and values the edit implies."""

@@ -1494,13 +1494,14 @@ def main():
         print("SKIP: PyYAML is not installed (Debian: python3-yaml)")
         return SKIP
     if shutil.which("kubectl") is None:
-        print("SKIP: kubectl is not installed (needed for `kubectl kustomize`)")
+        print("SKIP: kubectl is not installed (needed for `kubectl kustomize`; tools/setup "
+              "installs one with kustomize v5)")
         return SKIP
     kustomize = kustomize_version()
     if kustomize < (5,):
         # Debian's kubernetes-client 1.20 bundles kustomize 2, which lacks `labels` and more.
-        print("SKIP: kubectl bundles kustomize %s; these kustomizations need v5 or later"
-              % ".".join(map(str, kustomize)))
+        print("SKIP: kubectl bundles kustomize %s; these kustomizations need v5 or later "
+              "(kubectl 1.27+; tools/setup installs one)" % ".".join(map(str, kustomize)))
         return SKIP
     try:
         validator = load_validator(opts.shared)
