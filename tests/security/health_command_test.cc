@@ -9,6 +9,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <memory>
 #include <string>
@@ -44,8 +45,15 @@ struct Outcome {
   std::string output;  // stdout and stderr
 };
 
-// Runs `paintbrush health FLAGS...`.
-Outcome Health(const std::vector<std::string>& flags) {
+// Runs `paintbrush health FLAGS...`. A probe gets 60 s (unless FLAGS set --timeout-ms), so a
+// loaded machine cannot fail one that should pass; those meant to fail do so at once
+// (UNAVAILABLE, NOT_SERVING, bad flags).
+Outcome Health(std::vector<std::string> flags) {
+  const auto has = [&flags](const char* flag) {
+    return std::find(flags.begin(), flags.end(), flag) != flags.end();
+  };
+  if (has("--address") && !has("--timeout-ms"))
+    flags.insert(flags.end(), {"--timeout-ms", "60000"});
   Outcome outcome;
   outcome.output = RunCommand(
       absl::StrCat(PB_BINARY_DIR "/paintbrush health '", absl::StrJoin(flags, "' '"), "'"),

@@ -53,11 +53,13 @@ class ScorerTlsTest : public ::testing::Test {
     target_ = absl::StrCat("127.0.0.1:", *port);
   }
 
-  // A refused handshake looks like an unreachable scorer, waited for until connect_timeout.
-  absl::StatusOr<std::unique_ptr<CascadeStage>> Connect(const TlsOptions& tls) {
+  // A refused handshake looks like an unreachable scorer, waited for until connect_timeout:
+  // short where a refusal is expected, ample (a loaded machine) where a connection is.
+  absl::StatusOr<std::unique_ptr<CascadeStage>> Connect(
+      const TlsOptions& tls, absl::Duration connect_timeout = absl::Seconds(30)) {
     ClientOptions options;
     options.tls = tls;
-    options.connect_timeout = absl::Seconds(1);
+    options.connect_timeout = connect_timeout;
     return ConnectScorer(target_, options);
   }
 
@@ -67,7 +69,7 @@ class ScorerTlsTest : public ::testing::Test {
   void ExpectRefused(const TlsOptions& refused, const std::string& hint, const std::string& reason,
                      const TlsOptions& admitted) {
     test::GrpcLog log;
-    absl::StatusOr<std::unique_ptr<CascadeStage>> remote = Connect(refused);
+    absl::StatusOr<std::unique_ptr<CascadeStage>> remote = Connect(refused, absl::Seconds(1));
     EXPECT_TRUE(absl::IsDeadlineExceeded(remote.status())) << remote.status();
     EXPECT_THAT(remote.status().message(),
                 AllOf(HasSubstr(absl::StrCat("scorer ", target_, ": no ready scorer within 1s")),
@@ -105,7 +107,7 @@ TEST_F(ScorerTlsTest, ServerOnlyTlsTakesClientsWithoutCertificates) {
   EXPECT_TRUE((*remote)->Score(Request()).ok());
 }
 
-// In the refusals below the server's OpenSSL reason is what tells them from a wrong address.
+// In the refusals below, the OpenSSL reason gRPC logs is what tells them from a wrong address.
 TEST_F(ScorerTlsTest, PlaintextClientCannotTalkToTlsServer) {
   Start(Certificates().Server(/*mutual=*/false));
   ExpectRefused(TlsOptions{}, "or it serves TLS to this plaintext client", "wrong version number",
@@ -146,7 +148,7 @@ TEST_F(ScorerTlsTest, AddressListNeedsTheServersName) {
   const std::string list = absl::StrCat("ipv4:", target_, ",", target_);
   ClientOptions options;
   options.tls = Certificates().Client(/*with_cert=*/true);
-  options.connect_timeout = absl::Seconds(5);
+  options.connect_timeout = absl::Seconds(30);
   absl::StatusOr<std::unique_ptr<CascadeStage>> unnamed = ConnectScorer(list, options);
   EXPECT_TRUE(absl::IsInvalidArgument(unnamed.status())) << unnamed.status();
   EXPECT_THAT(unnamed.status().message(), HasSubstr("server_name"));

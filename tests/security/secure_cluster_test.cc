@@ -125,6 +125,9 @@ TEST(SecureClusterTest, EditRunsOverMutualTlsWithBearerToken) {
                &status);
   EXPECT_NE(status, 0) << plaintext;
   EXPECT_THAT(plaintext, HasSubstr("WARNING: sending the bearer token in plaintext"));
+  // The client only saw its deadline pass; the coordinator logged why it dropped the
+  // connection (TLS expected, something else came), which a wrong address would not leave.
+  EXPECT_THAT(coordinator.Log(), HasSubstr("wrong version number")) << plaintext;
 }
 
 // A command line every process must refuse at start, before it starts anything: `paintbrush
