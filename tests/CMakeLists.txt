@@ -8,6 +8,7 @@ add_library(pb_test_support STATIC
   support/child_process.cc
   support/loopback.cc
   support/prometheus_text.cc
+  support/replica_failover.cc
 )
 target_include_directories(pb_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(pb_test_support PUBLIC GTest::gtest absl::strings absl::time)

@@ -2,8 +2,8 @@
 // renderers, a coordinator. An edit run through them gives the files of the same edit run in one
 // process, also when a scorer replica, the renderer or the coordinator is SIGKILLed mid-edit;
 // many edits run at once, Cancel stops one, bad specs are refused at Submit.
-#include <gtest/gtest.h>
 #include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -20,6 +20,7 @@
 #include "tests/distributed/cluster_util.h"
 #include "tests/support/loopback.h"
 #include "tests/support/prometheus_text.h"
+#include "tests/support/replica_failover.h"
 #include "tests/support/run_command.h"
 #include "tests/support/scratch_dir.h"
 
@@ -170,19 +171,8 @@ TEST_F(Distributed, EditSurvivesScorerReplicaKills) {
                                                    cluster.stage(2)[0].get()};
   cluster.coordinator().Signal(SIGSTOP);
   double at_kill[2];
-  for (int s = 0; s < 2; ++s) {
-    EXPECT_GT(test_support::ScorerCallsServed(victims[s]->metrics_port(), s + 1), 0)
-        << "stage " << s + 1 << ": the replica to kill served none of the edit";
-    victims[s]->Signal(SIGKILL);
-    EXPECT_EQ(victims[s]->AwaitExit(absl::Seconds(60)), test_support::ProcessEnd::Killed(SIGKILL));
-    // What the survivor still had in flight is answered, so its count holds until the
-    // coordinator goes on.
-    EXPECT_EQ(test_support::AwaitMetric(
-                  survivors[s]->metrics_port(), "paintbrush_scorer_pending_requests", {},
-                  [](double n) { return n == 0; }, absl::Seconds(60)),
-              0);
-    at_kill[s] = test_support::ScorerCallsServed(survivors[s]->metrics_port(), s + 1);
-  }
+  for (int s = 0; s < 2; ++s)
+    at_kill[s] = test_support::KillScorerReplica(*victims[s], *survivors[s], s + 1, 0);
   cluster.coordinator().Signal(SIGCONT);
   const v1::EditStatus end = AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(180));
   ASSERT_EQ(end.state(), v1::SUCCEEDED) << end.error() << cluster.coordinator().Log();

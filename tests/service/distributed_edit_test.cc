@@ -17,6 +17,7 @@
 #include "tests/service/service_test_util.h"
 #include "tests/support/child_process.h"
 #include "tests/support/prometheus_text.h"
+#include "tests/support/replica_failover.h"
 #include "tests/support/run_command.h"
 
 extern char** environ;
@@ -135,19 +136,8 @@ TEST_F(DistributedEdit, RemoteScorersGiveTheLocalResultAndSurviveAReplicaKill) {
   ASSERT_EQ(kill(edit, SIGSTOP), 0);
   ASSERT_FALSE(fs::exists(dir_ / "faulty" / "edit.json")) << "the edit ended before the fault";
   double at_kill[2];
-  for (int s = 0; s < 2; ++s) {
-    EXPECT_GT(served(victims[s], s + 1), before_edit[s])
-        << "stage " << s + 1 << ": the replica to kill served none of this edit";
-    victims[s]->Signal(SIGKILL);
-    EXPECT_EQ(victims[s]->AwaitExit(absl::Seconds(60)), test_support::ProcessEnd::Killed(SIGKILL));
-    // Whatever the survivor still had in flight is answered, so its count holds until the edit
-    // goes on.
-    EXPECT_EQ(test_support::AwaitMetric(
-                  survivors[s]->metrics_port(), "paintbrush_scorer_pending_requests", {},
-                  [](double n) { return n == 0; }, absl::Seconds(60)),
-              0);
-    at_kill[s] = served(survivors[s], s + 1);
-  }
+  for (int s = 0; s < 2; ++s)
+    at_kill[s] = test_support::KillScorerReplica(*victims[s], *survivors[s], s + 1, before_edit[s]);
   std::move(resume).Invoke();
   ASSERT_EQ(WaitExit(edit), 0);
   ExpectSameOutputs("local", "faulty");
