@@ -3,6 +3,9 @@ add_library(pb_geometry STATIC
   mesh.cc
   obj_loader.cc
   gltf_loader.cc
+  gltf_document.cc
+  gltf_files.cc
+  gltf_compression.cc
   builtin_meshes.cc
   uv_atlas.cc
   atlas_packing.cc
@@ -14,7 +17,8 @@ add_library(pb_geometry STATIC
   texture_export.cc
   prior_dataset.cc
 )
-target_link_libraries(pb_geometry PUBLIC pb_common PRIVATE TinyGLTF::TinyGLTF PkgConfig::STB Threads::Threads)
+target_link_libraries(pb_geometry PUBLIC pb_common PRIVATE TinyGLTF::TinyGLTF PkgConfig::STB Threads::Threads
+  nlohmann_json::nlohmann_json draco::draco meshoptimizer::meshoptimizer)
 
 # Neural half (LibTorch): the three fields, branch renders, Apply, checkpoints, texture export.
 add_library(pb_model STATIC

@@ -7,16 +7,21 @@
 #include <cmath>
 #include <cstring>
 #include <exception>
-#include <filesystem>
 #include <limits>
+#include <optional>
 #include <string>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/types/span.h"
 #include "common/image_io.h"
 #include "common/rng.h"
+#include "renderer/gltf_compression.h"
+#include "renderer/gltf_document.h"
+#include "renderer/gltf_files.h"
 #include "renderer/mesh.h"
 #include "renderer/mesh_loaders.h"
 
@@ -206,14 +211,23 @@ struct PrimitiveData {
   std::vector<uint32_t> indices;  // one per triangle corner
 };
 
+// Where a primitive's UVs come from: the TEXCOORD set its base colour texture reads, and
+// that texture's KHR_texture_transform, baked into the UVs.
+struct UvSource {
+  std::string attribute = "TEXCOORD_0";
+  const TextureTransform* transform = nullptr;
+};
+
+int Components(int type) { return tinygltf::GetNumComponentsInType(uint32_t(type)); }
+
 class GltfReader {
  public:
-  GltfReader(std::string path, const tinygltf::Model& model, const LoadOptions& options)
-      : path_(std::move(path)), model_(model), options_(options) {}
+  GltfReader(std::string path, const tinygltf::Model& model, const GltfDocument& doc,
+             const LoadOptions& options)
+      : path_(std::move(path)), model_(model), doc_(doc), options_(options) {}
 
   absl::StatusOr<Mesh> Read() {
     mesh_.source = path_;
-    RETURN_IF_ERROR(CheckExtensions());
     RETURN_IF_ERROR(VisitScene());
     if (mesh_.faces.empty())
       return absl::InvalidArgumentError(absl::StrCat(path_, ": no triangles in the scene (",
@@ -235,13 +249,22 @@ class GltfReader {
     return absl::InvalidArgumentError(absl::StrCat(path_, ": ", field, ": ", message));
   }
 
-  absl::Status CheckExtensions() const {
-    for (const std::string& ext : model_.extensionsRequired) {
-      // Compressed geometry would silently read as garbage; other extensions only add looks.
-      if (ext == "KHR_draco_mesh_compression" || ext == "EXT_meshopt_compression")
-        return Error("extensionsRequired", absl::StrCat("'", ext, "' is not supported"));
-    }
-    return absl::OkStatus();
+  // The bytes of bufferViews[index], bounds checked.
+  absl::StatusOr<absl::Span<const unsigned char>> ViewBytes(int index,
+                                                            const std::string& field) const {
+    if (index < 0 || size_t(index) >= model_.bufferViews.size())
+      return Error(field, absl::StrCat("bufferView ", index, " is missing or out of range (",
+                                       model_.bufferViews.size(), " bufferViews)"));
+    const tinygltf::BufferView& bv = model_.bufferViews[index];
+    const std::string bv_name = absl::StrCat("bufferViews[", index, "]");
+    if (bv.buffer < 0 || size_t(bv.buffer) >= model_.buffers.size())
+      return Error(bv_name + ".buffer", absl::StrCat("buffer ", bv.buffer, " is out of range"));
+    const std::vector<unsigned char>& buffer = model_.buffers[bv.buffer].data;
+    if (bv.byteLength > buffer.size() || bv.byteOffset > buffer.size() - bv.byteLength)
+      return Error(bv_name,
+                   absl::StrCat("offset ", bv.byteOffset, " + length ", bv.byteLength,
+                                " exceeds buffers[", bv.buffer, "] (", buffer.size(), " bytes)"));
+    return absl::MakeConstSpan(buffer.data() + bv.byteOffset, bv.byteLength);
   }
 
   absl::StatusOr<AccessorView> View(int index, int type, const std::string& field) const {
@@ -258,19 +281,10 @@ class GltfReader {
     if (component_size <= 0 || acc.componentType == TINYGLTF_COMPONENT_TYPE_DOUBLE ||
         acc.componentType == TINYGLTF_COMPONENT_TYPE_INT)
       return Error(name + ".componentType", absl::StrCat("invalid value ", acc.componentType));
-    if (acc.bufferView < 0 || size_t(acc.bufferView) >= model_.bufferViews.size())
-      return Error(name + ".bufferView",
-                   absl::StrCat("bufferView ", acc.bufferView, " is missing or out of range (",
-                                model_.bufferViews.size(), " bufferViews)"));
+    ASSIGN_OR_RETURN(const absl::Span<const unsigned char> bytes,
+                     ViewBytes(acc.bufferView, name + ".bufferView"));
     const tinygltf::BufferView& bv = model_.bufferViews[acc.bufferView];
     const std::string bv_name = absl::StrCat("bufferViews[", acc.bufferView, "]");
-    if (bv.buffer < 0 || size_t(bv.buffer) >= model_.buffers.size())
-      return Error(bv_name + ".buffer", absl::StrCat("buffer ", bv.buffer, " is out of range"));
-    const size_t buffer_size = model_.buffers[bv.buffer].data.size();
-    if (bv.byteLength > buffer_size || bv.byteOffset > buffer_size - bv.byteLength)
-      return Error(bv_name,
-                   absl::StrCat("offset ", bv.byteOffset, " + length ", bv.byteLength,
-                                " exceeds buffers[", bv.buffer, "] (", buffer_size, " bytes)"));
     const int stride = acc.ByteStride(bv);
     const int components = tinygltf::GetNumComponentsInType(uint32_t(acc.type));
     const size_t element = size_t(component_size) * components;
@@ -288,7 +302,7 @@ class GltfReader {
                                   bv.byteLength, " bytes)"));
     }
     AccessorView view;
-    view.data = model_.buffers[bv.buffer].data.data() + bv.byteOffset + acc.byteOffset;
+    view.data = bytes.data() + acc.byteOffset;
     view.stride = size_t(stride);
     view.count = acc.count;
     view.component_type = acc.componentType;
@@ -435,45 +449,137 @@ class GltfReader {
     return absl::OkStatus();
   }
 
-  absl::StatusOr<PrimitiveData> ReadPrimitive(const tinygltf::Primitive& prim,
+  absl::StatusOr<UvSource> UvSourceFor(int material) const {
+    UvSource source;
+    if (material < 0) return source;
+    const tinygltf::TextureInfo& info =
+        model_.materials[material].pbrMetallicRoughness.baseColorTexture;
+    if (info.index < 0) return source;
+    int set = info.texCoord;
+    if (const auto it = doc_.base_color_transforms.find(material);
+        it != doc_.base_color_transforms.end()) {
+      source.transform = &it->second;
+      if (it->second.tex_coord >= 0) set = it->second.tex_coord;
+    }
+    if (set < 0)
+      return Error(absl::StrCat("materials[", material,
+                                "].pbrMetallicRoughness.baseColorTexture.texCoord"),
+                   absl::StrCat(set, " is negative"));
+    source.attribute = absl::StrCat("TEXCOORD_", set);
+    return source;
+  }
+
+  // Decodes a KHR_draco_mesh_compression primitive's compressed attributes and triangles;
+  // nullopt for an uncompressed primitive.
+  absl::StatusOr<std::optional<DracoGeometry>> DecodeDraco(int mesh_index, int prim_index,
+                                                           const std::vector<std::string>& wanted,
+                                                           const std::string& field) const {
+    const auto it = doc_.draco.find({mesh_index, prim_index});
+    if (it == doc_.draco.end()) return std::nullopt;
+    const DracoPrimitive& draco = it->second;
+    const tinygltf::Primitive& prim = model_.meshes[mesh_index].primitives[prim_index];
+    const std::string ext = field + ".extensions.KHR_draco_mesh_compression";
+    // The declared index count bounds the work before the bitstream is trusted.
+    if (draco.indices >= 0 && size_t(draco.indices) < model_.accessors.size() &&
+        int64_t(model_.accessors[draco.indices].count / 3) > options_.max_faces)
+      return absl::ResourceExhaustedError(absl::StrCat(
+          path_, ": ", field, ".indices: ", model_.accessors[draco.indices].count / 3,
+          " triangles, more than ", options_.max_faces, " (LoadOptions.max_faces)"));
+    ASSIGN_OR_RETURN(const absl::Span<const unsigned char> bytes,
+                     ViewBytes(draco.buffer_view, ext + ".bufferView"));
+    std::vector<DracoAttributeRequest> requests;
+    for (const std::string& name : wanted) {
+      const auto id = draco.attributes.find(name);
+      const auto accessor = prim.attributes.find(name);
+      if (id == draco.attributes.end() || accessor == prim.attributes.end()) continue;
+      if (accessor->second < 0 || size_t(accessor->second) >= model_.accessors.size())
+        return Error(field + ".attributes." + name,
+                     absl::StrCat("accessor index ", accessor->second, " is out of range (",
+                                  model_.accessors.size(), " accessors)"));
+      requests.push_back({name, id->second, Components(model_.accessors[accessor->second].type)});
+    }
+    absl::StatusOr<DracoGeometry> decoded = DecodeDracoMesh(bytes.data(), bytes.size(), requests);
+    if (!decoded.ok())
+      return absl::Status(decoded.status().code(),
+                          absl::StrCat(path_, ": ", ext, ": ", decoded.status().message()));
+    return std::optional<DracoGeometry>(*std::move(decoded));
+  }
+
+  // A float attribute from the Draco data when it holds it, else from its accessor; empty
+  // when the primitive lacks it. Every value must be finite.
+  absl::StatusOr<std::vector<float>> ReadAttribute(const tinygltf::Primitive& prim,
+                                                   const std::string& name, int type,
+                                                   const std::optional<DracoGeometry>& draco,
+                                                   const std::string& field) const {
+    const auto it = prim.attributes.find(name);
+    if (it == prim.attributes.end()) return std::vector<float>();
+    const std::string f = field + ".attributes." + name;
+    if (draco.has_value())
+      if (const auto d = draco->attributes.find(name); d != draco->attributes.end()) {
+        if (model_.accessors[it->second].type != type)
+          return Error(absl::StrCat("accessors[", it->second, "].type"),
+                       absl::StrCat("is ", TypeName(model_.accessors[it->second].type), ", but ",
+                                    f, " needs ", TypeName(type)));
+        for (size_t i = 0; i < d->second.size(); ++i)
+          if (!std::isfinite(d->second[i]))
+            return Error(f, absl::StrCat("Draco value ", i, " is not finite"));
+        return d->second;
+      }
+    return ReadFloats(it->second, type, f);
+  }
+
+  absl::StatusOr<PrimitiveData> ReadPrimitive(int mesh_index, int prim_index,
                                               const std::string& field) const {
+    const tinygltf::Primitive& prim = model_.meshes[mesh_index].primitives[prim_index];
+    ASSIGN_OR_RETURN(const UvSource uv_source, UvSourceFor(prim.material));
+    ASSIGN_OR_RETURN(const std::optional<DracoGeometry> draco,
+                     DecodeDraco(mesh_index, prim_index,
+                                 {"POSITION", "NORMAL", uv_source.attribute}, field));
     PrimitiveData data;
-    const auto attribute = [&](const char* name) {
-      const auto it = prim.attributes.find(name);
-      return it == prim.attributes.end() ? -1 : it->second;
-    };
-    const int pos = attribute("POSITION");
-    if (pos < 0) return Error(field + ".attributes.POSITION", "is missing");
+    if (prim.attributes.count("POSITION") == 0)
+      return Error(field + ".attributes.POSITION", "is missing");
     ASSIGN_OR_RETURN(const std::vector<float> p,
-                     ReadFloats(pos, TINYGLTF_TYPE_VEC3, field + ".attributes.POSITION"));
+                     ReadAttribute(prim, "POSITION", TINYGLTF_TYPE_VEC3, draco, field));
     const size_t n = p.size() / 3;
     for (size_t i = 0; i < n; ++i) data.positions.push_back({p[3 * i], p[3 * i + 1], p[3 * i + 2]});
 
-    if (const int nrm = attribute("NORMAL"); nrm >= 0) {
-      const std::string f = field + ".attributes.NORMAL";
-      ASSIGN_OR_RETURN(const std::vector<float> v, ReadFloats(nrm, TINYGLTF_TYPE_VEC3, f));
-      if (v.size() / 3 != n)
-        return Error(f, absl::StrCat(v.size() / 3, " normals for ", n, " positions"));
-      for (size_t i = 0; i < n; ++i) data.normals.push_back({v[3 * i], v[3 * i + 1], v[3 * i + 2]});
-    }
-    if (const int tex = attribute("TEXCOORD_0"); tex >= 0) {
-      const std::string f = field + ".attributes.TEXCOORD_0";
-      ASSIGN_OR_RETURN(const std::vector<float> v, ReadFloats(tex, TINYGLTF_TYPE_VEC2, f));
-      if (v.size() / 2 != n)
-        return Error(f, absl::StrCat(v.size() / 2, " texcoords for ", n, " positions"));
+    ASSIGN_OR_RETURN(const std::vector<float> normals,
+                     ReadAttribute(prim, "NORMAL", TINYGLTF_TYPE_VEC3, draco, field));
+    if (!normals.empty() && normals.size() / 3 != n)
+      return Error(field + ".attributes.NORMAL",
+                   absl::StrCat(normals.size() / 3, " normals for ", n, " positions"));
+    for (size_t i = 0; i < normals.size() / 3; ++i)
+      data.normals.push_back({normals[3 * i], normals[3 * i + 1], normals[3 * i + 2]});
+
+    ASSIGN_OR_RETURN(const std::vector<float> uvs,
+                     ReadAttribute(prim, uv_source.attribute, TINYGLTF_TYPE_VEC2, draco, field));
+    const std::string uv_field = field + ".attributes." + uv_source.attribute;
+    if (!uvs.empty() && uvs.size() / 2 != n)
+      return Error(uv_field, absl::StrCat(uvs.size() / 2, " texcoords for ", n, " positions"));
+    for (size_t i = 0; i < uvs.size() / 2; ++i) {
+      Vec2 uv{uvs[2 * i], uvs[2 * i + 1]};
+      if (uv_source.transform != nullptr) uv = uv_source.transform->Apply(uv);
+      if (!std::isfinite(uv.x) || !std::isfinite(uv.y))
+        return Error(uv_field,
+                     absl::StrCat("element ", i, " is not finite after KHR_texture_transform"));
       // glTF puts v = 0 at the top of the image, OBJ (and Mesh) at the bottom.
-      for (size_t i = 0; i < n; ++i) data.uvs.push_back({v[2 * i], 1.f - v[2 * i + 1]});
+      data.uvs.push_back({uv.x, 1.f - uv.y});
     }
-    if (prim.indices >= 0) {
-      ASSIGN_OR_RETURN(data.indices, ReadIndices(prim.indices, field + ".indices"));
-      for (size_t i = 0; i < data.indices.size(); ++i)
-        if (data.indices[i] >= n)
-          return Error(field + ".indices", absl::StrCat("index ", data.indices[i], " at position ",
-                                                        i, " is out of range (", n, " vertices)"));
+
+    std::string index_field = field + ".indices";
+    if (draco.has_value()) {
+      data.indices = draco->indices;
+      index_field = field + ".extensions.KHR_draco_mesh_compression";
+    } else if (prim.indices >= 0) {
+      ASSIGN_OR_RETURN(data.indices, ReadIndices(prim.indices, index_field));
     } else {
       data.indices.resize(n);
       for (size_t i = 0; i < n; ++i) data.indices[i] = uint32_t(i);
     }
+    for (size_t i = 0; i < data.indices.size(); ++i)
+      if (data.indices[i] >= n)
+        return Error(index_field, absl::StrCat("index ", data.indices[i], " at position ", i,
+                                               " is out of range (", n, " vertices)"));
     return data;
   }
 
@@ -491,7 +597,11 @@ class GltfReader {
     if (prim.material < -1 || prim.material >= int(model_.materials.size()))
       return Error(field + ".material", absl::StrCat(prim.material, " is out of range (",
                                                      model_.materials.size(), " materials)"));
-    ASSIGN_OR_RETURN(const PrimitiveData data, ReadPrimitive(prim, field));
+    if (doc_.draco.count({mesh_index, prim_index}) > 0 && mode != TINYGLTF_MODE_TRIANGLES)
+      return Error(field + ".mode", absl::StrCat("is ", mode,
+                                                 "; KHR_draco_mesh_compression primitives are "
+                                                 "read as TRIANGLES (4) only"));
+    ASSIGN_OR_RETURN(const PrimitiveData data, ReadPrimitive(mesh_index, prim_index, field));
 
     const std::vector<uint32_t>& idx = data.indices;
     std::vector<std::array<uint32_t, 3>> tris;
@@ -541,7 +651,8 @@ class GltfReader {
 
   void FinishAttributes() {
     for (const Vec3& uv : uv3_) mesh_.uvs.push_back({uv.x, uv.y});
-    AdoptFaceAttributes(mesh_, std::move(uv_faces_), std::move(normal_faces_), path_, "TEXCOORD_0");
+    AdoptFaceAttributes(mesh_, std::move(uv_faces_), std::move(normal_faces_), path_,
+                        "texture coordinates");
   }
 
   absl::Status ApplyMaterial() {
@@ -562,10 +673,6 @@ class GltfReader {
     if (size_t(tex) >= model_.textures.size())
       return Error(field + ".baseColorTexture.index",
                    absl::StrCat(tex, " is out of range (", model_.textures.size(), " textures)"));
-    if (pbr.baseColorTexture.texCoord != 0)
-      mesh_.warnings.push_back(absl::StrCat(path_, ": ", field,
-                                            ".baseColorTexture uses a TEXCOORD other than 0; "
-                                            "TEXCOORD_0 is used"));
     const int source = model_.textures[tex].source;
     if (source < -1 || source >= int(model_.images.size()))
       return Error(absl::StrCat("textures[", tex, "].source"),
@@ -593,6 +700,7 @@ class GltfReader {
 
   const std::string path_;
   const tinygltf::Model& model_;
+  const GltfDocument& doc_;
   const LoadOptions& options_;
   Mesh mesh_;
   Welder positions_, normals_, uvs_;
@@ -601,39 +709,96 @@ class GltfReader {
   std::vector<int> used_materials_;
 };
 
+// Replaces every EXT_meshopt_compression bufferView by its decoded bytes, in a buffer of its
+// own, so that accessors read it like any other view. The decoded total is held to
+// LoadOptions.max_file_bytes.
+absl::Status ExpandMeshopt(const std::string& path, const GltfDocument& doc,
+                           const LoadOptions& options, tinygltf::Model* model) {
+  for (int b : doc.fallback_buffers)
+    if (size_t(b) < model->buffers.size()) model->buffers[b].data.clear();
+  const uint64_t budget = uint64_t(std::max<int64_t>(options.max_file_bytes, 0));
+  uint64_t decoded_total = 0;
+  for (const auto& [index, ext] : doc.meshopt) {
+    const std::string field =
+        absl::StrCat(path, ": bufferViews[", index, "].extensions.EXT_meshopt_compression");
+    if (size_t(index) >= model->bufferViews.size()) continue;  // both read the same array
+    if (ext.buffer < 0 || size_t(ext.buffer) >= model->buffers.size())
+      return absl::InvalidArgumentError(absl::StrCat(
+          field, ".buffer: ", ext.buffer, " is out of range (", model->buffers.size(), " buffers)"));
+    const std::vector<unsigned char>& source = model->buffers[ext.buffer].data;
+    if (ext.byte_length > source.size() || ext.byte_offset > source.size() - ext.byte_length)
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ": offset ", ext.byte_offset, " + length ", ext.byte_length,
+                       " exceeds buffers[", ext.buffer, "] (", source.size(), " bytes)"));
+    const uint64_t stride = ext.stream.byte_stride;
+    if (stride > 0 && ext.stream.count > (budget - decoded_total) / stride)
+      return absl::ResourceExhaustedError(
+          absl::StrCat(field, ": ", ext.stream.count, " elements of ", stride,
+                       " bytes decode to more than LoadOptions.max_file_bytes (", budget,
+                       " bytes, all views together)"));
+    absl::StatusOr<std::vector<unsigned char>> decoded = DecodeMeshoptStream(
+        ext.stream, source.data() + ext.byte_offset, size_t(ext.byte_length));
+    if (!decoded.ok())
+      return absl::Status(decoded.status().code(),
+                          absl::StrCat(field, ": ", decoded.status().message()));
+    decoded_total += decoded->size();
+    tinygltf::Buffer buffer;
+    buffer.data = *std::move(decoded);
+    model->buffers.push_back(std::move(buffer));  // `source` is not used past this point
+    tinygltf::BufferView& view = model->bufferViews[index];
+    view.buffer = int(model->buffers.size()) - 1;
+    view.byteOffset = 0;
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::StatusOr<Mesh> LoadGltf(const std::string& path, const LoadOptions& options) {
   ASSIGN_OR_RETURN(const std::string bytes, ReadMeshFile(path, options.max_file_bytes));
-  if (bytes.size() > std::numeric_limits<unsigned int>::max())
+  absl::StatusOr<GltfDocument> doc = ReadGltfDocument(bytes);
+  if (!doc.ok())
+    return absl::Status(doc.status().code(), absl::StrCat(path, ": ", doc.status().message()));
+  const std::string& parsed = doc->rewritten.empty() ? bytes : doc->rewritten;
+  if (parsed.size() > std::numeric_limits<unsigned int>::max())
     return absl::ResourceExhaustedError(
         absl::StrCat(path, ": glTF files over 4 GiB are not supported"));
   tinygltf::Model model;
   tinygltf::TinyGLTF parser;
   ImageCapture capture{&model, options.load_textures};
   parser.SetImageLoader(CaptureImage, &capture);
+  GltfFileAccess files(path, options, doc->uris);
+  parser.SetFsCallbacks(files.Callbacks());
   std::string err, warn;
-  const std::string base_dir = std::filesystem::path(path).parent_path().string();
-  const bool binary = bytes.size() >= 4 && bytes.compare(0, 4, "glTF") == 0;
   bool ok = false;
   try {
-    ok = binary ? parser.LoadBinaryFromMemory(&model, &err, &warn,
-                                              reinterpret_cast<const unsigned char*>(bytes.data()),
-                                              static_cast<unsigned int>(bytes.size()), base_dir)
-                : parser.LoadASCIIFromString(&model, &err, &warn, bytes.data(),
-                                             static_cast<unsigned int>(bytes.size()), base_dir);
+    // No base folder: the callbacks resolve each URI themselves (GltfFileAccess).
+    ok = doc->binary
+             ? parser.LoadBinaryFromMemory(&model, &err, &warn,
+                                           reinterpret_cast<const unsigned char*>(parsed.data()),
+                                           static_cast<unsigned int>(parsed.size()), "")
+             : parser.LoadASCIIFromString(&model, &err, &warn, parsed.data(),
+                                          static_cast<unsigned int>(parsed.size()), "");
   } catch (const std::exception& e) {
     // tinygltf's JSON layer may throw on some malformed input; keep it inside this module.
     err = e.what();
   }
+  // A refused URI fails the load even where tinygltf only warned (images).
+  if (!files.failure().ok())
+    return absl::Status(files.failure().code(),
+                        absl::StrCat(path, ": ", files.failure().message()));
   if (!ok) {
     while (!err.empty() && (err.back() == '\n' || err.back() == ' ')) err.pop_back();
-    return absl::InvalidArgumentError(absl::StrCat(path, ": invalid ", binary ? "GLB" : "glTF",
+    return absl::InvalidArgumentError(absl::StrCat(path, ": invalid ", doc->binary ? "GLB" : "glTF",
                                                    ": ", err.empty() ? "parse error" : err));
   }
-  ASSIGN_OR_RETURN(Mesh mesh, GltfReader(path, model, options).Read());
+  RETURN_IF_ERROR(ExpandMeshopt(path, *doc, options, &model));
+  ASSIGN_OR_RETURN(Mesh mesh, GltfReader(path, model, *doc, options).Read());
+  std::vector<std::string> warnings;
   while (!warn.empty() && warn.back() == '\n') warn.pop_back();
-  if (!warn.empty()) mesh.warnings.insert(mesh.warnings.begin(), absl::StrCat(path, ": ", warn));
+  if (!warn.empty()) warnings.push_back(absl::StrCat(path, ": ", warn));
+  for (const std::string& w : doc->warnings) warnings.push_back(absl::StrCat(path, ": ", w));
+  mesh.warnings.insert(mesh.warnings.begin(), warnings.begin(), warnings.end());
   return mesh;
 }
 

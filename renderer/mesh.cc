@@ -4,12 +4,12 @@
 #include <cctype>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <system_error>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "common/atomic_file.h"
 #include "renderer/mesh_loaders.h"
 
 namespace pb {
@@ -75,16 +75,67 @@ std::string LowerExtension(const std::string& path) {
 }  // namespace
 
 absl::StatusOr<std::string> ReadMeshFile(const std::string& path, int64_t max_bytes) {
+  namespace fs = std::filesystem;
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec))
+  const fs::file_status status = fs::status(path, ec);
+  if (status.type() == fs::file_type::not_found)
     return absl::NotFoundError(absl::StrCat(path, ": mesh file not found"));
-  const uintmax_t size = std::filesystem::file_size(path, ec);
   if (ec) return absl::NotFoundError(absl::StrCat(path, ": cannot stat: ", ec.message()));
-  if (size > uintmax_t(std::max<int64_t>(max_bytes, 0)))
-    return absl::ResourceExhaustedError(absl::StrCat(path, ": file is ", size,
+  if (fs::is_directory(status))
+    return absl::InvalidArgumentError(absl::StrCat(path, ": is a directory, not a mesh file"));
+  if (!fs::is_regular_file(status))
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": is not a regular file (a device, pipe or socket)"));
+  const uintmax_t size = fs::file_size(path, ec);
+  if (ec) return absl::NotFoundError(absl::StrCat(path, ": cannot stat: ", ec.message()));
+  const uintmax_t limit = uintmax_t(std::max<int64_t>(max_bytes, 0));
+  const auto too_big = [&](uintmax_t bytes) {
+    return absl::ResourceExhaustedError(absl::StrCat(path, ": file is ", bytes,
                                                      " bytes, over the limit of ", max_bytes,
                                                      " (LoadOptions.max_file_bytes)"));
-  return ReadFile(path);
+  };
+  if (size > limit) return too_big(size);
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::PermissionDeniedError(absl::StrCat(path, ": cannot be opened"));
+  // The limit also holds for a file that grows after the size check.
+  std::string bytes(size_t(size), '\0');
+  in.read(bytes.data(), std::streamsize(size));
+  bytes.resize(size_t(in.gcount()));
+  char extra;
+  if (in.get(extra)) return too_big(size + 1);
+  if (in.bad()) return absl::DataLossError(absl::StrCat(path, ": read error"));
+  return bytes;
+}
+
+std::string ShortenDataUri(absl::string_view uri) {
+  constexpr size_t kLongestHeader = 100;
+  const size_t comma = uri.find(',');
+  const absl::string_view header = uri.substr(0, std::min(comma, kLongestHeader));
+  return absl::StrCat(header, comma <= kLongestHeader ? ",..." : "...", " (", uri.size(),
+                      " bytes)");
+}
+
+std::string ShortenDataUris(absl::string_view text) {
+  // A URI ends at whitespace, a quote or a bracket (how messages delimit it).
+  const auto ends_uri = [](char c) {
+    return static_cast<unsigned char>(c) <= ' ' || c == '"' || c == '\'' || c == '<' ||
+           c == '>' || c == '(' || c == ')' || c == '[' || c == ']' || c == '`';
+  };
+  std::string out;
+  size_t done = 0;
+  for (size_t at = text.find("data:"); at != absl::string_view::npos;
+       at = text.find("data:", done)) {
+    size_t end = at;
+    while (end < text.size() && !ends_uri(text[end])) ++end;
+    const absl::string_view uri = text.substr(at, end - at);
+    // "data: URIs" in prose has no payload; "...," is one already shortened.
+    const size_t comma = uri.find(',');
+    const bool keep = comma == absl::string_view::npos || uri.substr(comma + 1) == "...";
+    absl::StrAppend(&out, text.substr(done, at - done), keep ? uri : ShortenDataUri(uri));
+    done = end;
+  }
+  absl::StrAppend(&out, text.substr(done));
+  return out;
 }
 
 void RemoveDegenerateFaces(Mesh& mesh) {
@@ -150,7 +201,9 @@ Image ToRgbOrRgba(Image image) {
   return out;
 }
 
-absl::StatusOr<Mesh> LoadMesh(const std::string& spec, const LoadOptions& options) {
+namespace {
+
+absl::StatusOr<Mesh> LoadMeshUnfiltered(const std::string& spec, const LoadOptions& options) {
   Mesh mesh;
   if (absl::StartsWith(spec, kBuiltinPrefix)) {
     ASSIGN_OR_RETURN(mesh, MakeBuiltinMesh(spec, options));
@@ -173,6 +226,16 @@ absl::StatusOr<Mesh> LoadMesh(const std::string& spec, const LoadOptions& option
                      " (LoadOptions.max_faces)"));
   if (mesh.normals.empty()) ComputeNormals(mesh);
   RETURN_IF_ERROR(ValidateMesh(mesh));
+  return mesh;
+}
+
+}  // namespace
+
+absl::StatusOr<Mesh> LoadMesh(const std::string& spec, const LoadOptions& options) {
+  absl::StatusOr<Mesh> mesh = LoadMeshUnfiltered(spec, options);
+  if (!mesh.ok())
+    return absl::Status(mesh.status().code(), ShortenDataUris(mesh.status().message()));
+  for (std::string& warning : mesh->warnings) warning = ShortenDataUris(warning);
   return mesh;
 }
 

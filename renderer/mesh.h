@@ -49,10 +49,19 @@ struct LoadOptions {
   int64_t max_faces = 2'000'000;
   int64_t max_file_bytes = int64_t(512) << 20;
   bool load_textures = true;
+  /// For meshes sent by a client: nothing but the mesh file itself is read. A glTF must be a
+  /// GLB or embed its buffers and images as data: URIs (any other URI is refused, before
+  /// anything is opened); an OBJ's mtllib is ignored. Without it a glTF's external files are
+  /// read only from inside its own folder.
+  bool self_contained = false;
 };
 
 /// Loads "path.obj", "path.gltf", "path.glb" or "builtin:NAME[?key=value&...]".
-/// Errors name the file and the line (OBJ) or the field (glTF) that is wrong.
+/// Errors name the file and the line (OBJ) or the field (glTF) that is wrong; data: URIs in
+/// messages are shortened to their media type and size.
+/// glTF extensions read: KHR_draco_mesh_compression, EXT_meshopt_compression,
+/// KHR_mesh_quantization and KHR_texture_transform (baked into the UVs); a file that requires
+/// any other is refused.
 absl::StatusOr<Mesh> LoadMesh(const std::string& spec, const LoadOptions& options = {});
 
 /// Fills `normals`/`face_normals` with area-weighted smooth vertex normals.

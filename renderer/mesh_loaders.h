@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/string_view.h"
 #include "common/image.h"
 #include "common/status.h"
 #include "renderer/mesh.h"
@@ -30,8 +31,16 @@ std::vector<std::string> BuiltinMeshNames();
 /// Part names of builtin:creature, in label order.
 const std::vector<std::string>& CreaturePartNames();
 
-/// Reads a whole file, refusing it (before reading) when larger than `max_bytes`.
+/// Reads a whole regular file, refusing it (before reading) when larger than `max_bytes`.
+/// A directory or other non-regular file is named as such, not "not found".
 absl::StatusOr<std::string> ReadMeshFile(const std::string& path, int64_t max_bytes);
+
+/// "data:application/octet-stream;base64,... (12345 bytes)": a data: URI for a message.
+std::string ShortenDataUri(absl::string_view uri);
+
+/// `text` with every data: URI in it shortened (messages quote tinygltf's and the JSON
+/// parser's, which may repeat a whole embedded buffer).
+std::string ShortenDataUris(absl::string_view text);
 
 /// Drops degenerate faces (a repeated position index or numerically zero area) with their
 /// face_uvs / face_normals / face_labels entries; adds the number to mesh.degenerate_skipped.

@@ -25,7 +25,7 @@ namespace fs = std::filesystem;
 // What the mesh keeps of an MTL material.
 struct Material {
   std::string mtl_file;  // for messages
-  int line = 0;
+  int64_t line = 0;
   bool has_kd = false;
   Vec3 kd{1, 1, 1};
   std::string map_kd;         // as written
@@ -51,16 +51,39 @@ std::vector<absl::string_view> Tokenize(absl::string_view line) {
   return tokens;
 }
 
-bool ParseFloat(absl::string_view s, float* out) {
-  if (!s.empty() && s[0] == '+') s.remove_prefix(1);
+enum class Parsed { kOk, kNotANumber, kOutOfRange };
+
+// std::from_chars over the whole token; a leading '+' is accepted (from_chars takes none),
+// but not "+-1".
+template <typename T>
+Parsed FromChars(absl::string_view s, T* out) {
+  if (!s.empty() && s[0] == '+') {
+    s.remove_prefix(1);
+    if (!s.empty() && (s[0] == '+' || s[0] == '-')) return Parsed::kNotANumber;
+  }
+  if (s.empty()) return Parsed::kNotANumber;
   const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), *out);
-  return ec == std::errc() && end == s.data() + s.size() && !s.empty();
+  if (end != s.data() + s.size()) return Parsed::kNotANumber;
+  if (ec == std::errc::result_out_of_range) return Parsed::kOutOfRange;
+  return ec == std::errc() ? Parsed::kOk : Parsed::kNotANumber;
 }
 
-bool ParseInt(absl::string_view s, int64_t* out) {
-  if (!s.empty() && s[0] == '+') s.remove_prefix(1);
-  const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), *out);
-  return ec == std::errc() && end == s.data() + s.size() && !s.empty();
+// A float, read as a double first so that a value beyond float's range is an error rather
+// than a silent infinity. NaN and infinity come back as such for the caller to name.
+Parsed ParseFloat(absl::string_view s, float* out) {
+  double d = 0;
+  const Parsed parsed = FromChars(s, &d);
+  if (parsed != Parsed::kOk) return parsed;
+  if (std::isfinite(d) && std::fabs(d) > double(std::numeric_limits<float>::max()))
+    return Parsed::kOutOfRange;
+  *out = float(d);
+  return Parsed::kOk;
+}
+
+Parsed ParseInt(absl::string_view s, int64_t* out) { return FromChars(s, out); }
+
+bool IsFiniteFloat(absl::string_view s, float* out) {
+  return ParseFloat(s, out) == Parsed::kOk && std::isfinite(*out);
 }
 
 std::string JoinRest(const std::vector<absl::string_view>& tokens, size_t from) {
@@ -74,7 +97,7 @@ std::string JoinRest(const std::vector<absl::string_view>& tokens, size_t from) 
 template <typename Fn>
 absl::Status ForEachLine(absl::string_view text, Fn fn) {
   std::string joined;
-  int line_no = 0, start_line = 0;
+  int64_t line_no = 0, start_line = 0;
   size_t pos = 0;
   while (pos < text.size()) {
     size_t end = text.find('\n', pos);
@@ -114,7 +137,7 @@ std::string TextureFileName(const std::vector<absl::string_view>& tokens) {
     // Numeric options take up to N numbers; the others exactly one word.
     float ignored;
     for (int a = 0; a < it->second && i < tokens.size(); ++a) {
-      if (a > 0 && !ParseFloat(tokens[i], &ignored)) break;
+      if (a > 0 && ParseFloat(tokens[i], &ignored) != Parsed::kOk) break;
       ++i;
     }
   }
@@ -134,7 +157,7 @@ void ReadMtl(const std::string& path, const LoadOptions& options,
   }
   const fs::path dir = fs::path(path).parent_path();
   Material* current = nullptr;
-  const absl::Status parsed = ForEachLine(*text, [&](int line, absl::string_view raw) {
+  const absl::Status parsed = ForEachLine(*text, [&](int64_t line, absl::string_view raw) {
     const std::vector<absl::string_view> t = Tokenize(raw);
     if (t.empty()) return absl::OkStatus();
     if (t[0] == "newmtl") {
@@ -150,7 +173,7 @@ void ReadMtl(const std::string& path, const LoadOptions& options,
       bool ok = t.size() >= 2;
       for (size_t i = 0; ok && i < 3; ++i) {
         // "Kd r" alone means grey r.
-        ok = ParseFloat(t[std::min(i + 1, t.size() - 1)], &rgb[i]) && std::isfinite(rgb[i]);
+        ok = IsFiniteFloat(t[std::min(i + 1, t.size() - 1)], &rgb[i]);
       }
       if (ok) {
         current->has_kd = true;
@@ -178,7 +201,7 @@ class ObjParser {
 
   absl::StatusOr<Mesh> Parse(absl::string_view text) {
     mesh_.source = path_;
-    RETURN_IF_ERROR(ForEachLine(text, [this](int line, absl::string_view raw) {
+    RETURN_IF_ERROR(ForEachLine(text, [this](int64_t line, absl::string_view raw) {
       line_ = line;
       return ParseLine(Tokenize(raw));
     }));
@@ -207,6 +230,12 @@ class ObjParser {
     if (t.empty()) return absl::OkStatus();
     const absl::string_view key = t[0];
     float x[3];
+    // Indices are ints: no list may outgrow them.
+    if ((key == "v" || key == "vt" || key == "vn") &&
+        std::max({mesh_.positions.size(), mesh_.uvs.size(), mesh_.normals.size()}) >=
+            size_t(std::numeric_limits<int>::max()))
+      return Error(absl::StrCat("more than ", std::numeric_limits<int>::max(), " '", key,
+                                "' elements"));
     if (key == "v") {
       RETURN_IF_ERROR(ParseNumbers(t, 3, 3, x));
       mesh_.positions.push_back({x[0], x[1], x[2]});
@@ -243,8 +272,15 @@ class ObjParser {
     for (size_t i = 0; i < wanted; ++i) {
       out[i] = 0;
       if (i + 1 >= t.size()) continue;
-      if (!ParseFloat(t[i + 1], &out[i]))
-        return Error(absl::StrCat("'", t[i + 1], "' is not a number"));
+      switch (ParseFloat(t[i + 1], &out[i])) {
+        case Parsed::kOk:
+          break;
+        case Parsed::kNotANumber:
+          return Error(absl::StrCat("'", t[i + 1], "' is not a number"));
+        case Parsed::kOutOfRange:
+          return Error(absl::StrCat("'", t[i + 1], "' in '", t[0],
+                                    "' is out of range for a 32-bit float"));
+      }
       if (!std::isfinite(out[i]))
         return Error(absl::StrCat("non-finite value '", t[i + 1], "' in '", t[0], "'"));
     }
@@ -255,13 +291,22 @@ class ObjParser {
   // Positive indices may point forward; CheckIndices validates them at the end.
   absl::Status ResolveIndex(absl::string_view s, size_t count, const char* what, int* out) {
     int64_t v = 0;
-    if (!ParseInt(s, &v)) return Error(absl::StrCat("bad ", what, " index '", s, "'"));
+    switch (ParseInt(s, &v)) {
+      case Parsed::kOk:
+        break;
+      case Parsed::kNotANumber:
+        return Error(absl::StrCat("bad ", what, " index '", s, "'"));
+      case Parsed::kOutOfRange:
+        return Error(absl::StrCat(what, " index ", s, " is out of range"));
+    }
     if (v == 0) return Error(absl::StrCat(what, " index 0 is invalid (OBJ indices start at 1)"));
     if (v < 0) {
-      if (-v > int64_t(count))
+      // How far back, as an unsigned magnitude: negating INT64_MIN would overflow.
+      const uint64_t back = uint64_t(-(v + 1)) + 1;
+      if (back > count)
         return Error(absl::StrCat("relative ", what, " index ", v, " reaches before the first ",
                                   what, " (", count, " defined so far)"));
-      *out = int(int64_t(count) + v);
+      *out = int(count - back);  // count < INT_MAX (ParseLine caps the lists)
     } else {
       if (v > std::numeric_limits<int>::max())
         return Error(absl::StrCat(what, " index ", v, " is out of range"));
@@ -351,6 +396,15 @@ class ObjParser {
   }
 
   void ReadMtlLib(const std::vector<absl::string_view>& t) {
+    if (options_.self_contained) {
+      // An upload is the OBJ alone: its MTL (and the MTL's textures) are never opened.
+      if (!mtllib_ignored_)
+        mesh_.warnings.push_back(absl::StrCat(path_, ":", line_, ": mtllib '", JoinRest(t, 1),
+                                              "' ignored: an uploaded mesh must be "
+                                              "self-contained (materials are not read)"));
+      mtllib_ignored_ = true;
+      return;
+    }
     const fs::path dir = fs::path(path_).parent_path();
     // Usually one file; names with spaces only work when they are the only name.
     std::vector<std::string> names = {JoinRest(t, 1)};
@@ -369,6 +423,7 @@ class ObjParser {
   void ApplyMaterial() {
     const Material* mat = nullptr;
     std::string name;
+    if (mtllib_ignored_) return;  // its usemtl names were never going to resolve
     for (const std::string& used : used_materials_) {
       const auto it = materials_.find(used);
       if (it == materials_.end()) {
@@ -424,12 +479,13 @@ class ObjParser {
   const std::string path_;
   const LoadOptions& options_;
   Mesh mesh_;
-  int line_ = 0;
+  int64_t line_ = 0;
   // Per triangle, parallel to mesh_.faces; -1 where the corner has no such index.
   std::vector<Tri> uv_faces_, normal_faces_;
-  std::vector<int> face_lines_;
+  std::vector<int64_t> face_lines_;
   std::string group_, object_, material_;
   bool saw_group_ = false;
+  bool mtllib_ignored_ = false;
   std::map<std::string, int> label_ids_;
   std::vector<std::string> used_materials_;
   std::map<std::string, Material> materials_;
