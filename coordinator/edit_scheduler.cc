@@ -486,7 +486,7 @@ absl::StatusOr<EditView> EditScheduler::Submit(const SubmitSpec& spec) {
     const fs::path mesh_path = dir / ("mesh" + ext);
     if (absl::Status st = WriteFileAtomic(mesh_path.string(), spec.mesh_bytes); !st.ok()) return discard(st);
     LoadOptions limits = config.mesh_limits;
-    limits.load_textures = ext != ".obj";  // an OBJ's MTL textures would be outside the upload
+    limits.self_contained = true;  // nothing outside the upload is read (no .bin, MTL, texture)
     if (auto mesh = LoadMesh(mesh_path.string(), limits); !mesh.ok()) {
       // The loader names our copy; the client knows the file by its own name.
       const std::string message = absl::StrReplaceAll(mesh.status().message(), {{mesh_path.string(), spec.mesh_name}});

@@ -17,8 +17,25 @@ add_library(pb_geometry STATIC
   texture_export.cc
   prior_dataset.cc
 )
+# Debian's libdraco also holds its own, different tinygltf and stb_image (its glTF I/O, which
+# the decoder does not use), and exports them: a link that takes them (an stb symbol is
+# enough) binds tinygltf calls to a class of another layout, and every glTF load corrupts
+# memory. So the executables link a copy of libdraco.a without those members; should the
+# decoder ever need them, the link fails instead.
+set(pb_draco_archive ${CMAKE_CURRENT_BINARY_DIR}/libpb_draco_codec.a)
+add_custom_command(OUTPUT ${pb_draco_archive}
+  COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:draco::draco_static> ${pb_draco_archive}
+  COMMAND ${CMAKE_AR} d ${pb_draco_archive} tiny_gltf_utils.cc.o gltf_decoder.cc.o
+    gltf_encoder.cc.o mesh_io.cc.o scene_io.cc.o
+  DEPENDS $<TARGET_FILE:draco::draco_static>
+  COMMENT "libdraco.a without its tinygltf and stb_image"
+  VERBATIM)
+add_custom_target(pb_draco_codec_archive DEPENDS ${pb_draco_archive})
+add_library(pb_draco_codec STATIC IMPORTED GLOBAL)
+set_target_properties(pb_draco_codec PROPERTIES IMPORTED_LOCATION ${pb_draco_archive})
+add_dependencies(pb_geometry pb_draco_codec_archive)
 target_link_libraries(pb_geometry PUBLIC pb_common PRIVATE TinyGLTF::TinyGLTF PkgConfig::STB Threads::Threads
-  nlohmann_json::nlohmann_json draco::draco meshoptimizer::meshoptimizer)
+  nlohmann_json::nlohmann_json meshoptimizer::meshoptimizer pb_draco_codec)
 
 # Neural half (LibTorch): the three fields, branch renders, Apply, checkpoints, texture export.
 add_library(pb_model STATIC

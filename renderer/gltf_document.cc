@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <iterator>
+#include <limits>
 #include <set>
 
 #include "absl/strings/escaping.h"
@@ -142,13 +143,15 @@ absl::Status FinitePair(const Json& v, const std::string& field, double out[2]) 
   return absl::OkStatus();
 }
 
+// Calls fn(i, item, "parent.key[i]") for each item of the array object[key], if any.
 template <typename Fn>
-absl::Status ForEach(const Json& root, const char* key, Fn fn) {
-  const Json* items = Member(root, key);
+absl::Status ForEach(const Json& object, const char* key, Fn fn, const std::string& parent = "") {
+  const Json* items = Member(object, key);
+  const std::string field = parent.empty() ? key : absl::StrCat(parent, ".", key);
   if (items == nullptr) return absl::OkStatus();
-  if (!items->is_array()) return Bad(key, "must be an array");
+  if (!items->is_array()) return Bad(field, "must be an array");
   for (size_t i = 0; i < items->size(); ++i)
-    RETURN_IF_ERROR(fn(int(i), (*items)[i], absl::StrCat(key, "[", i, "]")));
+    RETURN_IF_ERROR(fn(int(i), (*items)[i], absl::StrCat(field, "[", i, "]")));
   return absl::OkStatus();
 }
 
@@ -260,11 +263,26 @@ absl::Status ReadImages(const Json& root, GltfDocument* doc) {
   });
 }
 
+// tinygltf refuses an index accessor without a bufferView with a message that names neither
+// the primitive nor why; only Draco primitives may have one.
+absl::Status CheckIndexView(const Json& root, const Json& prim, const std::string& field) {
+  const Json* indices = Member(prim, "indices");
+  const Json* accessors = Member(root, "accessors");
+  if (indices == nullptr || !indices->is_number_unsigned() || accessors == nullptr ||
+      !accessors->is_array() || indices->get<uint64_t>() >= accessors->size())
+    return absl::OkStatus();  // the reader names what is wrong with these
+  const uint64_t index = indices->get<uint64_t>();
+  if (Member((*accessors)[size_t(index)], "bufferView") == nullptr)
+    return Bad(field + ".indices", absl::StrCat("accessors[", index, "] has no bufferView (only a ",
+                                                kDraco, " primitive's may leave it out)"));
+  return absl::OkStatus();
+}
+
 absl::Status ReadDraco(Json& root, GltfDocument* doc, bool* rewrite) {
   return ForEach(root, "meshes", [&](int m, const Json& mesh, const std::string& mesh_field) {
     return ForEach(mesh, "primitives", [&](int p, const Json& prim, const std::string& field) {
       const Json* ext = Extension(prim, kDraco);
-      if (ext == nullptr) return absl::OkStatus();
+      if (ext == nullptr) return CheckIndexView(root, prim, field);
       const std::string ext_field = absl::StrCat(field, ".extensions.", kDraco);
       if (!ext->is_object()) return Bad(ext_field, "must be an object");
       DracoPrimitive draco;
@@ -284,7 +302,7 @@ absl::Status ReadDraco(Json& root, GltfDocument* doc, bool* rewrite) {
       }
       doc->draco[{m, p}] = std::move(draco);
       return absl::OkStatus();
-    });
+    }, mesh_field);
   });
 }
 
@@ -365,7 +383,13 @@ Vec2 TextureTransform::Apply(Vec2 uv) const {
   // three.js, Babylon, Cesium): u' = u cos r + v sin r, v' = v cos r - u sin r.
   const double u = uv.x * scale[0], v = uv.y * scale[1];
   const double c = std::cos(rotation), s = std::sin(rotation);
-  return {float(c * u + s * v + offset[0]), float(c * v - s * u + offset[1])};
+  // Beyond float's range is infinity (which the loader refuses), not an undefined cast.
+  const auto to_float = [](double x) {
+    return std::fabs(x) <= std::numeric_limits<float>::max()
+               ? float(x)
+               : std::numeric_limits<float>::infinity();
+  };
+  return {to_float(c * u + s * v + offset[0]), to_float(c * v - s * u + offset[1])};
 }
 
 absl::StatusOr<GltfDocument> ReadGltfDocument(absl::string_view bytes) {

@@ -89,20 +89,25 @@ absl::StatusOr<std::string> ReadMeshFile(const std::string& path, int64_t max_by
   const uintmax_t size = fs::file_size(path, ec);
   if (ec) return absl::NotFoundError(absl::StrCat(path, ": cannot stat: ", ec.message()));
   const uintmax_t limit = uintmax_t(std::max<int64_t>(max_bytes, 0));
-  const auto too_big = [&](uintmax_t bytes) {
-    return absl::ResourceExhaustedError(absl::StrCat(path, ": file is ", bytes,
+  if (size > limit)
+    return absl::ResourceExhaustedError(absl::StrCat(path, ": file is ", size,
                                                      " bytes, over the limit of ", max_bytes,
                                                      " (LoadOptions.max_file_bytes)"));
-  };
-  if (size > limit) return too_big(size);
   std::ifstream in(path, std::ios::binary);
   if (!in) return absl::PermissionDeniedError(absl::StrCat(path, ": cannot be opened"));
-  // The limit also holds for a file that grows after the size check.
   std::string bytes(size_t(size), '\0');
   in.read(bytes.data(), std::streamsize(size));
   bytes.resize(size_t(in.gcount()));
-  char extra;
-  if (in.get(extra)) return too_big(size + 1);
+  // A file that grows meanwhile is read on, but only up to the limit.
+  char chunk[1 << 16];
+  while (in && bytes.size() <= limit) {
+    in.read(chunk, sizeof chunk);
+    bytes.append(chunk, size_t(in.gcount()));
+  }
+  if (bytes.size() > limit)
+    return absl::ResourceExhaustedError(absl::StrCat(path, ": file grew past the limit of ",
+                                                     max_bytes, " bytes while being read "
+                                                     "(LoadOptions.max_file_bytes)"));
   if (in.bad()) return absl::DataLossError(absl::StrCat(path, ": read error"));
   return bytes;
 }

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
 #include "common/atomic_file.h"
@@ -162,15 +163,22 @@ absl::StatusOr<Mesh> LoadRequestMesh(const v1::OpenRequest& request, const EditC
     return absl::InvalidArgumentError(
         absl::StrCat("mesh_name: \"", request.mesh_name(), "\" must end in .obj, .glb or .gltf"));
   }
-  // The loaders read files; a .gltf must embed its buffers (data: URIs) to load this way.
+  // The loaders read files; nothing beside this copy is read (self_contained).
   ASSIGN_OR_RETURN(TempDir dir, TempDir::Create());
   const std::string path = (fs::path(dir.path()) / ("mesh" + extension)).string();
   RETURN_IF_ERROR(WriteFileAtomic(path, request.mesh()));
-  absl::StatusOr<Mesh> mesh = LoadMesh(path, config.mesh_limits);
+  LoadOptions options = config.mesh_limits;
+  options.self_contained = true;
+  absl::StatusOr<Mesh> mesh = LoadMesh(path, options);
+  // Messages name the client's file, not this host's copy.
+  const auto client_named = [&](absl::string_view text) {
+    return absl::StrReplaceAll(text, {{path, request.mesh_name()}});
+  };
   if (!mesh.ok()) {
-    return absl::Status(mesh.status().code(),
-                        absl::StrCat("mesh ", request.mesh_name(), ": ", mesh.status().message()));
+    return absl::Status(mesh.status().code(), absl::StrCat("mesh ", request.mesh_name(), ": ",
+                                                           client_named(mesh.status().message())));
   }
+  for (std::string& warning : mesh->warnings) warning = client_named(warning);
   mesh->source = request.mesh_name();
   return mesh;
 }

@@ -1,10 +1,12 @@
 include(GoogleTest)
 
 # Helpers shared by several suites: scratch folders, real peer tools, `paintbrush` service
-# children, loopback HTTP scrapes; the gRPC health probes apart, for the suites with gRPC.
+# children, loopback HTTP scrapes, watching file opens; the gRPC health probes apart, for the
+# suites with gRPC.
 add_library(pb_test_support STATIC
   support/run_command.cc
   support/scratch_dir.cc
+  support/open_watch.cc
   support/child_process.cc
   support/loopback.cc
   support/prometheus_text.cc

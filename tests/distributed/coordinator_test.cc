@@ -476,6 +476,9 @@ TEST_F(Distributed, BadSpecsAreRefusedAtSubmitAndLeaveNothing) {
       {R"({"steps": 5000, "guidance": {"stage_resolutions": [16, 32]}})", "", "", "", "", "limit of 1000"},
       {tiny, "v 0 0 0\nv 1 0 0\nf 1 2 7\n", "bad.obj", "", "", "bad.obj"},
       {tiny, "glTF garbage", "thing.glb", "", "", "thing.glb"},
+      // An upload reads nothing but itself (the message names no path of the coordinator's).
+      {tiny, R"({"asset":{"version":"2.0"},"buffers":[{"byteLength":5,"uri":"../../../etc/hostname"}]})",
+       "evil.gltf", "", "", "spec.mesh: evil.gltf: buffers[0].uri \"../../../etc/hostname\": an uploaded mesh must be self-contained"},
       {tiny, "v 0 0 0\n", "mesh.stl", "", "", "mesh_name"},
       {R"({"steps": 10, "mesh": "/etc/passwd", "guidance": {"stage_resolutions": [16, 32]}})", "", "", "", "", "/etc/passwd"},
       {R"({"steps": 10})", "", "", "", "", "stage_resolutions[0] = 64"},

@@ -277,7 +277,38 @@ INSTANTIATE_TEST_SUITE_P(
         BadObj{"TwoCornerFace", "v 0 0 0\nv 1 0 0\nf 1 2\n", "m.obj:3:", "at least 3"},
         BadObj{"MixedCorners", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2 3\n",
                "m.obj:5:", "mixes"},
-        BadObj{"NoFaces", "v 0 0 0\nv 1 0 0\nv 0 1 0\n", "m.obj", "no faces"}),
+        BadObj{"NoFaces", "v 0 0 0\nv 1 0 0\nv 0 1 0\n", "m.obj", "no faces"},
+        // Numbers at and past the edges of their types.
+        BadObj{"Int64MinIndex", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -9223372036854775808\n",
+               "m.obj:4:", "relative vertex index -9223372036854775808 reaches before the first"},
+        BadObj{"Int64MinTexcoord",
+               "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/-9223372036854775808\n",
+               "m.obj:5:", "relative texcoord index -9223372036854775808"},
+        BadObj{"Int64MinNormal",
+               "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//-9223372036854775808\n",
+               "m.obj:5:", "relative normal index -9223372036854775808"},
+        BadObj{"IndexPastInt64", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999999999999\n",
+               "m.obj:4:", "vertex index 99999999999999999999 is out of range"},
+        BadObj{"NegativeIndexPastInt64",
+               "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -99999999999999999999\n", "m.obj:4:",
+               "vertex index -99999999999999999999 is out of range"},
+        BadObj{"IndexPastInt", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 2147483648\n", "m.obj:4:",
+               "vertex index 2147483648 is out of range"},
+        BadObj{"NegativeIndexPastInt", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -2147483649\n",
+               "m.obj:4:", "relative vertex index -2147483649"},
+        BadObj{"DoubleSign", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 +-3\n", "m.obj:4:", "'+-3'"},
+        BadObj{"CoordinatePastFloat", "v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n", "m.obj:2:",
+               "'1e39' in 'v' is out of range for a 32-bit float"},
+        BadObj{"CoordinatePastDouble", "v 0 0 0\nv 0 0 -1e999\nv 0 1 0\nf 1 2 3\n",
+               "m.obj:2:", "'-1e999' in 'v' is out of range"},
+        BadObj{"TexcoordPastFloat", "v 0 0 0\nvt 0 4e38\n", "m.obj:2:", "'4e38' in 'vt'"},
+        BadObj{"NormalNan", "v 0 0 0\nvn 0 -nan 1\n", "m.obj:2:", "non-finite value '-nan'"},
+        BadObj{"NormalInfinity", "v 0 0 0\nvn infinity 0 1\n", "m.obj:2:",
+               "non-finite value 'infinity'"},
+        BadObj{"HexIsNotANumber", "v 0x10 0 0\n", "m.obj:1:", "'0x10' is not a number"},
+        BadObj{"LineNumberAfterContinuations",
+               "v 0 0 0\\\n\nv 1 0 0\nv 0 1 0\nf 1 2 -9223372036854775807\n", "m.obj:5:",
+               "-9223372036854775807"}),
     [](const ::testing::TestParamInfo<BadObj>& info) { return std::string(info.param.name); });
 
 // ----------------------------------------------------------------------------------- LoadMesh
@@ -295,18 +326,23 @@ TEST(LoadMeshTest, DispatchesOnCaseInsensitiveExtension) {
   ExpectLoadError(dir.path() + "/absent.obj", absl::StatusCode::kNotFound, {"absent.obj"});
 }
 
+TEST(LoadMeshTest, ValuesAtTheEdgesOfTheirTypesLoad) {
+  ScratchDir dir;
+  // The extremes that do fit: float's largest and smallest, a denormal, INT64_MIN + 1 is still
+  // only "too far back", and a leading '+'.
+  const absl::StatusOr<Mesh> mesh = LoadMesh(dir.Write(
+      "edge.obj",
+      "v 0 0 0\nv 3.4028234e38 0 0\nv 0 -3.4028234e38 1e-45\nv +1 +2 +3\nf 1 2 3\nf -4 -3 +4\n"));
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  EXPECT_EQ(mesh->positions[1].x, std::numeric_limits<float>::max());
+  EXPECT_EQ(mesh->positions[2].y, -std::numeric_limits<float>::max());
+  EXPECT_GT(mesh->positions[2].z, 0.f);
+  EXPECT_EQ(mesh->faces[1], (Tri{0, 1, 3}));
+}
+
 // ---------------------------------------------------------------------------------------- glTF
 
-// A closed tetrahedron with outward (counter-clockwise) faces.
-GltfWriter Tetrahedron() {
-  GltfWriter w;
-  w.AddVec3({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}});
-  w.AddIndices({0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3});
-  w.meshes = {R"({"primitives":[{"attributes":{"POSITION":0},"indices":1}]})"};
-  w.nodes = {R"({"mesh":0})"};
-  w.scenes = {R"({"nodes":[0]})"};
-  return w;
-}
+GltfWriter Tetrahedron() { return mesh_test::TetrahedronGltf(); }
 
 class GltfTest : public ::testing::Test {
  protected:
@@ -575,6 +611,9 @@ INSTANTIATE_TEST_SUITE_P(
         BadGltf{"AccessorIndexOutOfRange",
                 [](GltfWriter& w) { Replace(w.meshes[0], "\"POSITION\":0", "\"POSITION\":9"); },
                 "meshes[0].primitives[0].attributes.POSITION"},
+        BadGltf{"IndexAccessorWithoutView",
+                [](GltfWriter& w) { Replace(w.accessors[1], R"("bufferView":1,)", ""); },
+                "meshes[0].primitives[0].indices: accessors[1] has no bufferView"},
         BadGltf{"BufferViewPastBuffer",
                 [](GltfWriter& w) {
                   Replace(w.buffer_views[1], "\"byteOffset\":48", "\"byteOffset\":4800");

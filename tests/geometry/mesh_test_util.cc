@@ -15,18 +15,12 @@
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/str_replace.h"
 
 namespace pb::mesh_test {
 namespace {
 
 namespace fs = std::filesystem;
-
-template <typename T>
-std::string Bytes(const std::vector<T>& values) {
-  std::string out(values.size() * sizeof(T), '\0');
-  if (!values.empty()) std::memcpy(out.data(), values.data(), out.size());
-  return out;
-}
 
 void AppendU32(std::string* out, uint32_t v) {
   for (int i = 0; i < 4; ++i) out->push_back(char((v >> (8 * i)) & 0xFF));
@@ -38,12 +32,31 @@ std::string Array(const char* key, const std::vector<std::string>& items) {
 
 }  // namespace
 
-int GltfWriter::AddView(const std::string& bytes) {
+size_t GltfWriter::Append(const std::string& bytes) {
   while (bin_.size() % 4 != 0) bin_.push_back('\0');
-  buffer_views.push_back(absl::StrCat(R"({"buffer":0,"byteOffset":)", bin_.size(),
-                                      R"(,"byteLength":)", bytes.size(), "}"));
+  const size_t offset = bin_.size();
   bin_ += bytes;
+  return offset;
+}
+
+int GltfWriter::AddView(const std::string& bytes) {
+  const size_t offset = Append(bytes);
+  buffer_views.push_back(absl::StrCat(R"({"buffer":0,"byteOffset":)", offset,
+                                      R"(,"byteLength":)", bytes.size(), "}"));
   return int(buffer_views.size()) - 1;
+}
+
+int GltfWriter::AddAccessor(const std::string& bytes, int component_type, const std::string& type,
+                            size_t count, int byte_stride, const std::string& extra) {
+  const int view = AddView(bytes);
+  if (byte_stride > 0) {
+    std::string& json = buffer_views.back();
+    json.insert(json.size() - 1, absl::StrCat(",\"byteStride\":", byte_stride));
+  }
+  accessors.push_back(absl::StrCat(R"({"bufferView":)", view, R"(,"componentType":)",
+                                   component_type, R"(,"count":)", count, R"(,"type":")", type,
+                                   "\"", extra, "}"));
+  return int(accessors.size()) - 1;
 }
 
 int GltfWriter::AddBytes(const std::string& bytes) { return AddView(bytes); }
@@ -51,7 +64,7 @@ int GltfWriter::AddBytes(const std::string& bytes) { return AddView(bytes); }
 int GltfWriter::AddVec3(const std::vector<Vec3>& values) {
   std::vector<float> flat;
   for (const Vec3& v : values) flat.insert(flat.end(), {v.x, v.y, v.z});
-  const int view = AddView(Bytes(flat));
+  const int view = AddView(BytesOf(flat));
   accessors.push_back(absl::StrCat(R"({"bufferView":)", view, R"(,"componentType":5126,"count":)",
                                    values.size(), R"(,"type":"VEC3"})"));
   return int(accessors.size()) - 1;
@@ -60,33 +73,46 @@ int GltfWriter::AddVec3(const std::vector<Vec3>& values) {
 int GltfWriter::AddVec2(const std::vector<Vec2>& values) {
   std::vector<float> flat;
   for (const Vec2& v : values) flat.insert(flat.end(), {v.x, v.y});
-  const int view = AddView(Bytes(flat));
+  const int view = AddView(BytesOf(flat));
   accessors.push_back(absl::StrCat(R"({"bufferView":)", view, R"(,"componentType":5126,"count":)",
                                    values.size(), R"(,"type":"VEC2"})"));
   return int(accessors.size()) - 1;
 }
 
 int GltfWriter::AddIndices(const std::vector<uint32_t>& indices) {
-  const int view = AddView(Bytes(indices));
+  const int view = AddView(BytesOf(indices));
   accessors.push_back(absl::StrCat(R"({"bufferView":)", view, R"(,"componentType":5125,"count":)",
                                    indices.size(), R"(,"type":"SCALAR"})"));
   return int(accessors.size()) - 1;
 }
 
 std::string GltfWriter::Document(const std::string& buffer_json) const {
+  const auto quoted = [](const std::vector<std::string>& names) {
+    std::vector<std::string> out;
+    for (const std::string& n : names) out.push_back(absl::StrCat("\"", n, "\""));
+    return out;
+  };
   std::string doc = R"({"asset":{"version":"2.0"})";
   if (scene >= 0) absl::StrAppend(&doc, ",\"scene\":", scene);
-  absl::StrAppend(&doc, Array("scenes", scenes), Array("nodes", nodes), Array("meshes", meshes),
+  std::vector<std::string> buffers = {buffer_json};
+  buffers.insert(buffers.end(), extra_buffers.begin(), extra_buffers.end());
+  absl::StrAppend(&doc, Array("extensionsUsed", quoted(extensions_used)),
+                  Array("extensionsRequired", quoted(extensions_required)),
+                  Array("scenes", scenes), Array("nodes", nodes), Array("meshes", meshes),
                   Array("materials", materials), Array("textures", textures),
                   Array("images", images), Array("accessors", accessors),
-                  Array("bufferViews", buffer_views), ",\"buffers\":[", buffer_json, "]}");
+                  Array("bufferViews", buffer_views), Array("buffers", buffers), "}");
   return doc;
 }
 
 std::string GltfWriter::Json() const {
-  return Document(absl::StrCat(R"({"byteLength":)", bin_.size(),
-                               R"(,"uri":"data:application/octet-stream;base64,)",
-                               absl::Base64Escape(bin_), "\"}"));
+  return JsonWithBufferUri(
+      absl::StrCat("data:application/octet-stream;base64,", absl::Base64Escape(bin_)));
+}
+
+std::string GltfWriter::JsonWithBufferUri(const std::string& uri) const {
+  const std::string escaped = absl::StrReplaceAll(uri, {{"\\", "\\\\"}, {"\"", "\\\""}});
+  return Document(absl::StrCat(R"({"byteLength":)", bin_.size(), R"(,"uri":")", escaped, "\"}"));
 }
 
 std::string GltfWriter::Glb() const {
@@ -104,6 +130,16 @@ std::string GltfWriter::Glb() const {
   AppendU32(&out, 0x004E4942);  // "BIN\0"
   out += bin;
   return out;
+}
+
+GltfWriter TetrahedronGltf() {
+  GltfWriter w;
+  w.AddVec3({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}});
+  w.AddIndices({0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3});
+  w.meshes = {R"({"primitives":[{"attributes":{"POSITION":0},"indices":1}]})"};
+  w.nodes = {R"({"mesh":0})"};
+  w.scenes = {R"({"nodes":[0]})"};
+  return w;
 }
 
 EdgeReport AnalyzeEdges(const Mesh& mesh) {

@@ -21,6 +21,7 @@
 #include "renderer/renderer_client.h"
 #include "tests/renderer_service/renderer_test_util.h"
 #include "tests/support/health_check.h"
+#include "tests/support/open_watch.h"
 #include "tests/support/scratch_dir.h"
 
 namespace pb {
@@ -332,6 +333,38 @@ TEST_F(RendererServiceTest, OpenWithMeshBytesReportsTheirNameAndTheSkippedFaces)
   EXPECT_EQ(info.degenerate_skipped, local->mesh().degenerate_skipped);
   EXPECT_EQ(info.atlas_charts, local->atlas_stats().charts);
   EXPECT_EQ(info.atlas_utilization, double(local->atlas_stats().utilization));
+}
+
+TEST_F(RendererServiceTest, OpenWithMeshBytesReadsNothingElse) {
+  // A .gltf naming a file on the renderer's host, and an OBJ naming an MTL there.
+  test_support::ScratchDir dir;
+  const std::string host_file = dir.Write("host.bin", std::string(10, 'x'));
+  RemoteEditSpec spec = test::SpecFor("upload", test::TinyConfig());
+  spec.mesh_bytes = absl::StrCat(R"({"asset":{"version":"2.0"},"buffers":[{"byteLength":10,"uri":")",
+                                 host_file, R"("}]})");
+  spec.mesh_name = "evil.gltf";
+  auto refused = RemoteRenderer::Open(target_, spec, RendererClientOptions());
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  const std::string message(refused.status().message());
+  EXPECT_NE(message.find(absl::StrCat("evil.gltf: buffers[0].uri \"", host_file,
+                                      "\": an uploaded mesh must be self-contained")),
+            std::string::npos)
+      << message;
+  EXPECT_EQ(message.find("/mesh.gltf"), std::string::npos) << message;  // the renderer's copy
+
+  const std::string mtl = dir.Write("m.mtl", "newmtl red\nKd 1 0 0\n");
+  test_support::OpenWatch watch;
+  watch.Watch(mtl);
+  spec.mesh_bytes = absl::StrCat("mtllib ", mtl,
+                                 "\nusemtl red\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+                                 "f 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
+  spec.mesh_name = "tetrahedron.obj";
+  spec.edit_id = "obj";
+  auto obj = RemoteRenderer::Open(target_, spec, RendererClientOptions());
+  ASSERT_TRUE(obj.ok()) << obj.status();
+  EXPECT_EQ((*obj)->info().faces, 4);
+  EXPECT_EQ(watch.Opens(), 0);
 }
 
 TEST_F(RendererServiceTest, OpenWithReplaceSwapsTheEditAndFreesItsMemory) {
