@@ -29,6 +29,7 @@ RUN apt-get update \
       libopenblas0-openmp \
       libopenexr-3-1-30 \
       libtinygltf2d \
+      libmeshoptimizer2d \
       libstb0 \
       libyaml-cpp0.7 \
       libsentencepiece0 \

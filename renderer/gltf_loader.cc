@@ -748,6 +748,9 @@ absl::Status ExpandMeshopt(const std::string& path, const GltfDocument& doc,
     tinygltf::BufferView& view = model->bufferViews[index];
     view.buffer = int(model->buffers.size()) - 1;
     view.byteOffset = 0;
+    // Vertex data is laid out at the stream's stride, whether or not the view repeats it.
+    if (ext.stream.mode == MeshoptMode::kAttributes && view.byteStride == 0)
+      view.byteStride = size_t(stride);
   }
   return absl::OkStatus();
 }
