@@ -2,7 +2,9 @@
  *  @brief Format-specific loaders behind LoadMesh, and helpers they share (internal header).
  *
  *  Error codes used by every loader: NotFound for a missing file, ResourceExhausted for input
- *  over a LoadOptions limit, InvalidArgument for everything malformed. */
+ *  over a LoadOptions limit, InvalidArgument for everything malformed (a directory given as a
+ *  mesh, a glTF URI refused by LoadOptions::self_contained or leading out of the mesh's
+ *  folder), PermissionDenied / DataLoss when an existing file cannot be read. */
 #pragma once
 
 #include <string>
