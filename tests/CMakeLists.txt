@@ -69,6 +69,23 @@ pb_test_suite(distributed_tests distributed pb_proto gRPC::grpc++ nlohmann_json:
 if(TARGET distributed_tests)
   add_dependencies(distributed_tests paintbrush)
 endif()
+# Bad input over every surface (docs in tests/bad_input/README.md): the CLI, EditService Submit,
+# the renderer and the scorer, as real processes on loopback, one table of cases per surface. One
+# ctest test per surface, not per case, so each starts its servers once.
+file(GLOB pb_bad_input_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bad_input/*.cc)
+add_executable(bad_input_tests ${pb_bad_input_sources} distributed/cluster_util.cc
+  cli/cli_test_util.cc geometry/mesh_test_util.cc)
+target_link_libraries(bad_input_tests PRIVATE pb_geometry pb_proto gRPC::grpc++
+  nlohmann_json::nlohmann_json pb_test_support_grpc GTest::gtest GTest::gtest_main)
+target_include_directories(bad_input_tests PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(bad_input_tests PRIVATE PB_BINARY_DIR="${PROJECT_BINARY_DIR}")
+add_dependencies(bad_input_tests paintbrush)
+foreach(surface Cli Submit Renderer Scorer)
+  string(TOLOWER ${surface} name)
+  add_test(NAME bad_input_${name} COMMAND bad_input_tests --gtest_filter=${surface}/*)
+  set_tests_properties(bad_input_${name} PROPERTIES LABELS bad_input TIMEOUT 600)
+endforeach()
+
 # TLS, mutual TLS and bearer tokens on every link: in-process servers on loopback with
 # certificates the tests make with the openssl CLI, and the real processes.
 pb_test_suite(security_tests security pb_coordinator_service pb_proto gRPC::grpc++)

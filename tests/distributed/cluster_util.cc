@@ -41,16 +41,16 @@ Cluster::Cluster(const std::string& dir, const Options& options) : dir_(dir), op
     stage1_.push_back(std::make_unique<test_support::ChildProcess>(
         std::vector<std::string>{"scorer", "--host", "127.0.0.1", "--stage", "1", "--resolution",
                                  "16"},
-        absl::StrCat(dir, "/stage1-", r, ".log")));
+        absl::StrCat(dir, "/stage1-", r, ".log"), options.prefix));
     stage2_.push_back(std::make_unique<test_support::ChildProcess>(
         std::vector<std::string>{"scorer", "--host", "127.0.0.1", "--stage", "2", "--resolution",
                                  "32", "--lower-resolution", "16"},
-        absl::StrCat(dir, "/stage2-", r, ".log")));
+        absl::StrCat(dir, "/stage2-", r, ".log"), options.prefix));
   }
   for (int r = 0; r < options.renderers; ++r)
     renderers_.push_back(std::make_unique<test_support::ChildProcess>(
         std::vector<std::string>{"renderer", "--host", "127.0.0.1", "--grace-seconds", "1"},
-        absl::StrCat(dir, "/renderer-", r, ".log")));
+        absl::StrCat(dir, "/renderer-", r, ".log"), options.prefix));
   for (auto* group : {&stage1_, &stage2_, &renderers_})
     for (auto& p : *group)
       if (!p->AwaitListening(absl::Seconds(60))) {
@@ -87,7 +87,7 @@ bool Cluster::StartCoordinator() {
   args.insert(args.end(), options_.coordinator_flags.begin(), options_.coordinator_flags.end());
   coordinator_.reset();  // SIGKILL of the previous one, if any
   coordinator_ = std::make_unique<test_support::ChildProcess>(
-      args, absl::StrCat(dir_, "/coordinator-", coordinator_starts_++, ".log"));
+      args, absl::StrCat(dir_, "/coordinator-", coordinator_starts_++, ".log"), options_.prefix);
   if (!coordinator_->AwaitListening(absl::Seconds(60))) {
     ADD_FAILURE() << "the coordinator did not start:\n" << coordinator_->Log();
     return false;

@@ -24,6 +24,7 @@ class Cluster {
     int replicas_per_stage = 2;
     int renderers = 1;
     std::vector<std::string> coordinator_flags;  // extra flags
+    std::vector<std::string> prefix;  // words before every process (e.g. a memory cap)
   };
   Cluster(const std::string& dir, const Options& options);
   bool ok() const { return ok_; }
