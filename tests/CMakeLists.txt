@@ -85,6 +85,8 @@ foreach(surface Cli Submit Renderer Scorer)
   add_test(NAME bad_input_${name} COMMAND bad_input_tests --gtest_filter=${surface}/*)
   set_tests_properties(bad_input_${name} PROPERTIES LABELS bad_input TIMEOUT 600)
 endforeach()
+# Cases that are not refused may run (and are killed after 60 s, three at a time): room for that.
+set_tests_properties(bad_input_cli PROPERTIES TIMEOUT 1500)
 
 # TLS, mutual TLS and bearer tokens on every link: in-process servers on loopback with
 # certificates the tests make with the openssl CLI, and the real processes.

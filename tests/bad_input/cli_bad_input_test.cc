@@ -36,8 +36,8 @@ using Json = nlohmann::json;
 using Make = std::function<std::string()>;
 
 // A case that is not refused may start a real edit; it gets this long and this much memory.
-constexpr absl::Duration kCaseDeadline = absl::Seconds(120);
-constexpr int64_t kCaseMemory = int64_t(3) << 30;
+constexpr absl::Duration kCaseDeadline = absl::Seconds(60);
+constexpr int64_t kCaseMemory = int64_t(2) << 30;
 constexpr int kParallel = 3;  // cases at once: most of a case is loading the binary's libraries
 
 // The finished tiny run (cli_test::SharedTinyEdit) that resume cases copy: 6 steps.
@@ -625,6 +625,7 @@ std::vector<CliCase> Cases() {
 struct CliResult {
   cli_test::CommandResult command;
   bool timed_out = false;
+  absl::Duration took;
   std::string leftovers;  // what the case wrote where it should not have, or what is missing
 };
 
@@ -650,13 +651,15 @@ CliResult RunCase(const CliCase& c, const std::string& dir, const std::string& b
   for (const std::string& arg : c.args) argv.push_back(Expand(arg, dir, port));
   CliResult result;
   cli_test::Subprocess child(argv);
-  const absl::Time deadline = absl::Now() + kCaseDeadline;
-  while (child.running() && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(20));
+  const absl::Time start = absl::Now();
+  while (child.running() && absl::Now() < start + kCaseDeadline)
+    absl::SleepFor(absl::Milliseconds(20));
   if (child.running()) {
     result.timed_out = true;
     child.Kill();
   }
   result.command = child.Wait();
+  result.took = absl::Now() - start;
   switch (c.leaves) {
     case Leaves::kNothing:
       result.leftovers = SnapshotDiff(before, Snapshot(dir));
@@ -766,7 +769,8 @@ TEST_P(CliBadInput, Refused) {
   const int code = r.command.signal != 0 || r.timed_out ? -1 : r.command.exit_code;
   const std::string verdict =
       Verdict(c.name, want, Codes::kExit, code, want.code == 0 && code == 0 ? "ok" : message);
-  EXPECT_EQ(verdict, "");
+  // A refusal takes about a second; a case that took much longer ran instead.
+  EXPECT_EQ(verdict, "") << "after " << absl::FormatDuration(absl::Trunc(r.took, absl::Seconds(1)));
   EXPECT_EQ(r.leftovers, "") << "BADINPUT " << c.name << ": left in its folder";
 }
 
