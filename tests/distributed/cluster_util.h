@@ -25,6 +25,7 @@ class Cluster {
     int renderers = 1;
     std::vector<std::string> coordinator_flags;  // extra flags
     std::vector<std::string> renderer_flags;     // extra flags of every renderer
+    std::vector<std::string> prefix;  // words before every process (e.g. a memory cap)
   };
   Cluster(const std::string& dir, const Options& options);
   bool ok() const { return ok_; }
