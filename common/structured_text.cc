@@ -57,6 +57,19 @@ class YamlToJson : public YAML::EventHandler {
   YamlToJson(std::string source, const TextLimits& limits) : source_(std::move(source)), limits_(limits) {}
 
   Json Take() { return std::move(root_); }
+
+  // Where the parser is, as a key path ("guidance.lambdas[1]"), for errors.
+  std::string Path() const {
+    std::string path;
+    for (const Frame& f : stack_) {
+      if (f.value.is_array()) {
+        absl::StrAppend(&path, "[", f.value.size(), "]");
+      } else if (f.have_key) {
+        absl::StrAppend(&path, path.empty() ? "" : ".", f.key);
+      }
+    }
+    return path;
+  }
   bool has_document() const { return documents_ > 0; }
 
   void OnDocumentStart(const YAML::Mark& mark) override {
@@ -76,7 +89,9 @@ class YamlToJson : public YAML::EventHandler {
 
   void OnScalar(const YAML::Mark& mark, const std::string& tag, YAML::anchor_t anchor,
                 const std::string& value) override {
-    if (absl::Status st = CheckUtf8(value, absl::StrCat(source_, ": ", Where(mark))); !st.ok())
+    const std::string path = Path();
+    if (absl::Status st = CheckUtf8(value, absl::StrCat(source_, ": ", Where(mark), path.empty() ? "" : ": ", path));
+        !st.ok())
       throw TextError{std::string(st.message())};
     // Plain scalars carry the tag "?"; quoted ones "!", explicit tags (!!str) their own: text.
     Add(mark, tag == "?" || tag.empty() ? PlainScalar(value) : Json(value), anchor);
@@ -184,10 +199,21 @@ absl::StatusOr<J> ParseJson(std::string_view text, const std::string& source, co
   RETURN_IF_ERROR(CheckSize(text, source, limits));
   int64_t nodes = 0;
   std::vector<std::set<std::string>> keys;  // per open object, for duplicates
+  std::vector<std::string> path;            // one entry per open object ("key") or list ("[]")
+  auto where = [&] {
+    std::string p;
+    for (const std::string& part : path)
+      absl::StrAppend(&p, part == "[]" || p.empty() ? "" : ".", part);
+    return p.empty() ? std::string() : absl::StrCat(" (at ", p, ")");
+  };
   auto callback = [&](int depth, typename J::parse_event_t event, J& parsed) {
     using E = typename J::parse_event_t;
     if (depth > limits.max_depth)
-      throw TextError{absl::StrCat(source, ": nested deeper than ", limits.max_depth, " levels")};
+      throw TextError{absl::StrCat(source, ": nested deeper than ", limits.max_depth, " levels", where())};
+    if (event == E::object_start) path.emplace_back();
+    if (event == E::array_start) path.emplace_back("[]");
+    if ((event == E::object_end || event == E::array_end) && !path.empty()) path.pop_back();
+    if (event == E::key && !path.empty()) path.back() = parsed.template get<std::string>();
     if (event == E::object_start || event == E::array_start || event == E::value) {
       if (++nodes > limits.max_nodes)
         throw TextError{absl::StrCat(source, ": more than ", limits.max_nodes, " values; the limit is ",
@@ -204,7 +230,7 @@ absl::StatusOr<J> ParseJson(std::string_view text, const std::string& source, co
   } catch (const TextError& e) {
     return absl::InvalidArgumentError(e.message);
   } catch (const std::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(source, ": not valid JSON: ", JsonWhat(e)));
+    return absl::InvalidArgumentError(absl::StrCat(source, ": not valid JSON: ", JsonWhat(e), where()));
   }
 }
 
@@ -221,7 +247,6 @@ absl::StatusOr<nlohmann::json> ParseJsonTextSorted(std::string_view text, const 
 
 absl::StatusOr<Json> ParseYamlText(std::string_view text, const std::string& source, const TextLimits& limits) {
   RETURN_IF_ERROR(CheckSize(text, source, limits));
-  RETURN_IF_ERROR(CheckUtf8(text, source));
   YamlToJson builder(source, limits);
   try {
     std::istringstream in{std::string(text)};
@@ -232,11 +257,17 @@ absl::StatusOr<Json> ParseYamlText(std::string_view text, const std::string& sou
   } catch (const TextError& e) {
     return absl::InvalidArgumentError(e.message);
   } catch (const YAML::Exception& e) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(source, ": not valid YAML: ", Where(e.mark), ": ", e.msg));
+    const std::string path = builder.Path();
+    // yaml-cpp says "invalid unicode: 55296" for an escape such as \ud800.
+    const bool unicode = absl::StrContains(e.msg, "unicode");
+    return absl::InvalidArgumentError(absl::StrCat(source, ": not valid YAML: ", Where(e.mark),
+                                                   path.empty() ? "" : ": ", path, ": ", e.msg,
+                                                   unicode ? " (not valid UTF-8)" : ""));
   } catch (const std::exception& e) {
     return absl::InvalidArgumentError(absl::StrCat(source, ": not valid YAML: ", e.what()));
   }
+  // Bytes outside any scalar (a comment, say) are checked too.
+  RETURN_IF_ERROR(CheckUtf8(text, source));
   if (!builder.has_document()) return Json::object();
   return builder.Take();
 }

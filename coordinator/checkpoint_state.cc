@@ -103,8 +103,8 @@ absl::StatusOr<CheckpointState> ParseCheckpointState(const std::string& text, co
   ASSIGN_OR_RETURN(s.checkpoint_seconds, r.Number(*timings, "checkpoint", "timings.checkpoint"));
   ASSIGN_OR_RETURN(s.snapshot_seconds, r.Number(*timings, "snapshot", "timings.snapshot"));
   ASSIGN_OR_RETURN(const Json* stage, r.Get(*timings, "stage", "timings.stage"));
-  if (!stage->is_array() || stage->size() != s.losses.size())
-    return r.Lost("timings.stage", absl::StrCat("expected one number per stage (", s.losses.size(), ")"));
+  if (!stage->is_array() || stage->empty() || stage->size() > 8)
+    return r.Lost("timings.stage", "expected a list of 1 to 8 numbers, one per stage");
   for (size_t i = 0; i < stage->size(); ++i) {
     ASSIGN_OR_RETURN(const double v, r.Number((*stage)[i], absl::StrCat("timings.stage[", i, "]")));
     s.stage_seconds.push_back(v);
@@ -121,6 +121,9 @@ absl::Status CheckCheckpointFitsEdit(const CheckpointState& state, int stages, i
   if (int(state.losses.size()) != stages)
     return absl::DataLossError(absl::StrCat(source, ": losses: ", state.losses.size(), " stages, but the edit has ",
                                             stages));
+  if (int(state.stage_seconds.size()) != stages)
+    return absl::DataLossError(absl::StrCat(source, ": timings.stage: ", state.stage_seconds.size(),
+                                            " stages, but the edit has ", stages));
   if (state.step > total_steps)
     return absl::DataLossError(
         absl::StrCat(source, ": step: ", state.step, " is past the edit's ", total_steps, " steps"));

@@ -480,6 +480,16 @@ absl::Status ValidateEditConfig(const EditConfig& c) {
   for (size_t i = 0; i < c.stage_resolutions.size(); ++i)
     RETURN_IF_ERROR(InRange(absl::StrCat("guidance.stage_resolutions[", i, "]"), c.stage_resolutions[i],
                             r::kStageResolution));
+  for (size_t i = 0; i < c.stage_resolutions.size(); ++i) {
+    const std::string key = absl::StrCat("guidance.stage_resolutions[", i, "]");
+    // Each stage renders at a higher resolution than the one below it, and the lower ones are
+    // area-downsampled from the highest.
+    if (i > 0 && c.stage_resolutions[i] <= c.stage_resolutions[i - 1])
+      return Bad("guidance.stage_resolutions: must ascend, got ", c.stage_resolutions[i - 1], " then ",
+                 c.stage_resolutions[i]);
+    if (c.stage_resolutions.back() % c.stage_resolutions[i] != 0)
+      return Bad(key, ": ", c.stage_resolutions[i], " must divide the highest resolution ", c.stage_resolutions.back());
+  }
   if (!c.stage_types.empty() && c.stage_types.size() != c.stage_resolutions.size())
     return Bad("guidance.stage_types: ", c.stage_types.size(), " types for ", c.stage_resolutions.size(), " stages");
   const bool remote = c.scorer == "grpc" ||

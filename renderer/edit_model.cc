@@ -613,9 +613,10 @@ int64_t FieldParameters(const FieldConfig& field, int outputs) {
 }
 
 // Bytes of autograd state per rendered pixel and per activation float of the fields. Measured
-// peak RSS on builtin:sphere (2 threads): 7 to 12 bytes over Fourier fields of width 64 and 256
-// at 128 and 256 px; the upper end, so the estimate errs on the side of refusing.
-constexpr int64_t kBytesPerActivation = 12;
+// peak RSS on builtin:sphere with 2 threads: 7 to 12 bytes, over Fourier fields of width 64 and
+// 256 at 128 and 256 px (paper fields, 1 view of 256 px: 11.4 GB). More threads keep more
+// buffers; 16 errs on the side of refusing, so an admitted edit is not killed halfway.
+constexpr int64_t kBytesPerActivation = 16;
 // Renders of fewer views still cost this many: the edit loop's progress snapshots render three.
 constexpr int kMinRenderViews = 3;
 

@@ -6,6 +6,7 @@
 #include <stdlib.h>
 
 #include <algorithm>
+#include <cmath>
 #include <atomic>
 #include <cctype>
 #include <filesystem>
@@ -79,11 +80,20 @@ absl::StatusOr<Vec3> DecodeVec3(const google::protobuf::RepeatedField<float>& va
     return absl::InvalidArgumentError(
         absl::StrCat(field, ": expected 3 values, got ", values.size()));
   }
+  for (int i = 0; i < 3; ++i)
+    if (!std::isfinite(values[i]) || std::abs(values[i]) > 1e6f)
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, "[", i, "]: expected a finite value within +-1e6, got ", values[i]));
   return Vec3{values[0], values[1], values[2]};
 }
 
 absl::StatusOr<std::vector<Camera>> DecodeCameras(
     const google::protobuf::RepeatedPtrField<v1::Camera>& messages) {
+  // As many as an edit may have views (views is at most 64); each a camera that looks somewhere.
+  constexpr int kMaxCameras = 64;
+  if (messages.empty() || messages.size() > kMaxCameras)
+    return absl::InvalidArgumentError(
+        absl::StrCat("cameras: expected 1 to ", kMaxCameras, ", got ", messages.size()));
   std::vector<Camera> cameras;
   for (int i = 0; i < messages.size(); ++i) {
     const v1::Camera& m = messages[i];
@@ -92,6 +102,11 @@ absl::StatusOr<std::vector<Camera>> DecodeCameras(
     ASSIGN_OR_RETURN(camera.eye, DecodeVec3(m.eye(), name + ".eye"));
     ASSIGN_OR_RETURN(camera.target, DecodeVec3(m.target(), name + ".target"));
     ASSIGN_OR_RETURN(camera.up, DecodeVec3(m.up(), name + ".up"));
+    const Vec3 view = camera.target - camera.eye;
+    if (!(Length(view) > 1e-6f))
+      return absl::InvalidArgumentError(absl::StrCat(name, ": eye and target coincide"));
+    if (!(Length(Cross(view, camera.up)) > 1e-6f * Length(view) * Length(camera.up)))
+      return absl::InvalidArgumentError(absl::StrCat(name, ".up: zero or along the view direction"));
     if (!(m.fov_y_deg() > 0.f && m.fov_y_deg() < 180.f)) {
       return absl::InvalidArgumentError(
           absl::StrCat(name, ".fov_y_deg: expected (0, 180), got ", m.fov_y_deg()));
@@ -120,9 +135,12 @@ absl::StatusOr<BranchImages> DecodeGradients(
         gradients.images[branch].emplace_back();
         continue;
       }
-      ASSIGN_OR_RETURN(
-          ImageBatch stage,
-          DecodeTensor(messages[i].stages(s), absl::StrCat("gradients[", i, "].stages[", s, "]")));
+      const std::string name = absl::StrCat("gradients[", i, "].stages[", s, "]");
+      ASSIGN_OR_RETURN(ImageBatch stage, DecodeTensor(messages[i].stages(s), name));
+      // A NaN would spread into every parameter through Adam; refuse it before the step.
+      for (size_t k = 0; k < stage.data.size(); ++k)
+        if (!std::isfinite(stage.data[k]))
+          return absl::InvalidArgumentError(absl::StrCat(name, ": value ", k, " is ", stage.data[k]));
       gradients.images[branch].push_back(std::move(stage));
     }
   }
@@ -375,8 +393,15 @@ class RendererService final : public v1::Renderer::Service {
     if (request.edit_id().empty()) return absl::InvalidArgumentError("edit_id: empty");
     EditConfig config;
     RETURN_IF_ERROR(MergeEditConfig(request.model_config_json(), "model_config_json", config));
+    if (absl::Status valid = ValidateEditConfig(config); !valid.ok())
+      return absl::InvalidArgumentError(absl::StrCat("model_config_json: ", valid.message()));
     std::vector<int> resolutions(request.stage_resolutions().begin(),
                                  request.stage_resolutions().end());
+    for (size_t i = 0; i < resolutions.size(); ++i)
+      if (resolutions[i] < config_range::kStageResolution.lo || resolutions[i] > config_range::kStageResolution.hi)
+        return absl::InvalidArgumentError(absl::StrCat("stage_resolutions[", i, "]: must be in [",
+                                                       config_range::kStageResolution.lo, ", ",
+                                                       config_range::kStageResolution.hi, "], got ", resolutions[i]));
     if (resolutions.empty()) resolutions = config.stage_resolutions;
     if (resolutions.empty()) {
       return absl::InvalidArgumentError("stage_resolutions: at least one stage");

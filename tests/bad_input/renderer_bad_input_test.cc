@@ -568,7 +568,9 @@ TEST_P(RendererBadInput, RefusedAndOtherEditsUnaffected) {
   const grpc::Status open = CallOpen(OpenOf("good-open"), &good_open);
   EXPECT_TRUE(open.ok()) << "BADINPUT " << c.name
                          << ": a good Open after it: " << open.error_message();
-  if (open.ok()) EXPECT_TRUE(CallClose("good-open").ok());
+  if (open.ok()) {
+    EXPECT_TRUE(CallClose("good-open").ok());
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Renderer, RendererBadInput, ::testing::ValuesIn(Cases()),

@@ -131,7 +131,8 @@ std::vector<SubmitCase> Cases() {
       Damaged(
           "MeshOverLimit",
           Mesh("big.obj", [] { return TriangleObj(Repeat("# padding padding padding\n", 60000)); }),
-          S::RESOURCE_EXHAUSTED, {"spec.mesh", "1048576|1 MiB|1 MB"}),
+          // INVALID_ARGUMENT like every other Submit limit (docs/security.md).
+          S::INVALID_ARGUMENT, {"spec.mesh", "1048576|1 MiB|1 MB"}),
       Damaged("MessageOverServerMaximum",
               Mesh("huge.obj", [] { return TriangleObj(std::string(size_t(70) << 20, '#')); }),
               S::RESOURCE_EXHAUSTED, {"larger|max|size|bytes"}),
@@ -187,9 +188,10 @@ std::vector<SubmitCase> Cases() {
       Damaged("MeshGltfUnknownRequiredExtension",
               Mesh("m.gltf", [] { return GltfRequiring("EXT_paintbrush_made_up"); }),
               S::INVALID_ARGUMENT, {"EXT_paintbrush_made_up"}),
-      Damaged("MeshGltfRequiresDraco",
-              Mesh("m.gltf", [] { return GltfRequiring("KHR_draco_mesh_compression"); }),
-              S::INVALID_ARGUMENT, {"KHR_draco_mesh_compression"}),
+      // Draco, meshopt, quantization and texture transforms are supported; this one is not.
+      Damaged("MeshGltfRequiresGpuInstancing",
+              Mesh("m.gltf", [] { return GltfRequiring("EXT_mesh_gpu_instancing"); }),
+              S::INVALID_ARGUMENT, {"EXT_mesh_gpu_instancing"}),
       // --- The config. ---
       Damaged("ConfigNotJson", Config([] { return std::string("{\"steps\": "); }),
               S::INVALID_ARGUMENT, {"spec.config_json"}),

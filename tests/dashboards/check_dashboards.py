@@ -61,7 +61,7 @@ NAMESPACE = "paintbrush-local"
 # What $__rate_interval becomes: four 1 s scrapes and then some.
 RATE_INTERVAL = "10s"
 STEPS = 30
-BUDGET_MB = 512
+BUDGET_MB = 2048  # the fast edit below is estimated at about 1.2 GB
 REQUIRED_ROWS = ["Edits", "Scorer pools", "Renderers"]
 DATASOURCE_UID = "${DS_PROMETHEUS}"
 GRAFANA_BUILTINS = {"__rate_interval", "__interval", "__interval_ms", "__range", "__range_s",

@@ -43,7 +43,7 @@ TEST(BenchTasks, BadListsNameTheTaskAndTheField) {
   auto error = [](const std::string& text) {
     return std::string(ParseBenchTasks(text, "my.json").status().message());
   };
-  EXPECT_THAT(error("{"), HasSubstr("my.json: not JSON"));
+  EXPECT_THAT(error("{"), HasSubstr("my.json: not valid JSON"));
   EXPECT_THAT(error("{\"tasks\": []}"), HasSubstr("at least one task"));
   const std::string ok = R"({"name": "a", "mesh_seed": 5, "part": "tail", "style": "red"})";
   EXPECT_TRUE(ParseBenchTasks("{\"tasks\": [" + ok + "]}", "x").ok());

@@ -1,5 +1,7 @@
 // The coordinator's command-line clients: `paintbrush submit`, `watch`, `edits`, `cancel`.
 #include <grpcpp/grpcpp.h>
+#include <sys/socket.h>
+#include <netdb.h>
 
 #include <cstdio>
 #include <filesystem>
@@ -7,6 +9,8 @@
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/strip.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
@@ -32,6 +36,34 @@ int Fail(const std::string& command, int code, const absl::Status& status) {
   return code;
 }
 
+// "host:port", "[v6]:port" or "dns:///host:port" -> whether its host resolves (an IP always does).
+bool HostResolves(const std::string& target) {
+  std::string rest = target;
+  if (absl::StartsWith(rest, "dns:")) rest = std::string(absl::StripPrefix(absl::StripPrefix(rest, "dns:"), "///"));
+  if (absl::StartsWith(rest, "unix:") || absl::StartsWith(rest, "ipv4:") || absl::StartsWith(rest, "ipv6:")) return true;
+  const size_t colon = rest.rfind(':');
+  std::string host = colon == std::string::npos ? rest : rest.substr(0, colon);
+  if (absl::StartsWith(host, "[")) return true;
+  addrinfo hints{};
+  hints.ai_socktype = SOCK_STREAM;
+  addrinfo* result = nullptr;
+  const bool ok = getaddrinfo(host.c_str(), nullptr, &hints, &result) == 0;
+  if (result != nullptr) freeaddrinfo(result);
+  return ok;
+}
+
+// "host:port" with a port in [1, 65535], checked before any call (a flag error, exit 2).
+absl::Status CheckTarget(const std::string& target) {
+  if (target.empty()) return absl::InvalidArgumentError("--coordinator: empty");
+  if (absl::StartsWith(target, "unix:")) return absl::OkStatus();
+  const size_t colon = target.rfind(':');
+  int port = 0;
+  if (colon == std::string::npos || !absl::SimpleAtoi(target.substr(colon + 1), &port) || port < 1 || port > 65535)
+    return absl::InvalidArgumentError(
+        absl::StrCat("--coordinator \"", target, "\": expected HOST:PORT with a port in [1, 65535]"));
+  return absl::OkStatus();
+}
+
 // A channel to the coordinator, and the bearer token every call carries.
 struct Coordinator {
   std::string target;
@@ -48,8 +80,12 @@ struct Coordinator {
   absl::Status FromCall(const grpc::Status& s) const {
     if (s.ok()) return absl::OkStatus();
     const grpc_connectivity_state state = channel->GetState(/*try_to_connect=*/false);
-    if (s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED &&
-        (state == GRPC_CHANNEL_TRANSIENT_FAILURE || state == GRPC_CHANNEL_CONNECTING || state == GRPC_CHANNEL_IDLE))
+    const bool never_connected =
+        state == GRPC_CHANNEL_TRANSIENT_FAILURE || state == GRPC_CHANNEL_CONNECTING || state == GRPC_CHANNEL_IDLE;
+    if (s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED && never_connected && !HostResolves(target))
+      return absl::UnavailableError(absl::StrCat("coordinator ", target, ": the host name does not resolve (DNS); ",
+                                                 "check --coordinator"));
+    if (s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED && never_connected)
       return absl::UnavailableError(absl::StrCat(
           "coordinator ", target, ": could not connect before the deadline (--timeout-seconds): nothing answers at "
           "that address (refused or unreachable); is the coordinator running, and is --coordinator right?"));
@@ -61,6 +97,7 @@ struct Coordinator {
 absl::StatusOr<Coordinator> Connect(const Args& flags) {
   Coordinator coordinator;
   coordinator.target = flags.Get("coordinator");
+  RETURN_IF_ERROR(CheckTarget(coordinator.target));
   ASSIGN_OR_RETURN(coordinator.token, ClientToken(flags));
   ASSIGN_OR_RETURN(const TlsOptions tls, ClientTlsFromFlags(flags));
   if (!coordinator.token.empty() && !tls.enabled())

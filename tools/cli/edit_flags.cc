@@ -18,6 +18,9 @@ absl::Status ParseRamp(const std::string& flag, const std::string& text, LambdaR
     return absl::InvalidArgumentError(
         absl::StrCat("--", flag, ": expected a number or START,END, got \"", text, "\""));
   out = {a, parts.size() == 2 ? b : a};
+  for (double v : {out.start, out.end})
+    if (!(v >= 0 && v <= 1e4))
+      return absl::InvalidArgumentError(absl::StrCat("--", flag, ": each weight must be in [0, 10000], got ", v));
   return absl::OkStatus();
 }
 
@@ -118,6 +121,8 @@ absl::Status ApplyFlags(const Args& args, EditConfig& c) {
   }
   if (args.Has("guidance")) {
     ASSIGN_OR_RETURN(c.guidance_scale, args.GetDouble("guidance"));
+    if (!(c.guidance_scale >= 0 && c.guidance_scale <= 1e4))
+      return absl::InvalidArgumentError(absl::StrCat("--guidance: must be in [0, 10000], got ", c.guidance_scale));
   }
   if (args.Has("stage-param")) {
     // The same backend settings for every stage, e.g. weights=DIR for scorer tiny.
@@ -204,7 +209,8 @@ const std::vector<std::string>& EditFlagNames() {
 }
 
 absl::Status BuildEditConfig(const Args& args, EditConfig& config) {
-  RETURN_IF_ERROR(ApplyPreset(args.Get("preset"), config));
+  if (absl::Status st = ApplyPreset(args.Get("preset"), config); !st.ok())
+    return absl::Status(st.code(), absl::StrCat("--preset: ", st.message()));
   if (args.Has("config")) RETURN_IF_ERROR(LoadEditConfigFile(args.Get("config"), config));
   return ApplyFlags(args, config);
 }
