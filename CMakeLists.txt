@@ -10,11 +10,16 @@ endif()
 
 option(PB_BUILD_TESTS "Build the test suites" ON)
 option(PB_BUILD_BENCH "Build the benchmarks" ON)
+# A build folder of its own with clang (tools/fuzz): ASan+UBSan libFuzzer harnesses of the
+# decoders, and only the torch-free libraries they link.
+option(PB_FUZZ "Build only the fuzz harnesses of tests/fuzz (clang)" OFF)
 
 set(THREADS_PREFER_PTHREAD_FLAG ON)
 find_package(Threads REQUIRED)
 find_package(absl CONFIG REQUIRED)
-find_package(Torch 1.13 REQUIRED)
+if(NOT PB_FUZZ)
+  find_package(Torch 1.13 REQUIRED)
+endif()
 find_package(OpenEXR 3.1 CONFIG REQUIRED)
 find_package(TinyGLTF CONFIG REQUIRED)
 find_package(nlohmann_json 3 CONFIG REQUIRED)
@@ -29,6 +34,16 @@ find_package(prometheus-cpp CONFIG REQUIRED)
 
 # Torch adds its own flags to CMAKE_CXX_FLAGS; keep only ours warning-clean.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+if(PB_FUZZ)
+  include(tests/fuzz/sanitizers.cmake)
+  # The libraries are defined as usual; only those a harness links get built.
+  foreach(dir common renderer proto scorer coordinator)
+    add_subdirectory(${dir} EXCLUDE_FROM_ALL)
+  endforeach()
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
 
 # The folders are the processes; each builds a library, the CLI links them.
 add_subdirectory(common)

@@ -10,25 +10,10 @@
 #include <vector>
 
 #include "common/status.h"
+#include "coordinator/bench_tasks.h"
 #include "coordinator/edit_config.h"
 
 namespace pb {
-
-/// One task: paint `style` ("blue", "blue striped") on `part` of builtin:creature?seed=mesh_seed.
-struct BenchTask {
-  std::string name;
-  uint64_t mesh_seed = 0;
-  std::string part;
-  std::string style;
-};
-
-/// The default held-out list (mesh seeds >= kHeldOutMeshSeedBase; texture prompts the prior
-/// never saw) as JSON text, and the parser of that format:
-///   {"tasks": [{"name": "tail-red", "mesh_seed": 1000001, "part": "tail", "style": "red"}, ...]}
-const std::string& DefaultBenchTasksJson();
-absl::StatusOr<std::vector<BenchTask>> ParseBenchTasks(const std::string& json_text, const std::string& source);
-/// The texture-branch prompt of a task ("a 3d render of a gray creature with blue striped tail").
-std::string TaskTexturePrompt(const BenchTask& task);
 
 /// A method is an EditConfig transformation: plain SDS (stage 1 only), CSD, and the ablations.
 struct BenchMethod {

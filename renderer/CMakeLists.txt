@@ -27,6 +27,7 @@ target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR
 # the model comes in through edit_model.h).
 add_library(pb_renderer_service STATIC
   renderer_service.cc
+  renderer_requests.cc
   renderer_metrics.cc
   renderer_client.cc
 )

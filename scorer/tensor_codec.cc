@@ -115,6 +115,8 @@ absl::Status EncodeTensor(const ImageBatch& images, v1::DType dtype, absl::strin
         absl::StrCat(field, ": ", count * element_bytes, " bytes exceed the 2 GiB protobuf limit"));
   }
   tensor->Clear();
+  // An empty batch is the absent tensor, the one DecodeTensor reads back as an empty batch.
+  if (images.batch == 0 && images.data.empty()) return absl::OkStatus();
   for (int dim : {images.batch, images.channels, images.height, images.width}) {
     tensor->add_shape(dim);
   }
@@ -122,7 +124,7 @@ absl::Status EncodeTensor(const ImageBatch& images, v1::DType dtype, absl::strin
   std::string* data = tensor->mutable_data();
   data->resize(count * element_bytes);
   if (dtype == v1::FLOAT32) {
-    std::memcpy(data->data(), images.data.data(), data->size());
+    if (count > 0) std::memcpy(data->data(), images.data.data(), data->size());
   } else {
     char* out = data->data();
     for (size_t i = 0; i < count; ++i) {

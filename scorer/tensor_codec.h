@@ -20,7 +20,7 @@ uint16_t FloatToHalf(float value);
 float HalfToFloat(uint16_t half);
 
 /// Writes `images` as a [B,C,H,W] tensor of `dtype` (FLOAT32 or FLOAT16); `field` names it in
-/// errors.
+/// errors. An empty batch (B = 0, no data) is written as the absent tensor.
 absl::Status EncodeTensor(const ImageBatch& images, paintbrush::v1::DType dtype,
                           absl::string_view field, paintbrush::v1::Tensor* tensor);
 

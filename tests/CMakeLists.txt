@@ -94,3 +94,13 @@ add_test(NAME dashboards COMMAND ${pb_dashboards_check})
 add_test(NAME dashboards_self_test COMMAND ${pb_dashboards_check} --self-test)
 set_tests_properties(dashboards dashboards_self_test PROPERTIES
   LABELS dashboards SKIP_RETURN_CODE 77 TIMEOUT 300)
+# Fuzz smoke: each libFuzzer harness of tests/fuzz replays its regression inputs, then fuzzes its
+# seed corpus for 15 s (fixed seed); any sanitizer report fails. tools/test builds them into
+# build-fuzz/ with clang first; skipped (77) where they are not built.
+file(GLOB pb_fuzzers CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/*_fuzzer.cc)
+foreach(harness ${pb_fuzzers})
+  get_filename_component(name ${harness} NAME_WE)
+  string(REGEX REPLACE "_fuzzer$" "" name ${name})
+  add_test(NAME fuzz_${name} COMMAND ${PROJECT_SOURCE_DIR}/tools/fuzz --no-build --seconds 15 --seed 1 ${name})
+  set_tests_properties(fuzz_${name} PROPERTIES LABELS fuzz SKIP_RETURN_CODE 77 TIMEOUT 180)
+endforeach()

@@ -109,6 +109,22 @@ TEST(TensorCodecTest, AbsentTensorIsAnEmptyBatch) {
   EXPECT_TRUE(empty->data.empty());
 }
 
+// Found by tests/fuzz/score_request_fuzzer: an empty batch used to encode as shape [0,0,0,0]
+// (through a memcpy from a null pointer), which DecodeTensor then refused.
+TEST(TensorCodecTest, EmptyBatchEncodesAsTheAbsentTensor) {
+  for (v1::DType dtype : {v1::FLOAT32, v1::FLOAT16}) {
+    v1::Tensor tensor;
+    tensor.add_shape(5);
+    ASSERT_TRUE(EncodeTensor(ImageBatch(), dtype, "images", &tensor).ok());
+    EXPECT_EQ(tensor.shape_size(), 0);
+    EXPECT_EQ(tensor.dtype(), v1::DTYPE_UNSPECIFIED);
+    EXPECT_TRUE(tensor.data().empty());
+    absl::StatusOr<ImageBatch> back = DecodeTensor(tensor, "images");
+    ASSERT_TRUE(back.ok()) << back.status();
+    EXPECT_EQ(back->batch, 0);
+  }
+}
+
 struct BadTensor {
   std::vector<int64_t> shape;
   v1::DType dtype;
