@@ -8,10 +8,9 @@ function(pb_fuzzer name)
   target_link_options(${name}_fuzzer PRIVATE -fsanitize=fuzzer)
 endfunction()
 
-# Harness helpers (the fuzz input as a file, protobuf parsing with its logging silenced).
+# Harness helpers: the fuzz input as a scratch file, invariant checks.
 add_library(pb_fuzz_support STATIC fuzz_support.cc)
 target_include_directories(pb_fuzz_support PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(pb_fuzz_support PUBLIC pb_common protobuf::libprotobuf)
 
 # The messages alone (pb_proto also compiles the gRPC stubs). protobuf_generate would place
 # the outputs of protos outside this folder wrongly, hence protoc by hand.
