@@ -12,6 +12,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "common/call_gate.h"
+#include "common/exception_guard.h"
+#include "common/undecodable_request.h"
 #include "paintbrush/v1/coordinator.grpc.pb.h"
 
 namespace pb {
@@ -100,6 +102,16 @@ class EditServiceImpl final : public v1::EditService::Service {
 
   grpc::Status Watch(grpc::ServerContext* context, const v1::WatchRequest* request,
                      grpc::ServerWriter<v1::EditStatus>* writer) override {
+    grpc::Status status;
+    const absl::Status thrown = GuardExceptions("Watch", [&] {
+      status = DoWatch(context, request, writer);
+      return absl::OkStatus();
+    });
+    return thrown.ok() ? status : ToGrpc(thrown);
+  }
+
+  grpc::Status DoWatch(grpc::ServerContext* context, const v1::WatchRequest* request,
+                       grpc::ServerWriter<v1::EditStatus>* writer) {
     if (absl::Status auth = CheckBearerToken(*context, tokens_, "Watch"); !auth.ok()) {
       return ToGrpc(auth);
     }
@@ -184,11 +196,9 @@ class EditServiceImpl final : public v1::EditService::Service {
     if (absl::Status auth = CheckBearerToken(context, tokens_, method); !auth.ok()) {
       return ToGrpc(auth);
     }
-    calls_->Arrive(&context);
-    const absl::Status status =
-        calls_->Refused(&context) ? absl::UnavailableError("coordinator is shutting down") : body();
-    calls_->Leave(&context);
-    return ToGrpc(status);
+    CallGate::Visit visit(*calls_, &context);
+    return ToGrpc(calls_->Refused(&context) ? absl::UnavailableError("coordinator is shutting down")
+                                            : GuardExceptions(method, body));
   }
 
   EditScheduler* scheduler_;
@@ -231,6 +241,9 @@ absl::StatusOr<int> CoordinatorServer::Start(const std::string& address,
   builder.RegisterService(impl_->service.get());
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(std::make_unique<UndecodableRequestInterceptorFactory>());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   impl_->server = builder.BuildAndStart();
   if (impl_->server == nullptr || port == 0)
     return absl::UnavailableError(absl::StrCat("coordinator: cannot listen on ", address,

@@ -20,6 +20,7 @@ target_link_libraries(pb_geometry PUBLIC pb_common PRIVATE TinyGLTF::TinyGLTF Pk
 add_library(pb_model STATIC
   neural_field.cc
   edit_model.cc
+  edit_memory.cc
 )
 target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR)
 

@@ -20,6 +20,7 @@
 #include "tests/distributed/cluster_util.h"
 #include "tests/support/loopback.h"
 #include "tests/support/prometheus_text.h"
+#include "tests/support/raw_call.h"
 #include "tests/support/run_command.h"
 #include "tests/support/scratch_dir.h"
 
@@ -488,6 +489,12 @@ TEST_F(Distributed, BadSpecsAreRefusedAtSubmitAndLeaveNothing) {
     EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << c.want << ": " << st.error_message();
     EXPECT_NE(st.error_message().find(c.want), std::string::npos) << st.error_message();
   }
+  // Bytes that are no SubmitRequest: INVALID_ARGUMENT naming the method, not a bare INTERNAL.
+  const grpc::Status garbage = test_support::RawUnaryCall(
+      grpc::CreateChannel(cluster.coordinator().address(), grpc::InsecureChannelCredentials()),
+      "/paintbrush.v1.EditService/Submit", "\x0a\xff\xff\xff\xff\x0f garbage");
+  EXPECT_EQ(garbage.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << garbage.error_message();
+  EXPECT_NE(garbage.error_message().find("/paintbrush.v1.EditService/Submit"), std::string::npos);
   // Nothing was kept of them.
   EXPECT_TRUE(fs::is_empty(cluster.data_dir() + "/edits"));
 
@@ -504,6 +511,24 @@ TEST_F(Distributed, BadSpecsAreRefusedAtSubmitAndLeaveNothing) {
   EXPECT_EQ(end.state(), v1::SUCCEEDED) << end.error();
   EXPECT_TRUE(fs::exists(cluster.data_dir() + "/outputs/team/cube-1/result.glb"));
   EXPECT_EQ(AwaitStatus(cluster.client(), "same", IsTerminal, absl::Seconds(120)).state(), v1::SUCCEEDED);
+}
+
+// A renderer that can never hold the edit (over its whole memory budget) refuses it for good:
+// the coordinator fails the edit on its first attempt instead of retrying it, and keeps serving.
+TEST_F(Distributed, AnEditOverEveryRenderersBudgetFailsOnceNotRetried) {
+  Cluster::Options options;
+  options.replicas_per_stage = 1;
+  options.renderer_flags = {"--memory-budget-mb", "1"};
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  const std::string id = Submit(cluster.client(), ReferenceConfigJson());
+  const v1::EditStatus end = AwaitStatus(cluster.client(), id, IsTerminal, absl::Seconds(60));
+  EXPECT_EQ(end.state(), v1::FAILED) << end.error();
+  EXPECT_EQ(end.attempts(), 1) << end.error();
+  EXPECT_NE(end.error().find("whole memory budget"), std::string::npos) << end.error();
+  // The coordinator still answers, and the renderer holds nothing.
+  EXPECT_EQ(GetStatus(cluster.client(), id).state(), v1::FAILED);
 }
 
 }  // namespace

@@ -35,11 +35,9 @@ target_link_libraries(pb_fuzz_codec PUBLIC pb_scorer pb_fuzz_proto)
 
 add_library(pb_fuzz_config STATIC
   ${PROJECT_SOURCE_DIR}/coordinator/edit_config.cc
-  ${PROJECT_SOURCE_DIR}/coordinator/prompts.cc)
-target_link_libraries(pb_fuzz_config PUBLIC pb_common PRIVATE nlohmann_json::nlohmann_json yaml-cpp)
-if(TARGET pb_structured_text)  # the bounded JSON/YAML parsing the config moves to
-  target_link_libraries(pb_fuzz_config PRIVATE pb_structured_text)
-endif()
+  ${PROJECT_SOURCE_DIR}/coordinator/prompts.cc
+  ${PROJECT_SOURCE_DIR}/renderer/edit_memory.cc)
+target_link_libraries(pb_fuzz_config PUBLIC pb_common PRIVATE pb_structured_text)
 
 pb_fuzzer(obj pb_fuzz_support pb_geometry)
 pb_fuzzer(gltf pb_fuzz_support pb_geometry)
@@ -49,15 +47,9 @@ target_link_libraries(pb_fuzz_renderer_requests PUBLIC pb_fuzz_codec)
 pb_fuzzer(renderer_request pb_fuzz_support pb_fuzz_renderer_requests)
 pb_fuzzer(edit_config pb_fuzz_support pb_fuzz_config)
 add_library(pb_fuzz_bench_tasks STATIC ${PROJECT_SOURCE_DIR}/coordinator/bench_tasks.cc)
-target_link_libraries(pb_fuzz_bench_tasks PUBLIC pb_geometry PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(pb_fuzz_bench_tasks PUBLIC pb_geometry PRIVATE pb_structured_text)
 pb_fuzzer(bench_tasks pb_fuzz_support pb_fuzz_bench_tasks)
 
-# checkpoint/state.json (coordinator/checkpoint_state.cc, in progress on main: built once there).
-if(EXISTS ${PROJECT_SOURCE_DIR}/coordinator/checkpoint_state.cc)
-  add_library(pb_fuzz_checkpoint_state STATIC ${PROJECT_SOURCE_DIR}/coordinator/checkpoint_state.cc)
-  target_link_libraries(pb_fuzz_checkpoint_state PUBLIC pb_common PRIVATE nlohmann_json::nlohmann_json)
-  if(TARGET pb_structured_text)
-    target_link_libraries(pb_fuzz_checkpoint_state PRIVATE pb_structured_text)
-  endif()
-  pb_fuzzer(checkpoint_state pb_fuzz_support pb_fuzz_checkpoint_state)
-endif()
+add_library(pb_fuzz_checkpoint_state STATIC ${PROJECT_SOURCE_DIR}/coordinator/checkpoint_state.cc)
+target_link_libraries(pb_fuzz_checkpoint_state PUBLIC pb_common PRIVATE pb_structured_text)
+pb_fuzzer(checkpoint_state pb_fuzz_support pb_fuzz_checkpoint_state)

@@ -21,6 +21,7 @@
 #include "renderer/renderer_client.h"
 #include "tests/renderer_service/renderer_test_util.h"
 #include "tests/support/health_check.h"
+#include "tests/support/raw_call.h"
 #include "tests/support/scratch_dir.h"
 
 namespace pb {
@@ -151,7 +152,7 @@ TEST_F(RendererServiceTest, OpenOverTheMemoryBudgetIsRefused) {
   auto refused = OpenRemote(target, "a", test::TinyConfig());
   ASSERT_FALSE(refused.ok());
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted);
-  EXPECT_NE(refused.status().message().find("budget of 1000 bytes"), std::string::npos)
+  EXPECT_NE(refused.status().message().find("whole memory budget of 1000 bytes"), std::string::npos)
       << refused.status();
   EXPECT_EQ(small.num_edits(), 0);
   EXPECT_EQ(small.memory_bytes(), 0);
@@ -165,9 +166,12 @@ TEST_F(RendererServiceTest, OpenOverTheMemoryBudgetIsRefused) {
   const std::string sized_target = StartServer(sized, one + one / 2);
   auto a = OpenRemote(sized_target, "a", test::TinyConfig());
   ASSERT_TRUE(a.ok()) << a.status();
+  // Over what is free but not over the whole budget: transient (UNAVAILABLE, worth another
+  // renderer); an edit over the whole budget above is deterministic (RESOURCE_EXHAUSTED).
   auto b = OpenRemote(sized_target, "b", test::TinyConfig());
   ASSERT_FALSE(b.ok());
-  EXPECT_EQ(b.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_EQ(b.status().code(), absl::StatusCode::kUnavailable) << b.status();
+  EXPECT_NE(b.status().message().find("in use by 1 other edits"), std::string::npos) << b.status();
   ASSERT_TRUE((*a)->Close().ok());
   EXPECT_EQ(sized.memory_bytes(), 0);
   EXPECT_TRUE(OpenRemote(sized_target, "b", test::TinyConfig()).ok());
@@ -244,6 +248,22 @@ TEST_F(RendererServiceTest, BadCallsGetTheRightCodes) {
   const grpc::Status close_missing = stub->Close(&close_context, close, &closed);
   EXPECT_EQ(close_missing.error_code(), grpc::StatusCode::NOT_FOUND);
   ExpectNamesEdit(close_missing, "nope");
+}
+
+// Bytes that are no request message at all get INVALID_ARGUMENT naming the method (gRPC's own
+// answer is INTERNAL with no text), and the edit open on the server is untouched.
+TEST_F(RendererServiceTest, BytesThatAreNoRequestAreInvalidArgument) {
+  auto remote = OpenRemote(target_, "a", test::TinyConfig());
+  ASSERT_TRUE(remote.ok()) << remote.status();
+  auto channel = grpc::CreateChannel(target_, grpc::InsecureChannelCredentials());
+  for (const char* method : {"Open", "Render", "Apply", "Close"}) {
+    const std::string path = std::string("/paintbrush.v1.Renderer/") + method;
+    const grpc::Status status = test_support::RawUnaryCall(channel, path, "\x0a\xff\xff\xff\xff garbage");
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << method << ": " << status.error_message();
+    EXPECT_NE(status.error_message().find(path), std::string::npos) << status.error_message();
+  }
+  EXPECT_EQ(server_.num_edits(), 1);
+  EXPECT_TRUE((*remote)->Render(cameras_).ok());
 }
 
 TEST_F(RendererServiceTest, ClientErrorsNameTheTargetTheCallAndTheEdit) {

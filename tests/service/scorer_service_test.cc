@@ -11,7 +11,6 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
-#include "absl/synchronization/notification.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "paintbrush/v1/scorer.grpc.pb.h"
@@ -20,6 +19,7 @@
 #include "tests/service/service_test_util.h"
 #include "tests/support/health_check.h"
 #include "tests/support/prometheus_text.h"
+#include "tests/support/raw_call.h"
 
 namespace pb {
 namespace {
@@ -485,6 +485,28 @@ TEST(ScorerServiceTest, BadRequestsAreRefusedWithTheFieldAndTheServerGoesOn) {
     EXPECT_EQ(response.batch_size(), 2);
   }
   EXPECT_EQ(RequestsWithCode(*running.server, "INVALID_ARGUMENT", 2), 10);
+}
+
+// Bytes that are no ScoreRequest at all (garbage, a truncated message, a string that is not
+// UTF-8) get INVALID_ARGUMENT with a reason, not gRPC's bare UNIMPLEMENTED; a good call follows.
+TEST(ScorerServiceTest, BytesThatAreNoRequestAreInvalidArgument) {
+  Running running = Serve(Mock("gaussian", kStage1));
+  auto channel = grpc::CreateChannel(running.target, grpc::InsecureChannelCredentials());
+  std::string truncated;
+  ASSERT_TRUE(Encoded(Request(kStage1, 1)).SerializeToString(&truncated));
+  truncated.resize(truncated.size() / 2);
+  v1::ScoreRequest bad_utf8 = Encoded(Request(kStage1, 1));
+  bad_utf8.set_prompt("\xff\xfe");
+  std::string bad_utf8_bytes;
+  ASSERT_TRUE(bad_utf8.SerializeToString(&bad_utf8_bytes));
+  for (const std::string& bytes : {std::string("\x07garbage\xff\xff\xff"), truncated, bad_utf8_bytes}) {
+    const grpc::Status status = test_support::RawUnaryCall(channel, "/paintbrush.v1.Scorer/Score", bytes);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+    EXPECT_THAT(status.error_message(), HasSubstr("not a paintbrush.v1.ScoreRequest"));
+    EXPECT_THAT(status.error_message(), HasSubstr(absl::StrCat(bytes.size(), " bytes")));
+    v1::ScoreResponse good;
+    EXPECT_TRUE(RawScore(running.target, Encoded(Request(kStage1, 1)), &good).ok());
+  }
 }
 
 TEST(ScorerClientTest, ErrorsCarryTheServerCodeAndMessage) {
