@@ -41,6 +41,7 @@ target_link_libraries(pb_geometry PUBLIC pb_common PRIVATE TinyGLTF::TinyGLTF Pk
 add_library(pb_model STATIC
   neural_field.cc
   edit_model.cc
+  edit_memory.cc
 )
 target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR)
 
@@ -48,6 +49,7 @@ target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR
 # the model comes in through edit_model.h).
 add_library(pb_renderer_service STATIC
   renderer_service.cc
+  renderer_requests.cc
   renderer_metrics.cc
   renderer_client.cc
 )
