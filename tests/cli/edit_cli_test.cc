@@ -318,8 +318,8 @@ TEST(EditCliTest, BadInputsFailCleanlyWithoutOutputs) {
   const std::vector<Case> cases = {
       {"empty_object", {"--object", ""}, {"object", "empty"}},
       {"long_edit", {"--edit", std::string(600, 'e')}, {"edit", "512"}},
-      {"negative_lambda2", {"--lambda2", "-1"}, {"lambdas[1]"}},
-      {"nan_lambda1", {"--lambda1", "nan"}, {"lambdas[0]"}},
+      {"negative_lambda2", {"--lambda2", "-1"}, {"--lambda2", "[0, 10000]"}},
+      {"nan_lambda1", {"--lambda1", "nan"}, {"--lambda1"}},
       {"zero_steps", {"--steps", "0"}, {"steps"}},
       {"text_steps", {"--steps", "many"}, {"--steps", "many"}},
       {"bogus_scorer", {"--scorer", "bogus"}, {"bogus"}},
