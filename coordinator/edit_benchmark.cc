@@ -16,7 +16,9 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
 #include "common/atomic_file.h"
+#include "common/progress.h"
 #include "coordinator/edit_loop.h"
+#include "coordinator/oracle_stage.h"
 #include "nlohmann/json.hpp"
 #include "renderer/prior_dataset.h"
 #include "scorer/colour_words.h"
@@ -148,48 +150,159 @@ std::vector<BenchMethod> DefaultBenchMethods() {
 
 namespace {
 
+absl::StatusOr<std::unique_ptr<EditLoop>> ConfiguredEditLoop(const EditConfig& config) {
+  ASSIGN_OR_RETURN(auto stages, MakeLocalStages(config));
+  return EditLoop::Create(config, std::move(stages));
+}
+
+// The edit against the oracle of `task`: its stages see the cameras of each step's render.
+absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, const BenchTask& task) {
+  config.scorer = kOraclePrior;
+  config.stage_types.clear();
+  config.stage_params.clear();
+  ASSIGN_OR_RETURN(Mesh mesh, LoadMesh(config.mesh, config.mesh_limits));
+  ASSIGN_OR_RETURN(std::unique_ptr<EditModel> model,
+                   EditModel::Create(std::move(mesh), ModelConfigFor(config, config.stage_resolutions)));
+  auto truth = std::make_shared<OracleTask>();
+  truth->mesh = model->mesh();
+  truth->mesh_seed = task.mesh_seed;
+  truth->part = task.part;
+  truth->style = task.style;
+  ASSIGN_OR_RETURN(truth->prompts, BuildPrompts(config.prompt));
+  truth->render_resolution = config.stage_resolutions.back() * config.model.supersample;
+  auto cameras = std::make_shared<CameraLog>();
+  std::vector<std::unique_ptr<CascadeStage>> stages;
+  for (size_t i = 0; i < config.stage_resolutions.size(); ++i) {
+    StageConfig sc;
+    sc.type = kOraclePrior;
+    sc.stage = int(i) + 1;
+    sc.resolution = config.stage_resolutions[i];
+    sc.lower_resolution = i > 0 ? config.stage_resolutions[i - 1] : 0;
+    sc.schedule = config.schedule;
+    ASSIGN_OR_RETURN(auto stage, MakeOracleStage(sc, truth, cameras));
+    stages.push_back(std::move(stage));
+  }
+  return EditLoop::Create(config, std::move(stages), RecordCameras(MakeLocalRenderer(std::move(model)), cameras));
+}
+
 struct Row {
   std::string task, method, error;
+  uint64_t seed = 0;
   EditScores scores;
   bool patterned = false;
 };
 
-std::string Tables(const std::vector<Row>& rows, const std::vector<std::string>& methods, std::string* csv) {
-  *csv = "task,method,iou,colour_error,leakage,pattern_score,seconds,error\n";
-  std::string md = "| task | method | IoU | colour error | leakage | pattern score | seconds |\n"
-                   "|---|---|---|---|---|---|---|\n";
+// The scores a table shows; the pattern score only over patterned tasks.
+struct Metric {
+  const char* header;
+  const char* csv;
+  double EditScores::*field;
+  bool patterned_only;
+  int digits;
+};
+constexpr Metric kMetrics[] = {{"IoU", "iou", &EditScores::iou, false, 3},
+                               {"colour error", "colour_error", &EditScores::colour_error, false, 3},
+                               {"leakage", "leakage", &EditScores::leakage, false, 3},
+                               {"pattern score", "pattern_score", &EditScores::pattern_score, true, 3},
+                               {"seconds", "seconds", &EditScores::seconds, false, 0}};
+
+struct Moments {
+  double mean = 0, sd = 0;
+  size_t n = 0;
+};
+Moments MeanSd(const std::vector<double>& v) {
+  Moments m;
+  m.n = v.size();
+  if (v.empty()) return m;
+  for (double x : v) m.mean += x;
+  m.mean /= double(v.size());
+  if (v.size() > 1) {
+    for (double x : v) m.sd += (x - m.mean) * (x - m.mean);
+    m.sd = std::sqrt(m.sd / double(v.size() - 1));  // the sample standard deviation
+  }
+  return m;
+}
+// "0.512 ± 0.031"; the mean alone for one value; empty for none.
+std::string MeanSdCell(const std::vector<double>& v, int digits) {
+  const Moments m = MeanSd(v);
+  if (m.n == 0) return "";
+  return m.n == 1 ? Cell(m.mean, digits) : absl::StrCat(Cell(m.mean, digits), " ± ", Cell(m.sd, digits));
+}
+
+std::string Tables(const std::vector<Row>& rows, const std::vector<std::string>& methods,
+                   const std::vector<uint64_t>& seeds, std::string* csv) {
+  auto header = [](const std::vector<std::string>& first) {
+    std::string h, rule;
+    for (const std::string& f : first) absl::StrAppend(&h, "| ", f, " "), absl::StrAppend(&rule, "|---");
+    for (const Metric& m : kMetrics) absl::StrAppend(&h, "| ", m.header, " "), absl::StrAppend(&rule, "|---");
+    return absl::StrCat(h, "| edits |\n", rule, "|---|\n");
+  };
+  // The CSV has every edit; the Markdown, per (task, method), the mean ± sd over seeds.
+  *csv = "task,method,seed";
+  for (const Metric& m : kMetrics) absl::StrAppend(csv, ",", m.csv);
+  absl::StrAppend(csv, ",error\n");
+  std::vector<std::string> tasks;
   for (const Row& r : rows) {
-    const EditScores& s = r.scores;
-    const std::string pat = r.patterned ? Cell(s.pattern_score) : "";
-    if (!r.error.empty()) {
-      const std::string quoted = absl::StrReplaceAll(r.error, {{"\"", "\"\""}, {"\n", " "}});
-      const std::string cell = absl::StrReplaceAll(r.error, {{"|", "\\|"}, {"\n", " "}});
-      absl::StrAppend(csv, r.task, ",", r.method, ",,,,,,\"", quoted, "\"\n");
-      absl::StrAppend(&md, "| ", r.task, " | ", r.method, " | failed: ", cell, " | | | | |\n");
-      continue;
-    }
-    absl::StrAppend(csv, r.task, ",", r.method, ",", Cell(s.iou), ",", Cell(s.colour_error), ",", Cell(s.leakage),
-                    ",", pat, ",", Cell(s.seconds, 1), ",\n");
-    absl::StrAppend(&md, "| ", r.task, " | ", r.method, " | ", Cell(s.iou), " | ", Cell(s.colour_error), " | ",
-                    Cell(s.leakage), " | ", pat, " | ", Cell(s.seconds, 0), " |\n");
+    if (std::find(tasks.begin(), tasks.end(), r.task) == tasks.end()) tasks.push_back(r.task);
+    absl::StrAppend(csv, r.task, ",", r.method, ",", r.seed);
+    for (const Metric& m : kMetrics)
+      absl::StrAppend(csv, ",", r.error.empty() && (r.patterned || !m.patterned_only) ? Cell(r.scores.*m.field, m.digits + 1) : "");
+    absl::StrAppend(csv, ",", r.error.empty() ? "" : absl::StrCat("\"", absl::StrReplaceAll(r.error, {{"\"", "\"\""}, {"\n", " "}}), "\""), "\n");
   }
-  // Per method over every task (pattern score over the patterned tasks only).
-  absl::StrAppend(&md, "\n| method (mean over tasks) | IoU | colour error | leakage | pattern score | edits |\n",
-                  "|---|---|---|---|---|---|\n");
-  for (const std::string& m : methods) {
-    double iou = 0, col = 0, leak = 0, pat = 0;
-    int n = 0, np = 0;
-    for (const Row& r : rows) {
-      if (r.method != m || !r.error.empty()) continue;
-      iou += r.scores.iou, col += r.scores.colour_error, leak += r.scores.leakage, ++n;
-      if (r.patterned) pat += r.scores.pattern_score, ++np;
+  std::string md = header({"task", "method"});
+  std::string failures;
+  for (const std::string& t : tasks)
+    for (const std::string& method : methods) {
+      std::vector<const Row*> ok;
+      int total = 0;
+      for (const Row& r : rows) {
+        if (r.task != t || r.method != method) continue;
+        ++total;
+        if (r.error.empty()) ok.push_back(&r);
+        else absl::StrAppend(&failures, "- ", r.task, ", ", r.method, ", seed ", r.seed, ": ",
+                             absl::StrReplaceAll(r.error, {{"\n", " "}}), "\n");
+      }
+      if (total == 0) continue;
+      absl::StrAppend(&md, "| ", t, " | ", method);
+      for (const Metric& m : kMetrics) {
+        std::vector<double> v;
+        for (const Row* r : ok)
+          if (r->patterned || !m.patterned_only) v.push_back(r->scores.*m.field);
+        absl::StrAppend(&md, " | ", MeanSdCell(v, m.digits));
+      }
+      absl::StrAppend(&md, " | ", ok.size(), total > int(ok.size()) ? absl::StrCat(" of ", total) : "", " |\n");
     }
-    if (n == 0) continue;
-    absl::StrAppend(&md, "| ", m, " | ", Cell(iou / n), " | ", Cell(col / n), " | ", Cell(leak / n), " | ",
-                    np ? Cell(pat / np) : "", " | ", n, " |\n");
-    absl::StrAppend(csv, "all,", m, ",", Cell(iou / n), ",", Cell(col / n), ",", Cell(leak / n), ",",
-                    np ? Cell(pat / np) : "", ",,\n");
+  // Per method: the mean over tasks of each seed's edits, then mean ± sd over seeds, so the sd
+  // is the seed-to-seed spread of the number a method is judged by.
+  absl::StrAppend(&md, "\n", header({"method (mean over tasks; ± sd over seeds)"}));
+  for (const std::string& method : methods) {
+    std::vector<std::vector<double>> per_metric(std::size(kMetrics));
+    int edits = 0;
+    for (uint64_t seed : seeds) {
+      for (size_t k = 0; k < std::size(kMetrics); ++k) {
+        const Metric& m = kMetrics[k];
+        std::vector<double> v;
+        for (const Row& r : rows)
+          if (r.method == method && r.seed == seed && r.error.empty() && (r.patterned || !m.patterned_only))
+            v.push_back(r.scores.*m.field);
+        if (!v.empty()) per_metric[k].push_back(MeanSd(v).mean);
+      }
+      for (const Row& r : rows) edits += r.method == method && r.seed == seed && r.error.empty();
+    }
+    if (edits == 0) continue;
+    absl::StrAppend(&md, "| ", method);
+    for (size_t k = 0; k < std::size(kMetrics); ++k) absl::StrAppend(&md, " | ", MeanSdCell(per_metric[k], kMetrics[k].digits));
+    absl::StrAppend(&md, " | ", edits, " |\n");
+    for (const char* stat : {"mean", "sd"}) {
+      absl::StrAppend(csv, "all,", method, ",", stat);
+      for (size_t k = 0; k < std::size(kMetrics); ++k) {
+        const Moments mo = MeanSd(per_metric[k]);
+        absl::StrAppend(csv, ",", mo.n == 0 ? "" : Cell(stat[0] == 'm' ? mo.mean : mo.sd, kMetrics[k].digits + 1));
+      }
+      absl::StrAppend(csv, ",\n");
+    }
   }
+  if (!failures.empty()) absl::StrAppend(&md, "\nFailed edits:\n\n", failures);
   return md;
 }
 
@@ -197,6 +310,9 @@ std::string Tables(const std::vector<Row>& rows, const std::vector<std::string>&
 
 absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
   if (o.tasks.empty()) return absl::InvalidArgumentError("bench-edits: no tasks");
+  if (o.prior != kTinyPrior && o.prior != kOraclePrior)
+    return absl::InvalidArgumentError(
+        absl::StrCat("bench-edits: unknown prior \"", o.prior, "\" (valid: ", kTinyPrior, ", ", kOraclePrior, ")"));
   std::vector<BenchMethod> methods;
   for (const BenchMethod& m : DefaultBenchMethods())
     if (o.methods.empty() || std::find(o.methods.begin(), o.methods.end(), m.name) != o.methods.end())
@@ -205,12 +321,16 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
     if (std::none_of(methods.begin(), methods.end(), [&](const BenchMethod& m) { return m.name == name; }))
       return absl::InvalidArgumentError(
           absl::StrCat("bench-edits: unknown method \"", name, "\" (valid: sds, csd, series, independent, no-background)"));
+  const std::vector<uint64_t> seeds = o.seeds.empty() ? std::vector<uint64_t>{o.base.seed} : o.seeds;
+  if (std::set<uint64_t>(seeds.begin(), seeds.end()).size() != seeds.size())
+    return absl::InvalidArgumentError("bench-edits: a seed appears twice");
   RETURN_IF_ERROR(EnsureWritableDir(o.out));
   std::vector<std::string> method_names;
   for (const BenchMethod& m : methods) method_names.push_back(m.name);
   struct Job {
     const BenchTask* task;
     const BenchMethod* method;
+    uint64_t seed;
     bool patterned;
   };
   std::vector<Job> jobs;
@@ -218,9 +338,10 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
     std::string colour;
     Pattern pattern;
     RETURN_IF_ERROR(ParseStyle(task.style, &colour, &pattern));
-    for (const BenchMethod& method : methods) jobs.push_back({&task, &method, pattern != Pattern::kSolid});
+    for (const BenchMethod& method : methods)
+      for (uint64_t seed : seeds) jobs.push_back({&task, &method, seed, pattern != Pattern::kSolid});
   }
-  // Rows keep the (task, method) order whatever order the jobs finish in.
+  // Rows keep the (task, method, seed) order whatever order the jobs finish in.
   std::vector<Row> rows(jobs.size());
   std::vector<bool> done(jobs.size(), false);
   std::mutex mu;
@@ -229,8 +350,9 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
   auto run_job = [&](size_t k) {
     const BenchTask& task = *jobs[k].task;
     const BenchMethod& method = *jobs[k].method;
-    Row row{task.name, method.name, "", {}, jobs[k].patterned};
+    Row row{task.name, method.name, "", jobs[k].seed, {}, jobs[k].patterned};
     EditConfig config = o.base;
+    config.seed = jobs[k].seed;
     config.mesh = absl::StrCat("builtin:creature?seed=", task.mesh_seed);
     config.prompt = PromptSpec{};
     config.prompt.object = "creature";
@@ -239,18 +361,30 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
     method.apply(config);
     if (!o.quiet) {
       std::lock_guard<std::mutex> lock(mu);
-      std::fprintf(stderr, "[%zu/%zu] %s, %s\n", k + 1, jobs.size(), task.name.c_str(), method.name.c_str());
+      std::fprintf(stderr, "[%zu/%zu] %s, %s, seed %llu\n", k + 1, jobs.size(), task.name.c_str(), method.name.c_str(),
+                   static_cast<unsigned long long>(jobs[k].seed));
     }
     const auto t0 = std::chrono::steady_clock::now();
     absl::Status status = [&]() -> absl::Status {
       RETURN_IF_ERROR(ValidateEditConfig(config));
-      ASSIGN_OR_RETURN(auto stages, MakeLocalStages(config));
-      ASSIGN_OR_RETURN(auto loop, EditLoop::Create(config, std::move(stages)));
-      RunOptions run;
-      run.progress_bar = !o.quiet && o.jobs == 1;
-      if (o.keep_outputs) run.out_dir = (fs::path(o.out) / task.name / method.name).string();
-      ASSIGN_OR_RETURN(const EditResult result, loop->Run(run));
-      if (!result.finished) return absl::AbortedError("edit stopped before its last step");
+      ASSIGN_OR_RETURN(auto loop, o.prior == kOraclePrior ? OracleEditLoop(config, task) : ConfiguredEditLoop(config));
+      const bool bar = !o.quiet && o.jobs == 1;
+      if (o.keep_outputs) {
+        RunOptions run;
+        run.progress_bar = bar;
+        run.out_dir = (fs::path(o.out) / task.name / method.name / absl::StrCat("seed-", jobs[k].seed)).string();
+        ASSIGN_OR_RETURN(const EditResult result, loop->Run(run));
+        if (!result.finished) return absl::AbortedError("edit stopped before its last step");
+      } else {
+        // Run() is the edit with its output folder (checkpoints, export); with no outputs the
+        // benchmark only needs the optimized fields, so it steps the loop itself.
+        ProgressBar progress("edit", config.steps, 0, bar ? stderr : nullptr);
+        while (loop->step() < config.steps) {
+          RETURN_IF_ERROR(loop->Step().status());
+          progress.Update(loop->step());
+        }
+        progress.Finish();
+      }
       ASSIGN_OR_RETURN(row.scores, ScoreEdit(*loop->local_model(), task));
       return absl::OkStatus();
     }();
@@ -264,7 +398,7 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
     for (size_t i = 0; i < rows.size(); ++i)
       if (done[i]) finished.push_back(rows[i]);
     std::string csv;
-    const std::string md = Tables(finished, method_names, &csv);
+    const std::string md = Tables(finished, method_names, seeds, &csv);
     absl::Status st = WriteFileAtomic((fs::path(o.out) / "table.md").string(), md);
     if (st.ok()) st = WriteFileAtomic((fs::path(o.out) / "table.csv").string(), csv);
     if (!st.ok() && write_error.ok()) write_error = st;
@@ -277,7 +411,7 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
   for (auto& w : workers) w.join();
   RETURN_IF_ERROR(write_error);
   std::string csv;
-  return Tables(rows, method_names, &csv);
+  return Tables(rows, method_names, seeds, &csv);
 }
 
 const std::string& DefaultBenchTasksJson() {

@@ -55,11 +55,18 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
 /// ScoreFields on an edit model's own mesh and fields.
 absl::StatusOr<EditScores> ScoreEdit(EditModel& model, const BenchTask& task);
 
+/// BenchOptions::prior values: the committed tiny prior, or the task's oracle (the pipeline's
+/// ceiling, coordinator/oracle_stage.h).
+inline constexpr char kTinyPrior[] = "tiny";
+inline constexpr char kOraclePrior[] = "oracle";
+
 struct BenchOptions {
   std::string out;                 // table.md, table.csv, and one folder per (task, method)
   std::vector<BenchTask> tasks;
   std::vector<std::string> methods;  // names; empty = all
+  std::vector<uint64_t> seeds;     // every (task, method) runs once per seed; empty = base.seed
   EditConfig base;                 // the edit settings every run starts from
+  std::string prior = kTinyPrior;  // kTinyPrior (base's stages) or kOraclePrior
   bool keep_outputs = true;        // write each edit's files (result.glb, progress.png, ...)
   int jobs = 1;                    // edits run side by side, each with base.model.threads threads
   bool quiet = false;

@@ -20,6 +20,7 @@ namespace pb {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 namespace fs = std::filesystem;
 
 const std::string kBinary = std::string(PB_BINARY_DIR) + "/paintbrush";
@@ -200,31 +201,54 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
     {"name": "body-red-stripes", "mesh_seed": 1000012, "part": "body", "style": "red striped"}]})");
   int status = -1;
   const std::string out = Paintbrush("bench-edits --out " + (dir / "bench") + " --tasks " + tasks +
-                                  " --steps 3 --methods sds,csd --quiet",
+                                  " --steps 3 --methods sds,csd --seeds 0 --quiet",
                               &status);
   ASSERT_EQ(status, 0) << out;
   std::ifstream csv_file(dir / "bench/table.csv");
   std::string line;
   std::vector<std::vector<std::string>> rows;
   while (std::getline(csv_file, line)) rows.push_back(absl::StrSplit(line, ','));
-  ASSERT_EQ(rows.size(), 1u + 4 + 2) << "header, 2 tasks x 2 methods, 2 means";
-  EXPECT_EQ(rows[0][2], "iou");
+  ASSERT_EQ(rows.size(), 1u + 4 + 2 * 2) << "header, 2 tasks x 2 methods, a mean and an sd per method";
+  EXPECT_EQ(rows[0][3], "iou");
   for (size_t i = 1; i <= 4; ++i) {
-    const double iou = std::stod(rows[i][2]);
+    EXPECT_EQ(rows[i][2], "0") << "the seed";
+    const double iou = std::stod(rows[i][3]);
     EXPECT_GE(iou, 0);
     EXPECT_LE(iou, 1);
-    EXPECT_EQ(rows[i][5].empty(), rows[i][0] == "tail-blue") << "pattern score only for the patterned task";
+    EXPECT_EQ(rows[i][6].empty(), rows[i][0] == "tail-blue") << "pattern score only for the patterned task";
   }
   EXPECT_EQ(rows[1][1], "sds");
   EXPECT_EQ(rows[2][1], "csd");
   EXPECT_EQ(rows[5][0], "all");
+  EXPECT_EQ(rows[5][2], "mean");
+  EXPECT_EQ(rows[6][2], "sd");
   std::ifstream md(dir / "bench/table.md");
   std::stringstream text;
   text << md.rdbuf();
   EXPECT_THAT(text.str(), HasSubstr("| body-red-stripes | csd |"));
-  EXPECT_THAT(text.str(), HasSubstr("method (mean over tasks)"));
-  EXPECT_TRUE(fs::exists(dir / "bench/tail-blue/csd/result.glb"));
-  EXPECT_TRUE(fs::exists(dir / "bench/tail-blue/sds/edit.json"));
+  EXPECT_THAT(text.str(), HasSubstr("method (mean over tasks; ± sd over seeds)"));
+  EXPECT_TRUE(fs::exists(dir / "bench/tail-blue/csd/seed-0/result.glb"));
+  EXPECT_TRUE(fs::exists(dir / "bench/tail-blue/sds/seed-0/edit.json"));
+
+  // --no-outputs: the same edits, scored, with nothing but the tables written.
+  const std::string lean = Paintbrush("bench-edits --out " + (dir / "lean") + " --tasks " + tasks +
+                                      " --steps 2 --methods csd --seeds 4,5 --no-outputs --quiet",
+                                      &status);
+  ASSERT_EQ(status, 0) << lean;
+  EXPECT_THAT(lean, Not(HasSubstr("failed")));
+  std::vector<std::string> written;
+  for (const auto& entry : fs::directory_iterator(dir / "lean")) written.push_back(entry.path().filename().string());
+  EXPECT_THAT(written, ::testing::UnorderedElementsAre("table.md", "table.csv"));
+  // Two seeds: one row per edit, and mean ± sd over the seeds.
+  EXPECT_THAT(lean, HasSubstr("| tail-blue | csd | "));
+  EXPECT_THAT(lean, HasSubstr(" ± "));
+  EXPECT_THAT(lean, HasSubstr("| 2 |"));
+  std::ifstream lean_csv(dir / "lean/table.csv");
+  std::vector<std::string> seeds;
+  while (std::getline(lean_csv, line)) seeds.push_back(std::vector<std::string>(absl::StrSplit(line, ','))[2]);
+  EXPECT_THAT(seeds, ::testing::ElementsAre("seed", "4", "5", "4", "5", "mean", "sd"));
+  EXPECT_THAT(Paintbrush("bench-edits --out " + (dir / "x") + " --seeds 1,x", &status), HasSubstr("--seeds: \"x\""));
+  EXPECT_EQ(status, 2);
 
   EXPECT_THAT(Paintbrush("bench-edits --out " + (dir / "x") + " --methods csd,magic", &status), HasSubstr("unknown method \"magic\""));
   EXPECT_NE(status, 0);

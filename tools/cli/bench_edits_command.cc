@@ -1,6 +1,8 @@
 // `paintbrush bench-edits`: the held-out local-edit benchmark of the tiny prior.
 #include <cstdio>
 
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "common/atomic_file.h"
 #include "coordinator/edit_benchmark.h"
@@ -29,7 +31,8 @@ int BenchEditsCommand(int argc, char** argv) {
       .Value("methods", "LIST", "comma-separated subset of sds,csd,series,independent,no-background")
       .Value("config", "FILE", "edit settings (JSON/YAML, as paintbrush edit --config) over preset tiny")
       .Value("steps", "N", "optimization steps per edit (default: preset tiny's)")
-      .Value("seed", "S", "seed of every edit", "0")
+      .Value("seeds", "LIST", "comma-separated seeds; every (task, method) runs once per seed", "0,1,2")
+      .Value("prior", "NAME", "tiny (the committed prior) or oracle (the pipeline's ceiling: a prior that knows each task's ground truth)", "tiny")
       .Value("weights", "DIR", "tiny prior folder", DefaultTinyPriorFolder())
       .Value("guidance", "G", "classifier-free guidance scale (default: the prior's)")
       .Value("jobs", "N", "edits run side by side (each with --threads threads)", "1")
@@ -63,9 +66,13 @@ int BenchEditsCommand(int argc, char** argv) {
   if (absl::Status st = ApplyPreset("tiny", options.base); !st.ok()) return Fail(1, st);
   if (args.Has("config"))
     if (absl::Status st = LoadEditConfigFile(args.Get("config"), options.base); !st.ok()) return Fail(2, st);
-  auto seed = args.GetInt("seed", 0, 1 << 30);
-  if (!seed.ok()) return Fail(2, seed.status());
-  options.base.seed = uint64_t(*seed);
+  for (absl::string_view word : absl::StrSplit(args.Get("seeds"), ',', absl::SkipWhitespace())) {
+    int seed;
+    if (!absl::SimpleAtoi(word, &seed) || seed < 0)
+      return Fail(2, absl::InvalidArgumentError(absl::StrCat("--seeds: \"", word, "\" is not an integer >= 0")));
+    options.seeds.push_back(uint64_t(seed));
+  }
+  if (options.seeds.empty()) return Fail(2, absl::InvalidArgumentError("--seeds: at least one seed"));
   if (args.Has("steps")) {
     auto steps = args.GetInt("steps", 1, 1000000);
     if (!steps.ok()) return Fail(2, steps.status());
@@ -86,6 +93,7 @@ int BenchEditsCommand(int argc, char** argv) {
     if (!threads.ok()) return Fail(2, threads.status());
     options.base.model.threads = *threads;
   }
+  options.prior = args.Get("prior");
   options.keep_outputs = !args.On("no-outputs");
   options.quiet = args.On("quiet");
   absl::StatusOr<std::string> table = RunEditBenchmark(options);
