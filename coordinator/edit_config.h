@@ -70,6 +70,9 @@ struct EditConfig {
   std::vector<int> stage_resolutions{64, 256};  // for in-process backends
   std::string schedule = "cosine";
   std::vector<LambdaRamp> lambdas{{1.0, 1.0}, {0.0, 0.8}};
+  /// Classifier-free guidance of learned backends, one convention for all of them (the authors'
+  /// and threestudio's): eps_hat = eps_text + g (eps_text - eps_uncond); g = 0 is the
+  /// text-conditioned prediction alone. The paper: 20.
   double guidance_scale = 20;
   DistillationSettings distillation;
   StageSelection stages = StageSelection::kCascade;

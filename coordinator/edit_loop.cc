@@ -201,7 +201,21 @@ absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const
   return stages;
 }
 
+absl::Status CheckStageReadsPrompts(int stage, const StageInfo& info, const BranchPrompts& prompts) {
+  const absl::Status st = CheckPromptWords(info, {prompts.texture, prompts.localization, prompts.background});
+  if (st.ok()) return st;
+  return absl::InvalidArgumentError(absl::StrCat("prompt: guidance stage ", stage, ": ", st.message()));
+}
+
 namespace {
+
+// The edit's prompts, once every stage can read them.
+absl::StatusOr<BranchPrompts> PromptsTheStagesRead(const EditConfig& config,
+                                                   const std::vector<std::unique_ptr<CascadeStage>>& stages) {
+  ASSIGN_OR_RETURN(BranchPrompts prompts, BuildPrompts(config.prompt));
+  for (size_t i = 0; i < stages.size(); ++i) RETURN_IF_ERROR(CheckStageReadsPrompts(int(i) + 1, stages[i]->info(), prompts));
+  return prompts;
+}
 
 // The resolution of each stage, as its scorer reports it, once they agree with the config.
 absl::StatusOr<std::vector<int>> StageResolutions(const EditConfig& config,
@@ -225,6 +239,7 @@ absl::StatusOr<std::vector<int>> StageResolutions(const EditConfig& config,
 absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& config,
                                                            std::vector<std::unique_ptr<CascadeStage>> stages) {
   ASSIGN_OR_RETURN(std::vector<int> resolutions, StageResolutions(config, stages));
+  RETURN_IF_ERROR(PromptsTheStagesRead(config, stages).status());  // before the mesh and the fields are built
   const ModelConfig mc = ModelConfigFor(config, std::move(resolutions));
   ASSIGN_OR_RETURN(Mesh mesh, LoadMesh(config.mesh, config.mesh_limits));
   for (const std::string& w : mesh.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
@@ -239,7 +254,7 @@ absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& con
   if (renderer == nullptr) return absl::InvalidArgumentError("EditLoop: no renderer");
   auto s = std::make_unique<State>();
   s->config = config;
-  ASSIGN_OR_RETURN(s->prompts, BuildPrompts(config.prompt));
+  ASSIGN_OR_RETURN(s->prompts, PromptsTheStagesRead(config, stages));
   s->model = std::move(renderer);
   s->stages = std::move(stages);
   s->timings.stage.assign(s->stages.size(), 0);

@@ -56,6 +56,11 @@ struct EditResult {
 absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config,
                                                                          const ClientOptions& remote = {});
 
+/// Refuses prompts a stage's model cannot read (CheckPromptWords): a word outside a closed
+/// vocabulary reaches it as <unk>, which it never saw in training, so the edit would follow
+/// nothing it was asked. InvalidArgument naming the stage, the words, and the words it knows.
+absl::Status CheckStageReadsPrompts(int stage, const StageInfo& info, const BranchPrompts& prompts);
+
 class EditLoop {
  public:
   /// Loads the mesh, builds prompts and the model; `stages` must match config.stage_resolutions.

@@ -454,8 +454,12 @@ absl::StatusOr<EditView> EditScheduler::Submit(const SubmitSpec& spec) {
           " but the stage-", i + 1, " pool serves ", m.options.stages[i]->info().resolution, " px"));
   if (absl::Status st = ValidateEditConfig(config); !st.ok())
     return absl::InvalidArgumentError(absl::StrCat("spec.config_json: ", st.message()));
-  if (auto prompts = BuildPrompts(config.prompt); !prompts.ok())
+  auto prompts = BuildPrompts(config.prompt);
+  if (!prompts.ok())
     return absl::InvalidArgumentError(absl::StrCat("spec.config_json: prompt: ", prompts.status().message()));
+  for (size_t i = 0; i < m.options.stages.size(); ++i)
+    if (absl::Status st = CheckStageReadsPrompts(int(i) + 1, m.options.stages[i]->info(), *prompts); !st.ok())
+      return absl::InvalidArgumentError(absl::StrCat("spec.config_json: ", st.message()));
 
   // A repeated Submit (a client retrying) gets the edit it already made.
   if (auto existing = m.store->Get(id); existing.ok()) {

@@ -2,12 +2,14 @@
 
 #include "common/rng.h"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "scorer/colour_words.h"
 #include "scorer/mock_stages.h"
 
 namespace pb {
@@ -100,6 +102,29 @@ std::map<std::string, StageFactory>& Registry() {
 }
 
 }  // namespace
+
+absl::Status CheckPromptWords(const StageInfo& info, const std::vector<std::string>& prompts) {
+  std::vector<std::string> unknown;
+  const std::string* example = nullptr;  // the first prompt with an unknown word
+  for (const std::string& prompt : prompts) {
+    const std::vector<std::string> words = PromptWords(prompt);
+    if (info.max_prompt_words > 0 && int(words.size()) > info.max_prompt_words)
+      return absl::InvalidArgumentError(absl::StrCat("\"", prompt, "\" has ", words.size(), " words; ", info.model_id,
+                                                     " reads only the first ", info.max_prompt_words));
+    if (info.vocabulary.empty()) continue;
+    for (const std::string& w : words) {
+      if (std::find(info.vocabulary.begin(), info.vocabulary.end(), w) != info.vocabulary.end()) continue;
+      if (example == nullptr) example = &prompt;
+      if (std::find(unknown.begin(), unknown.end(), w) == unknown.end()) unknown.push_back(w);
+    }
+  }
+  if (unknown.empty()) return absl::OkStatus();
+  std::vector<std::string> known = info.vocabulary;
+  std::sort(known.begin(), known.end());
+  return absl::InvalidArgumentError(absl::StrCat(
+      info.model_id, " does not know the word", unknown.size() > 1 ? "s \"" : " \"", absl::StrJoin(unknown, "\", \""),
+      "\" (in \"", *example, "\"); the words it knows: ", absl::StrJoin(known, " ")));
+}
 
 void RegisterStageBackend(const std::string& type, StageFactory factory) { Registry()[type] = std::move(factory); }
 

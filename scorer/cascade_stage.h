@@ -34,7 +34,15 @@ struct StageInfo {
   NoiseSchedule schedule;
   std::string model_id;      // backend type and parameters, e.g. "mock:gaussian"
   int max_batch = 64;
+  /// A closed vocabulary (the words of PromptWords() the text encoder knows) and how many words
+  /// it reads; empty and 0 for any text (T5, the analytic mocks).
+  std::vector<std::string> vocabulary;
+  int max_prompt_words = 0;
 };
+
+/// OK when `info` reads every word of every prompt; else InvalidArgument naming the words it
+/// does not know (or the word limit) and the words it knows.
+absl::Status CheckPromptWords(const StageInfo& info, const std::vector<std::string>& prompts);
 
 /// Streams of FillNormal() used for the two noises of a request.
 enum NoiseStream : uint64_t { kNoiseT = 1, kNoiseS = 2 };

@@ -63,6 +63,8 @@ absl::StatusOr<StageInfo> InfoFromMessage(const v1::InfoResponse& message,
                                       message.alphas_cumprod().end());
   info.model_id = message.model_id();
   info.max_batch = message.max_batch();
+  info.vocabulary.assign(message.vocabulary().begin(), message.vocabulary().end());
+  info.max_prompt_words = message.max_prompt_words();
   const bool abar_ok =
       std::all_of(info.schedule.alphas_cumprod.begin(), info.schedule.alphas_cumprod.end(),
                   [](double a) { return a > 0.0 && a <= 1.0; });

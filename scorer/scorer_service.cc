@@ -198,6 +198,8 @@ class ScorerService final : public v1::Scorer::WithRawCallbackMethod_Score<v1::S
                                                info.schedule.alphas_cumprod.end());
     response->set_model_id(info.model_id);
     response->set_max_batch(info.max_batch);
+    response->mutable_vocabulary()->Assign(info.vocabulary.begin(), info.vocabulary.end());
+    response->set_max_prompt_words(info.max_prompt_words);
     response->set_max_queue_delay_us(
         absl::ToInt64Microseconds(state_->batcher->options().max_queue_delay));
     response->set_max_message_bytes(state_->max_message_bytes);

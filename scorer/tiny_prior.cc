@@ -154,7 +154,8 @@ absl::StatusOr<std::vector<ImageBatch>> SampleTinyPrior(const std::string& folde
                                      torch::full({2 * count}, s, torch::kInt64))
                                : net(torch::cat({z, z}), tt, tokens);
       const auto halves = eps2.chunk(2, 0);
-      const torch::Tensor eps = halves[1] + g * (halves[0] - halves[1]);
+      // The authors' eps_c + g (eps_c - eps_u), in the form of tiny_stage.cc.
+      const torch::Tensor eps = halves[1] + (g + 1) * (halves[0] - halves[1]);
       const torch::Tensor x0 = ((z - std::sqrt(1 - a) * eps) / std::sqrt(a)).clamp(-1, 1);
       const torch::Tensor eps_x0 = (z - std::sqrt(a) * x0) / std::sqrt(1 - a);
       z = std::sqrt(a_prev) * x0 + std::sqrt(1 - a_prev) * eps_x0;

@@ -35,7 +35,7 @@ struct TinyPriorConfig {
   std::vector<TinyStageConfig> stages;  // stage 1, stage 2
   std::string schedule = "cosine";
   int num_timesteps = 1000;
-  double guidance_scale = 7.5;  // default of the backend: eps_u + g (eps_c - eps_u)
+  double guidance_scale = 6.5;  // default of the backend and the sampler: eps_c + g (eps_c - eps_u)
   /// Stage 2 saw its low-resolution image noised at s in [0, augment_max) only: above that the
   /// image says too little for a small model to learn to use it.
   int augment_max = 1000;

@@ -1,5 +1,6 @@
 // The `tiny` cascade stage: one stage of the project's own prior (scorer/models/tiny) scoring
-// renders with classifier-free guidance, eps_hat = eps_u + g (eps_c - eps_u).
+// renders with classifier-free guidance in the authors' form, eps_hat = eps_c + g (eps_c - eps_u),
+// as every learned backend (docs/tiny-prior.md).
 #include <ATen/Parallel.h>
 
 #include <algorithm>
@@ -81,7 +82,9 @@ class TinyStage : public CascadeStage {
                                                       torch::tensor(s, torch::kInt64))
                                                : net_(torch::cat({z_t, z_t}), tt, tok);
     const torch::Tensor eps_c = eps2.slice(0, 0, n), eps_u = eps2.slice(0, n, 2 * n);
-    const torch::Tensor residual = (eps_u + guidance_ * (eps_c - eps_u) - eps_t).contiguous();
+    // eps_c + g (eps_c - eps_u), written as eps_u + (g + 1) (eps_c - eps_u): the same value, and
+    // bit for bit the form the committed preset was tuned with (its old g + 1 = 100).
+    const torch::Tensor residual = (eps_u + (guidance_ + 1) * (eps_c - eps_u) - eps_t).contiguous();
     std::vector<ImageBatch> out;
     const float* data = residual.data_ptr<float>();
     for (const ScoreRequest* r : requests) {
@@ -132,6 +135,8 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTinyStage(const StageConfig& c
   info.schedule = std::move(schedule);
   info.max_batch = int(max_batch);
   info.model_id = absl::StrFormat("tiny:%s stage=%d guidance_scale=%g", folder, config.stage, guidance);
+  info.vocabulary.assign(prior.vocabulary.begin() + 2, prior.vocabulary.end());  // less <pad>, <unk>
+  info.max_prompt_words = prior.max_tokens;
   return std::make_unique<TinyStage>(std::move(info), prior, std::move(net), guidance, int(threads));
 }
 

@@ -10,6 +10,7 @@
 #include "scorer/scorer_client.h"
 #include "scorer/scorer_service.h"
 #include "scorer/tiny_prior.h"
+#include "tests/prior/committed_prior_util.h"
 
 namespace pb {
 namespace {
@@ -17,15 +18,7 @@ namespace {
 using ::testing::Contains;
 using ::testing::HasSubstr;
 
-StageConfig Committed(int stage, double guidance) {
-  StageConfig c;
-  c.type = "tiny";
-  c.stage = stage;
-  c.resolution = stage == 1 ? 16 : 64;
-  c.lower_resolution = stage == 1 ? 0 : 16;
-  c.params = {{"guidance_scale", std::to_string(guidance)}};
-  return c;
-}
+StageConfig Committed(int stage, double guidance) { return CommittedStage(stage, guidance); }
 
 // CHW batch of one image from an HWC render, area-downsampled by `factor`.
 void AppendView(const Image& hwc, int factor, ImageBatch& batch) {
@@ -97,8 +90,8 @@ TEST(CommittedPrior, RecordsHowItWasMadeAndHoldsOutTheBenchmarkPrompts) {
 
 TEST(CommittedPrior, DenoisesHeldOutRendersAndListensToTheCaption) {
   RegisterTinyBackend();
-  // guidance 1: the residual is the conditional prediction's error.
-  auto s1 = MakeStage(Committed(1, 1)).value();
+  // guidance 0: the residual is the conditional prediction's error.
+  auto s1 = MakeStage(Committed(1, 0)).value();
   const Views tail = HeldOutViews({Look::kLocalization, "tail", "", Pattern::kSolid});
   const Views body = HeldOutViews({Look::kTexture, "body", "blue", Pattern::kSolid});
   for (int t : {200, 500, 800}) {
@@ -114,7 +107,7 @@ TEST(CommittedPrior, DenoisesHeldOutRendersAndListensToTheCaption) {
 
 TEST(CommittedPrior, SuperResolutionStageUsesTheLowResolutionImage) {
   RegisterTinyBackend();
-  auto s2 = MakeStage(Committed(2, 1)).value();
+  auto s2 = MakeStage(Committed(2, 0)).value();
   const Views v = HeldOutViews({Look::kTexture, "body", "blue", Pattern::kStriped});
   // The same views' low-resolution images shifted by one: each high image gets another's.
   ImageBatch shifted = v.low;

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <filesystem>
 
 #include "common/atomic_file.h"
@@ -217,6 +218,34 @@ TEST(TinyBackend, ScoresDeterministicallyAndBatchesExactly) {
     const auto mixed = s->ScoreMany({&bad, &a});
     EXPECT_FALSE(mixed[0].ok());
     EXPECT_TRUE(mixed[1].ok()) << "a bad request fails alone";
+  }
+}
+
+// One guidance convention for every learned backend, the authors' (docs/tiny-prior.md):
+// eps_hat = eps_c + g (eps_c - eps_u). Checked against the backend's own unguided answers: at
+// g = 0 the prompt gives eps_c - eps, and a prompt of no words (the unconditional tokens)
+// eps_u - eps, so the residual at g is r_c + g (r_c - r_u).
+TEST(TinyBackend, GuidanceIsTheAuthorsForm) {
+  RegisterTinyBackend();
+  for (int stage : {1, 2}) {
+    auto at = [&](double g) {
+      StageConfig c = TinyConfig(stage, MicroPrior());
+      c.params["guidance_scale"] = std::to_string(g);
+      return MakeStage(c).value();
+    };
+    const ScoreRequest cond = Request(stage, 2);
+    ScoreRequest uncond = cond;
+    uncond.prompt = " ";
+    auto g0 = at(0), g7 = at(7);
+    const std::vector<float> rc = g0->Score(cond).value().data, ru = g0->Score(uncond).value().data;
+    const std::vector<float> r7 = g7->Score(cond).value().data;
+    double scale = 0;
+    for (size_t i = 0; i < rc.size(); ++i) scale = std::max(scale, double(std::fabs(rc[i] - ru[i])));
+    ASSERT_GT(scale, 1e-3) << "the caption changes the prediction";
+    for (size_t i = 0; i < rc.size(); ++i) {
+      // (The old eps_u + g (eps_c - eps_u) form is off by r_c - r_u, up to `scale`.)
+      ASSERT_NEAR(r7[i], rc[i] + 7 * (rc[i] - ru[i]), 1e-4 * (1 + scale)) << "stage " << stage << " value " << i;
+    }
   }
 }
 
