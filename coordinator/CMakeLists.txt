@@ -26,5 +26,5 @@ target_link_libraries(pb_coordinator_service PUBLIC pb_coordinator pb_renderer_s
   gRPC::grpc++ gRPC::grpc++_reflection pb_metrics prometheus-cpp::core)
 
 # `paintbrush bench-edits`: held-out edit tasks, methods and their scores.
-add_library(pb_edit_benchmark STATIC edit_benchmark.cc oracle_stage.cc)
+add_library(pb_edit_benchmark STATIC edit_benchmark.cc oracle_stage.cc prior_evaluation.cc)
 target_link_libraries(pb_edit_benchmark PUBLIC pb_coordinator PRIVATE nlohmann_json::nlohmann_json)

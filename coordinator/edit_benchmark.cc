@@ -21,6 +21,7 @@
 #include "coordinator/oracle_stage.h"
 #include "nlohmann/json.hpp"
 #include "renderer/prior_dataset.h"
+#include "renderer/rasterizer.h"
 #include "scorer/colour_words.h"
 
 namespace pb {
@@ -61,7 +62,20 @@ std::string Cell(double v, int digits = 3) { return absl::StrFormat("%.*f", digi
 
 }  // namespace
 
-absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, const FieldFunction& fields) {
+std::vector<char> SeenFaces(const Mesh& mesh, const CameraSampling& cameras, int views, int resolution) {
+  std::vector<char> seen(mesh.faces.size(), 0);
+  RasterOptions ro;
+  ro.threads = 1;
+  for (const Camera& camera : SampleCameras(cameras, kSeenCamerasSeed, views))
+    for (int f : Rasterize(mesh, camera, resolution, resolution, ro).face)
+      if (f >= 0) seen[f] = 1;
+  return seen;
+}
+
+absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, const FieldFunction& fields,
+                                       const std::vector<char>& seen_faces) {
+  if (!seen_faces.empty() && seen_faces.size() != mesh.faces.size())
+    return absl::InvalidArgumentError("seen faces: one flag per face of the mesh");
   ASSIGN_OR_RETURN(const PartFrame part, FindPart(mesh, task.part));
   std::string colour;
   Pattern pattern;
@@ -72,7 +86,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   std::vector<Vec3> points;
   std::vector<int> faces;
   std::vector<double> weight;
-  std::vector<char> inside;
+  std::vector<char> inside, seen;
   for (int f = 0; f < mesh.num_faces(); ++f) {
     const Tri& t = mesh.faces[f];
     const double w = FaceArea(mesh, f) / 7.0;
@@ -82,25 +96,26 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
       faces.push_back(f);
       weight.push_back(w);
       inside.push_back(in);
+      seen.push_back(seen_faces.empty() || seen_faces[f]);
     }
   }
   const EditModel::FieldSamples v = fields(points, faces);
   if (v.p.size() != points.size() || v.texture.size() != points.size())
     return absl::InternalError("field function returned the wrong number of samples");
   EditScores s;
-  double inter = 0, uni = 0, outside_w = 0, leak = 0;
+  double inter = 0, uni = 0, inter_seen = 0, uni_seen = 0, outside_w = 0, leak = 0;
   const Vec3 c = StyleColourRgb(colour), white = kPatternSecondColour;
   Vec3 fg_sum{0, 0, 0}, all_sum{0, 0, 0};
   double fg_w = 0, part_w = 0;
-  std::vector<double> a, wa;
+  std::vector<double> a, wa, wa_seen;
   std::vector<Vec3> part_points;
   const Vec3 axis = c - white;
   const float axis2 = std::max(1e-6f, Dot(axis, axis));
   for (size_t i = 0; i < points.size(); ++i) {
     const bool pred = v.p[i] > 0.5f;
     const double w = weight[i];
-    if (pred && inside[i]) inter += w;
-    if (pred || inside[i]) uni += w;
+    if (pred && inside[i]) inter += w, inter_seen += seen[i] * w;
+    if (pred || inside[i]) uni += w, uni_seen += seen[i] * w;
     const Vec3 tex = v.texture[i];
     if (!inside[i]) {
       outside_w += w;
@@ -115,27 +130,33 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
     }
     a.push_back(Dot(tex - white, axis) / axis2);
     wa.push_back(w);
+    wa_seen.push_back(seen[i] * w);
     part_points.push_back(points[i]);
   }
   s.iou = uni > 0 ? inter / uni : 0;
+  s.iou_seen = uni_seen > 0 ? inter_seen / uni_seen : 0;
   s.leakage = outside_w > 0 ? leak / outside_w : 0;
   const Vec3 painted = fg_w > 0 ? fg_sum / float(fg_w) : all_sum / float(std::max(part_w, 1e-12));
   s.colour_error = Length(painted - c);
   if (pattern != Pattern::kSolid) {
-    double best = -1;
+    double best = -1, best_seen = -1;
     std::vector<double> f(part_points.size());
     for (const Vec3& phase : Phases(pattern)) {
       for (size_t i = 0; i < part_points.size(); ++i) f[i] = PatternValue(pattern, part, part_points[i], phase);
       best = std::max(best, Correlation(a, f, wa));
+      best_seen = std::max(best_seen, Correlation(a, f, wa_seen));
     }
     s.pattern_score = best;
+    s.pattern_seen = best_seen;
   }
   return s;
 }
 
-absl::StatusOr<EditScores> ScoreEdit(EditModel& model, const BenchTask& task) {
-  return ScoreFields(model.mesh(), task,
-                     [&model](const std::vector<Vec3>& points, const std::vector<int>&) { return model.EvaluateFields(points); });
+absl::StatusOr<EditScores> ScoreEdit(EditModel& model, const BenchTask& task, const CameraSampling& cameras) {
+  return ScoreFields(
+      model.mesh(), task,
+      [&model](const std::vector<Vec3>& points, const std::vector<int>&) { return model.EvaluateFields(points); },
+      SeenFaces(model.mesh(), cameras));
 }
 
 std::vector<BenchMethod> DefaultBenchMethods() {
@@ -155,7 +176,18 @@ absl::StatusOr<std::unique_ptr<EditLoop>> ConfiguredEditLoop(const EditConfig& c
   return EditLoop::Create(config, std::move(stages));
 }
 
-// The edit against the oracle of `task`: its stages see the cameras of each step's render.
+}  // namespace
+
+EditConfig TaskEditConfig(const EditConfig& base, const BenchTask& task) {
+  EditConfig config = base;
+  config.mesh = absl::StrCat("builtin:creature?seed=", task.mesh_seed);
+  config.prompt = PromptSpec{};
+  config.prompt.object = "creature";
+  config.prompt.edit = task.part;
+  config.prompt.style = task.style;
+  return config;
+}
+
 absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, const BenchTask& task) {
   config.scorer = kOraclePrior;
   config.stage_types.clear();
@@ -185,6 +217,8 @@ absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, cons
   return EditLoop::Create(config, std::move(stages), RecordCameras(MakeLocalRenderer(std::move(model)), cameras));
 }
 
+namespace {
+
 struct Row {
   std::string task, method, error;
   uint64_t seed = 0;
@@ -201,9 +235,11 @@ struct Metric {
   int digits;
 };
 constexpr Metric kMetrics[] = {{"IoU", "iou", &EditScores::iou, false, 3},
+                               {"IoU (seen)", "iou_seen", &EditScores::iou_seen, false, 3},
                                {"colour error", "colour_error", &EditScores::colour_error, false, 3},
                                {"leakage", "leakage", &EditScores::leakage, false, 3},
                                {"pattern score", "pattern_score", &EditScores::pattern_score, true, 3},
+                               {"pattern (seen)", "pattern_seen", &EditScores::pattern_seen, true, 3},
                                {"seconds", "seconds", &EditScores::seconds, false, 0}};
 
 struct Moments {
@@ -351,13 +387,8 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
     const BenchTask& task = *jobs[k].task;
     const BenchMethod& method = *jobs[k].method;
     Row row{task.name, method.name, "", jobs[k].seed, {}, jobs[k].patterned};
-    EditConfig config = o.base;
+    EditConfig config = TaskEditConfig(o.base, task);
     config.seed = jobs[k].seed;
-    config.mesh = absl::StrCat("builtin:creature?seed=", task.mesh_seed);
-    config.prompt = PromptSpec{};
-    config.prompt.object = "creature";
-    config.prompt.edit = task.part;
-    config.prompt.style = task.style;
     method.apply(config);
     if (!o.quiet) {
       std::lock_guard<std::mutex> lock(mu);
@@ -385,7 +416,7 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
         }
         progress.Finish();
       }
-      ASSIGN_OR_RETURN(row.scores, ScoreEdit(*loop->local_model(), task));
+      ASSIGN_OR_RETURN(row.scores, ScoreEdit(*loop->local_model(), task, config.cameras));
       return absl::OkStatus();
     }();
     row.scores.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

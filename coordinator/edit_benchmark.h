@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -40,9 +41,11 @@ std::vector<BenchMethod> DefaultBenchMethods();
 /// The scores of one finished edit (docs/benchmark.md).
 struct EditScores {
   double iou = 0;             // area-weighted, localization > 0.5 vs the ground-truth part
+  double iou_seen = 0;        // the same over the surface the edit's cameras see (SeenFaces)
   double colour_error = 0;    // RGB distance of the painted colour inside the part to the prompt's
   double leakage = 0;         // mean |texture branch - gray| outside the part
   double pattern_score = -2;  // best-phase correlation with the prompted pattern; -2 = solid task
+  double pattern_seen = -2;   // the same over the part's seen surface
   double seconds = 0;
 };
 
@@ -50,15 +53,30 @@ struct EditScores {
 /// the face of the same index in `faces`).
 using FieldFunction =
     std::function<EditModel::FieldSamples(const std::vector<Vec3>& points, const std::vector<int>& faces)>;
-/// Scores `fields` on `mesh` (normalized, labelled) for `task`: 7 area-weighted samples a face.
-absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, const FieldFunction& fields);
-/// ScoreFields on an edit model's own mesh and fields.
-absl::StatusOr<EditScores> ScoreEdit(EditModel& model, const BenchTask& task);
+/// Which faces of `mesh` some view of the camera distribution sees: `views` cameras drawn from
+/// `cameras` (a fixed seed), rasterized at `resolution`^2. The rest (the belly under a creature:
+/// the authors' cameras never go below the horizon) no method can edit, only guess.
+std::vector<char> SeenFaces(const Mesh& mesh, const CameraSampling& cameras, int views = 256, int resolution = 256);
+inline constexpr uint64_t kSeenCamerasSeed = 0x5EE4;
+/// Scores `fields` on `mesh` (normalized, labelled) for `task`: 7 area-weighted samples a face;
+/// the "seen" scores over the faces `seen_faces` flags (empty: all).
+absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, const FieldFunction& fields,
+                                       const std::vector<char>& seen_faces = {});
+/// ScoreFields on an edit model's own mesh and fields, seen from the edit's `cameras`.
+absl::StatusOr<EditScores> ScoreEdit(EditModel& model, const BenchTask& task, const CameraSampling& cameras);
 
 /// BenchOptions::prior values: the committed tiny prior, or the task's oracle (the pipeline's
 /// ceiling, coordinator/oracle_stage.h).
 inline constexpr char kTinyPrior[] = "tiny";
 inline constexpr char kOraclePrior[] = "oracle";
+
+/// `base` with the task's mesh and prompt: --object creature --edit PART --style STYLE.
+EditConfig TaskEditConfig(const EditConfig& base, const BenchTask& task);
+
+class EditLoop;
+/// The edit of `config` (its mesh and prompt set for `task`) against `task`'s oracle: its
+/// stages see the cameras of each step's render (coordinator/oracle_stage.h).
+absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, const BenchTask& task);
 
 struct BenchOptions {
   std::string out;                 // table.md, table.csv, and one folder per (task, method)

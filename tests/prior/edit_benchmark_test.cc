@@ -154,6 +154,43 @@ TEST(BenchScores, WrongLocalizationLosesIouAndLeaks) {
   EXPECT_FALSE(ScoreFields(mesh, wing, TruthFields(mesh, task, {})).ok());
 }
 
+TEST(BenchScores, TheSeenScoresLeaveOutWhatNoCameraSees) {
+  const Mesh mesh = NormalizedCreature(1000004).value();
+  const std::vector<char> seen = SeenFaces(mesh, CameraSampling{});
+  // Faces no camera sees: the creature's primitives overlap, so some of its surface is inside
+  // it (seen from nowhere, even from below), and the authors' cameras stay above the horizon.
+  CameraSampling sphere;
+  sphere.elevation_min = -90, sphere.elevation_max = 90;
+  const std::vector<char> seen_anywhere = SeenFaces(mesh, sphere);
+  double total = 0, unseen = 0, inside = 0;
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    const double a = FaceArea(mesh, f);
+    total += a;
+    unseen += seen[f] ? 0 : a;
+    inside += seen_anywhere[f] ? 0 : a;
+  }
+  EXPECT_GT(inside, 0.02 * total);
+  EXPECT_GT(unseen, inside) << "and a little of the underside";
+  EXPECT_LT(unseen, 0.3 * total);
+  // A localization right where it is seen and inverted where it is not: perfect seen scores.
+  const BenchTask task{"a", 1000004, "body", "blue striped"};
+  const FieldFunction truth = TruthFields(mesh, task, {});
+  const FieldFunction wrong_unseen = [&](const std::vector<Vec3>& points, const std::vector<int>& faces) {
+    EditModel::FieldSamples s = truth(points, faces);
+    for (size_t i = 0; i < points.size(); ++i)
+      if (!seen[faces[i]]) s.p[i] = 1 - s.p[i], s.texture[i] = {0.71f, 0.71f, 0.71f};
+    return s;
+  };
+  const EditScores s = ScoreFields(mesh, task, wrong_unseen, seen).value();
+  EXPECT_DOUBLE_EQ(s.iou_seen, 1);
+  EXPECT_LT(s.iou, 0.95);
+  EXPECT_GT(s.pattern_seen, 0.99);
+  EXPECT_LT(s.pattern_score, s.pattern_seen - 0.02);
+  const EditScores all = ScoreFields(mesh, task, wrong_unseen).value();
+  EXPECT_EQ(all.iou_seen, all.iou) << "no flags: every face is seen";
+  EXPECT_FALSE(ScoreFields(mesh, task, truth, std::vector<char>(3, 1)).ok());
+}
+
 std::string Paintbrush(const std::string& args, int* status) {
   return test_support::RunCommand(kBinary + " " + args + " 2>&1", status);
 }
@@ -209,13 +246,16 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
   std::vector<std::vector<std::string>> rows;
   while (std::getline(csv_file, line)) rows.push_back(absl::StrSplit(line, ','));
   ASSERT_EQ(rows.size(), 1u + 4 + 2 * 2) << "header, 2 tasks x 2 methods, a mean and an sd per method";
-  EXPECT_EQ(rows[0][3], "iou");
+  EXPECT_THAT(rows[0], ::testing::ElementsAre("task", "method", "seed", "iou", "iou_seen", "colour_error", "leakage",
+                                              "pattern_score", "pattern_seen", "seconds", "error"));
   for (size_t i = 1; i <= 4; ++i) {
     EXPECT_EQ(rows[i][2], "0") << "the seed";
-    const double iou = std::stod(rows[i][3]);
-    EXPECT_GE(iou, 0);
-    EXPECT_LE(iou, 1);
-    EXPECT_EQ(rows[i][6].empty(), rows[i][0] == "tail-blue") << "pattern score only for the patterned task";
+    for (int column : {3, 4}) {
+      const double iou = std::stod(rows[i][column]);
+      EXPECT_GE(iou, 0);
+      EXPECT_LE(iou, 1);
+    }
+    EXPECT_EQ(rows[i][7].empty(), rows[i][0] == "tail-blue") << "pattern score only for the patterned task";
   }
   EXPECT_EQ(rows[1][1], "sds");
   EXPECT_EQ(rows[2][1], "csd");

@@ -16,6 +16,7 @@ int CancelCommand(int argc, char** argv);
 int HealthCommand(int argc, char** argv);
 int TrainPriorCommand(int argc, char** argv);
 int SamplePriorCommand(int argc, char** argv);
+int EvalPriorCommand(int argc, char** argv);
 int BenchEditsCommand(int argc, char** argv);
 
 }  // namespace pb::cli

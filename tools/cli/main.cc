@@ -27,6 +27,7 @@ constexpr Command kCommands[] = {
     {"health", pb::cli::HealthCommand, "ask a server's gRPC health once, TLS too (exec probes)"},
     {"train-prior", pb::cli::TrainPriorCommand, "train the tiny cascaded prior (scorer type tiny) from scratch"},
     {"sample-prior", pb::cli::SamplePriorCommand, "sample images from the tiny prior through both stages"},
+    {"eval-prior", pb::cli::EvalPriorCommand, "zero-shot caption classification of held-out renders by the tiny prior"},
     {"bench-edits", pb::cli::BenchEditsCommand, "held-out local-edit benchmark: SDS, CSD and ablations"},
 };
 

@@ -1,4 +1,4 @@
-// `paintbrush train-prior` and `paintbrush sample-prior`: the tiny cascaded prior.
+// `paintbrush train-prior`, `sample-prior` and `eval-prior`: the tiny cascaded prior.
 #include <algorithm>
 #include <atomic>
 #include <csignal>
@@ -11,6 +11,7 @@
 #include "common/atomic_file.h"
 #include "common/image_io.h"
 #include "coordinator/edit_benchmark.h"
+#include "coordinator/prior_evaluation.h"
 #include "renderer/preview.h"
 #include "renderer/prior_dataset.h"
 #include "scorer/tiny_prior.h"
@@ -208,6 +209,54 @@ int SamplePriorCommand(int argc, char** argv) {
   if (absl::Status st = WriteSampleGrid(args.Get("weights"), prompts, *count, o, args.Get("out")); !st.ok())
     return Fail(1, st, "sample-prior");
   std::printf("wrote %s (%zu prompts x %d samples)\n", args.Get("out").c_str(), prompts.size(), *count);
+  return 0;
+}
+
+int EvalPriorCommand(int argc, char** argv) {
+  RegisterTinyBackend();
+  Args args("eval-prior",
+            "Measures the tiny prior on its own: zero-shot caption classification of held-out renders\n"
+            "(unseen creatures) the diffusion-classifier way. For each render the caption whose mean\n"
+            "denoising error over fixed (t, noise) draws is lowest wins, among the captions that differ\n"
+            "from the true one in one attribute (part, colour or pattern). Stage 2 is given the true\n"
+            "low-resolution image. Prints a Markdown table of accuracies (docs/tiny-prior.md).");
+  args.Value("weights", "DIR", "prior folder", DefaultTinyPriorFolder())
+      .Value("renders", "N", "renders per look (texture, localization, background)", "20")
+      .Value("draws", "N", "(t, noise) draws per render", "8")
+      .Value("seed", "S", "seed of the renders and draws", "0")
+      .Value("threads", "N", "CPU threads (0 = all cores)", "0");
+  if (absl::Status st = args.Parse(argc, argv); !st.ok()) return Fail(2, st, "eval-prior");
+  if (args.help()) {
+    std::printf("%s", args.Usage().c_str());
+    return 0;
+  }
+  auto renders = args.GetInt("renders", 1, 100000), draws = args.GetInt("draws", 1, 64),
+       seed = args.GetInt("seed", 0, 1 << 30), threads = args.GetInt("threads", 0, 256);
+  for (const absl::Status& st : {renders.status(), draws.status(), seed.status(), threads.status()})
+    if (!st.ok()) return Fail(2, st, "eval-prior");
+  absl::StatusOr<TinyPriorConfig> prior = ReadTinyPriorConfig(args.Get("weights"));
+  if (!prior.ok()) return Fail(2, prior.status(), "eval-prior");
+  std::vector<std::unique_ptr<CascadeStage>> stages;
+  for (int s = 1; s <= 2; ++s) {
+    StageConfig c;
+    c.type = "tiny";
+    c.stage = s;
+    c.resolution = prior->stages[s - 1].resolution;
+    c.lower_resolution = prior->stages[s - 1].lower_resolution;
+    c.schedule = prior->schedule;
+    // Guidance 0: the residual is the conditional prediction's error, what a classifier compares.
+    c.params = {{"weights", args.Get("weights")}, {"guidance_scale", "0"}, {"num_threads", args.Get("threads")}};
+    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = MakeStage(c);
+    if (!stage.ok()) return Fail(1, stage.status(), "eval-prior");
+    stages.push_back(std::move(stage).value());
+  }
+  PriorEvalOptions o;
+  o.renders_per_look = *renders;
+  o.draws = *draws;
+  o.seed = uint64_t(*seed);
+  absl::StatusOr<std::vector<AttributeAccuracy>> results = EvaluatePrior(*stages[0], *stages[1], o);
+  if (!results.ok()) return Fail(1, results.status(), "eval-prior");
+  std::printf("%s", PriorEvalTable(*results).c_str());
   return 0;
 }
 

@@ -1,0 +1,153 @@
+#include "coordinator/prior_evaluation.h"
+
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/rng.h"
+#include "renderer/prior_dataset.h"
+
+namespace pb {
+namespace {
+
+constexpr uint64_t kEvalStream = 0xE7A1;
+
+// `views` copies of an HWC render, box-downsampled by `factor`, as an NCHW batch.
+ImageBatch Repeated(const Image& hwc, int factor, int views) {
+  const int r = hwc.width / factor;
+  ImageBatch out(views, 3, r, r);
+  for (int c = 0; c < 3; ++c)
+    for (int y = 0; y < r; ++y)
+      for (int x = 0; x < r; ++x) {
+        float sum = 0;
+        for (int k = 0; k < factor * factor; ++k) sum += hwc.at(x * factor + k % factor, y * factor + k / factor, c);
+        out.data[(size_t(c) * r + y) * r + x] = sum / float(factor * factor);
+      }
+  for (int v = 1; v < views; ++v) std::copy_n(out.image(0), out.image_size(), out.image(v));
+  return out;
+}
+
+double MeanSquare(const ImageBatch& b) {
+  double s = 0;
+  for (float v : b.data) s += double(v) * v;
+  return s / double(std::max<size_t>(1, b.data.size()));
+}
+
+// The captions that differ from `truth` in `attribute` alone; the truth's index in them.
+std::vector<PaintSpec> Candidates(const PaintSpec& truth, const std::string& attribute, int* truth_index) {
+  std::vector<PaintSpec> out;
+  auto add = [&](PaintSpec s, bool is_truth) {
+    if (is_truth) *truth_index = int(out.size());
+    out.push_back(std::move(s));
+  };
+  if (attribute == "part")
+    for (const std::string& p : SemanticPartNames()) {
+      PaintSpec s = truth;
+      s.part = p;
+      add(s, p == truth.part);
+    }
+  if (attribute == "colour")
+    for (const std::string& c : StyleColourNames()) {
+      PaintSpec s = truth;
+      s.colour = c;
+      add(s, c == truth.colour);
+    }
+  if (attribute == "pattern")
+    for (int p = 0; p < int(PatternWords().size()); ++p) {
+      PaintSpec s = truth;
+      s.pattern = Pattern(p);
+      add(s, s.pattern == truth.pattern);
+    }
+  return out;
+}
+
+const char* LookName(Look look) {
+  return look == Look::kTexture ? "texture" : look == Look::kLocalization ? "localization" : "background";
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage1, CascadeStage& stage2,
+                                                             const PriorEvalOptions& o) {
+  const int low = stage1.info().resolution, high = stage2.info().resolution;
+  if (stage1.info().stage != 1 || stage2.info().stage != 2 || stage2.info().lower_resolution != low || high % low != 0)
+    return absl::InvalidArgumentError(absl::StrCat("eval-prior: expected stage 1 and a stage 2 over it, got stages ",
+                                                   stage1.info().stage, " (", low, " px) and ", stage2.info().stage,
+                                                   " (", high, " px over ", stage2.info().lower_resolution, ")"));
+  if (o.renders_per_look < 1 || o.draws < 1 || o.t_min < 0 || o.t_max < o.t_min || o.s_min < 0 || o.s_max < o.s_min)
+    return absl::InvalidArgumentError("eval-prior: renders and draws must be >= 1, and t and s ranges ordered");
+  std::vector<AttributeAccuracy> results;
+  const auto& parts = SemanticPartNames();
+  const auto& colours = StyleColourNames();
+  for (Look look : {Look::kTexture, Look::kLocalization, Look::kBackground}) {
+    std::vector<std::string> attributes = {"part"};
+    if (look == Look::kTexture) attributes = {"part", "colour", "pattern"};
+    const size_t first = results.size();
+    for (const std::string& a : attributes) results.push_back({LookName(look), a});
+    for (int i = 0; i < o.renders_per_look; ++i) {
+      Rng rng(NoiseKey(o.seed, i, int(look), kEvalStream));
+      const uint64_t mesh_seed = o.mesh_seed_base + uint64_t(i);
+      ASSIGN_OR_RETURN(const Mesh mesh, NormalizedCreature(mesh_seed));
+      PaintSpec truth;
+      truth.look = look;
+      truth.part = parts[rng.UniformInt(0, int(parts.size()) - 1)];
+      truth.colour = colours[rng.UniformInt(0, int(colours.size()) - 1)];
+      truth.pattern = look == Look::kTexture ? Pattern(rng.UniformInt(0, 3)) : Pattern::kSolid;
+      const Camera camera = SampleCameras(CameraSampling{}, rng.Next(), 1)[0];
+      ASSIGN_OR_RETURN(const Image render, RenderPainted(mesh, mesh_seed, camera, truth, high));
+      // One set of draws per render, shared by every candidate, so they are compared on the same noise.
+      ScoreRequest base;
+      for (int d = 0; d < o.draws; ++d) {
+        base.t.push_back(rng.UniformInt(o.t_min, o.t_max));
+        base.s.push_back(rng.UniformInt(o.s_min, o.s_max));
+        base.noise_seeds.push_back(rng.Next());
+      }
+      const ImageBatch high_images = Repeated(render, 1, o.draws), low_images = Repeated(render, high / low, o.draws);
+      for (size_t k = 0; k < attributes.size(); ++k) {
+        AttributeAccuracy& acc = results[first + k];
+        int truth_index = -1;
+        const std::vector<PaintSpec> candidates = Candidates(truth, attributes[k], &truth_index);
+        acc.candidates = int(candidates.size());
+        ++acc.renders;
+        for (int stage = 1; stage <= 2; ++stage) {
+          std::vector<ScoreRequest> requests(candidates.size(), base);
+          std::vector<const ScoreRequest*> pointers;
+          for (size_t c = 0; c < candidates.size(); ++c) {
+            ScoreRequest& r = requests[c];
+            r.stage = stage;
+            r.prompt = Caption(candidates[c]);
+            r.images = stage == 1 ? low_images : high_images;
+            if (stage == 2) r.lower_images = low_images;
+            else r.s.clear();
+            pointers.push_back(&r);
+          }
+          const auto residuals = (stage == 1 ? stage1 : stage2).ScoreMany(pointers);
+          int best = -1;
+          double best_error = 0;
+          for (size_t c = 0; c < candidates.size(); ++c) {
+            if (!residuals[c].ok())
+              return absl::Status(residuals[c].status().code(),
+                                  absl::StrCat("eval-prior: stage ", stage, ": ", residuals[c].status().message()));
+            const double e = MeanSquare(*residuals[c]);
+            if (best < 0 || e < best_error) best = int(c), best_error = e;
+          }
+          acc.correct[stage - 1] += best == truth_index;
+        }
+      }
+    }
+  }
+  return results;
+}
+
+std::string PriorEvalTable(const std::vector<AttributeAccuracy>& results) {
+  std::string md = "| look | attribute | candidates (chance) | renders | stage 1 accuracy | stage 2 accuracy |\n"
+                   "|---|---|---|---|---|---|\n";
+  for (const AttributeAccuracy& a : results)
+    absl::StrAppend(&md, absl::StrFormat("| %s | %s | %d (%.2f) | %d | %.2f | %.2f |\n", a.look, a.attribute,
+                                         a.candidates, 1.0 / std::max(1, a.candidates), a.renders,
+                                         double(a.correct[0]) / std::max(1, a.renders),
+                                         double(a.correct[1]) / std::max(1, a.renders)));
+  return md;
+}
+
+}  // namespace pb

@@ -1,0 +1,43 @@
+/** @file prior_evaluation.h
+ *  @brief `paintbrush eval-prior`: a prior measured on its own, not through edits. Zero-shot
+ *  caption classification the diffusion-classifier way: for a held-out render, the caption
+ *  whose expected denoising error over a fixed set of (t, noise) draws is lowest wins. */
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/status.h"
+#include "scorer/cascade_stage.h"
+
+namespace pb {
+
+struct PriorEvalOptions {
+  int renders_per_look = 20;  // per branch look (texture, localization, background)
+  int draws = 8;              // (t, noise) draws per render, shared by every candidate caption
+  int t_min = 50, t_max = 950;
+  int s_min = 20, s_max = 380;  // stage 2: noise level of the true low-resolution image
+  uint64_t seed = 0;
+  /// Creatures from this seed on: unseen by the prior (training 0..399), the benchmark
+  /// (1,000,000..) and its validation tasks (2,000,000..).
+  uint64_t mesh_seed_base = 3'000'000;
+};
+
+/// Accuracy of one attribute of one look: the true caption against every caption that differs
+/// from it in that attribute alone.
+struct AttributeAccuracy {
+  std::string look, attribute;  // "texture", "part" | "colour" | "pattern"
+  int candidates = 0;           // chance = 1 / candidates
+  int renders = 0;
+  int correct[2] = {0, 0};      // stage 1; stage 2 given the true low-resolution image
+};
+
+/// `stage1` and `stage2` must score without guidance (guidance_scale 0: the residual is the
+/// conditional prediction's error) at 16/64 or any resolutions where the lower divides the upper.
+absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage1, CascadeStage& stage2,
+                                                             const PriorEvalOptions& options);
+/// The Markdown table of the results.
+std::string PriorEvalTable(const std::vector<AttributeAccuracy>& results);
+
+}  // namespace pb

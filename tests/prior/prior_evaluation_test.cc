@@ -1,0 +1,53 @@
+// eval-prior: zero-shot caption classification of held-out renders by the committed prior.
+#include "coordinator/prior_evaluation.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "scorer/tiny_prior.h"
+#include "tests/prior/committed_prior_util.h"
+
+namespace pb {
+namespace {
+
+using ::testing::HasSubstr;
+
+std::unique_ptr<CascadeStage> Committed(int stage) {
+  RegisterTinyBackend();
+  return MakeStage(CommittedStage(stage, 0)).value();  // guidance 0: the conditional prediction
+}
+
+TEST(EvalPrior, TheCommittedPriorNamesWhatItSees) {
+  auto s1 = Committed(1), s2 = Committed(2);
+  PriorEvalOptions o;
+  o.renders_per_look = 4;
+  o.draws = 4;
+  const std::vector<AttributeAccuracy> r = EvaluatePrior(*s1, *s2, o).value();
+  ASSERT_EQ(r.size(), 5u);
+  const std::pair<const char*, const char*> rows[] = {
+      {"texture", "part"}, {"texture", "colour"}, {"texture", "pattern"}, {"localization", "part"}, {"background", "part"}};
+  const int candidates[] = {4, 6, 4, 4, 4};
+  for (size_t i = 0; i < r.size(); ++i) {
+    EXPECT_EQ(r[i].look, rows[i].first);
+    EXPECT_EQ(r[i].attribute, rows[i].second);
+    EXPECT_EQ(r[i].candidates, candidates[i]);
+    EXPECT_EQ(r[i].renders, 4);
+    for (int c : r[i].correct) EXPECT_TRUE(c >= 0 && c <= 4);
+  }
+  // Colours are what this prior knows best (chance: 1 of 6).
+  EXPECT_GE(r[1].correct[0], 3) << "stage 1 names the colour";
+  EXPECT_GE(r[1].correct[1], 3) << "stage 2 names the colour";
+  EXPECT_THAT(PriorEvalTable(r), HasSubstr("| texture | colour | 6 (0.17) | 4 |"));
+}
+
+TEST(EvalPrior, RefusesStagesThatAreNotACascade) {
+  auto s1 = Committed(1), s2 = Committed(2);
+  EXPECT_THAT(std::string(EvaluatePrior(*s2, *s1, {}).status().message()),
+              HasSubstr("expected stage 1 and a stage 2 over it"));
+  PriorEvalOptions none;
+  none.renders_per_look = 0;
+  EXPECT_FALSE(EvaluatePrior(*s1, *s2, none).ok());
+}
+
+}  // namespace
+}  // namespace pb
