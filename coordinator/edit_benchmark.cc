@@ -358,7 +358,9 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
       return absl::InvalidArgumentError(
           absl::StrCat("bench-edits: unknown method \"", name, "\" (valid: sds, csd, series, independent, no-background)"));
   const std::vector<uint64_t> seeds = o.seeds.empty() ? std::vector<uint64_t>{o.base.seed} : o.seeds;
-  if (std::set<uint64_t>(seeds.begin(), seeds.end()).size() != seeds.size())
+  std::vector<uint64_t> sorted = seeds;
+  std::sort(sorted.begin(), sorted.end());
+  if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end())
     return absl::InvalidArgumentError("bench-edits: a seed appears twice");
   RETURN_IF_ERROR(EnsureWritableDir(o.out));
   std::vector<std::string> method_names;

@@ -289,6 +289,8 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
   EXPECT_THAT(seeds, ::testing::ElementsAre("seed", "4", "5", "4", "5", "mean", "sd"));
   EXPECT_THAT(Paintbrush("bench-edits --out " + (dir / "x") + " --seeds 1,x", &status), HasSubstr("--seeds: \"x\""));
   EXPECT_EQ(status, 2);
+  EXPECT_THAT(Paintbrush("bench-edits --out " + (dir / "x") + " --seeds 1,2,1", &status), HasSubstr("--seeds: 1 appears twice"));
+  EXPECT_EQ(status, 2);
 
   EXPECT_THAT(Paintbrush("bench-edits --out " + (dir / "x") + " --methods csd,magic", &status), HasSubstr("unknown method \"magic\""));
   EXPECT_NE(status, 0);

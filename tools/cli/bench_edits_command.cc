@@ -1,4 +1,5 @@
 // `paintbrush bench-edits`: the held-out local-edit benchmark of the tiny prior.
+#include <algorithm>
 #include <cstdio>
 
 #include "absl/strings/numbers.h"
@@ -70,6 +71,8 @@ int BenchEditsCommand(int argc, char** argv) {
     int seed;
     if (!absl::SimpleAtoi(word, &seed) || seed < 0)
       return Fail(2, absl::InvalidArgumentError(absl::StrCat("--seeds: \"", word, "\" is not an integer >= 0")));
+    if (std::find(options.seeds.begin(), options.seeds.end(), uint64_t(seed)) != options.seeds.end())
+      return Fail(2, absl::InvalidArgumentError(absl::StrCat("--seeds: ", seed, " appears twice")));
     options.seeds.push_back(uint64_t(seed));
   }
   if (options.seeds.empty()) return Fail(2, absl::InvalidArgumentError("--seeds: at least one seed"));
