@@ -216,7 +216,7 @@ absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOp
 
   // The architecture is fixed at the first run; a resume must see the same vocabulary.
   const std::string ckpt_dir = (fs::path(o.out) / "checkpoint").string();
-  TinyPriorConfig prior = DefaultTinyPriorConfig(Vocabulary(data));
+  TinyPriorConfig prior = DefaultTinyPriorConfig(Vocabulary(data), o.architecture);
   if (fs::exists(fs::path(ckpt_dir) / "prior.json")) {
     ASSIGN_OR_RETURN(const TinyPriorConfig saved, ReadTinyPriorConfig(ckpt_dir));
     if (saved.vocabulary != prior.vocabulary)

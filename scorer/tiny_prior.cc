@@ -25,17 +25,23 @@ Json StageToJson(const TinyStageConfig& s) {
           {"lower_resolution", s.lower_resolution},
           {"channels", s.channels},
           {"space_to_depth", s.space_to_depth},
-          {"prediction", s.prediction}};
+          {"prediction", s.prediction},
+          {"attention_resolution", s.attention_resolution}};
 }
 
 }  // namespace
 
-TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary) {
+TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary, const std::string& architecture) {
   TinyPriorConfig c;
   c.vocabulary = {"<pad>", "<unk>"};
   for (std::string& w : vocabulary)
     if (w != "<pad>" && w != "<unk>") c.vocabulary.push_back(std::move(w));
-  c.stages = {{1, 16, 0, {32, 64, 64}, 1, "epsilon"}, {2, 64, 16, {32, 64, 96}, 2, "v"}};
+  if (architecture == "v2") {
+    c.text_encoder = "tokens";
+    c.stages = {{1, 16, 0, {32, 64, 96}, 1, "v", 8}, {2, 64, 16, {32, 64, 96}, 2, "v", 8}};
+  } else {
+    c.stages = {{1, 16, 0, {32, 64, 64}, 1, "epsilon"}, {2, 64, 16, {32, 64, 96}, 2, "v"}};
+  }
   return c;
 }
 
@@ -47,6 +53,7 @@ absl::Status WriteTinyPriorConfig(const TinyPriorConfig& c, const std::string& f
                   {"max_tokens", c.max_tokens},
                   {"text_width", c.text_width},
                   {"cond_dim", c.cond_dim},
+                  {"text_encoder", c.text_encoder},
                   {"stages", stages},
                   {"schedule", c.schedule},
                   {"num_timesteps", c.num_timesteps},
@@ -74,6 +81,9 @@ absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder) {
     c.max_tokens = j.at("max_tokens").get<int>();
     c.text_width = j.at("text_width").get<int>();
     c.cond_dim = j.at("cond_dim").get<int>();
+    c.text_encoder = j.value("text_encoder", "mean");
+    if (c.text_encoder != "mean" && c.text_encoder != "tokens")
+      return absl::InvalidArgumentError(absl::StrCat(path, ": text_encoder must be mean or tokens"));
     c.schedule = j.at("schedule").get<std::string>();
     c.num_timesteps = j.at("num_timesteps").get<int>();
     c.guidance_scale = j.at("guidance_scale").get<double>();
@@ -86,6 +96,13 @@ absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder) {
       st.channels = s.at("channels").get<std::vector<int>>();
       st.space_to_depth = s.at("space_to_depth").get<int>();
       st.prediction = s.value("prediction", "epsilon");
+      st.attention_resolution = s.value("attention_resolution", 0);
+      if (st.attention_resolution < 0 || st.attention_resolution > st.resolution)
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": stages[].attention_resolution must be in [0, resolution]"));
+      if (st.attention_resolution > 0 && c.text_encoder != "tokens")
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": stages[].attention_resolution needs text_encoder \"tokens\""));
       if (st.prediction != "epsilon" && st.prediction != "v")
         return absl::InvalidArgumentError(absl::StrCat(path, ": stages[].prediction must be epsilon or v"));
       c.stages.push_back(st);

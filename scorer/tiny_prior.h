@@ -24,6 +24,9 @@ struct TinyStageConfig {
   /// which weighs every noise level alike, so a super-resolution stage learns to read its
   /// low-resolution image even where z_t is nearly pure noise). Scoring sees eps either way.
   std::string prediction = "epsilon";
+  /// Cross-attention from the image to the prompt's tokens in every UNet block whose feature map
+  /// is at most this many pixels wide (0: none; needs text_encoder "tokens").
+  int attention_resolution = 0;
 };
 
 /// prior.json: the architecture, the vocabulary and how the weights were made.
@@ -32,6 +35,10 @@ struct TinyPriorConfig {
   int max_tokens = 16;
   int text_width = 64;
   int cond_dim = 128;
+  /// "mean": one vector per prompt (word + position embeddings averaged), FiLM only. "tokens": the
+  /// same pooled vector for FiLM plus one vector per token for the stages' cross-attention, so a
+  /// block can read which colour and pattern go with the part instead of a bag of words.
+  std::string text_encoder = "mean";
   std::vector<TinyStageConfig> stages;  // stage 1, stage 2
   std::string schedule = "cosine";
   int num_timesteps = 1000;
@@ -47,8 +54,10 @@ struct TinyPriorConfig {
   std::vector<std::string> held_out_captions;
 };
 
-/// The default architecture for `vocabulary` (16^2 -> 64^2).
-TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary);
+/// The default architecture for `vocabulary` (16^2 -> 64^2). "v1": FiLM from the averaged
+/// prompt, stage 1 predicts eps (the first committed weights); "v2": per-token cross-attention
+/// at 8^2 and below, a wider middle in stage 1, v prediction in both stages.
+TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary, const std::string& architecture = "v1");
 absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder);
 absl::Status WriteTinyPriorConfig(const TinyPriorConfig& config, const std::string& folder);
 
@@ -62,6 +71,7 @@ void RegisterTinyBackend();
 
 struct PriorTrainingOptions {
   std::string out;                 // folder: prior.json, stage*.pt, checkpoint/, samples.png, log.csv
+  std::string architecture = "v1";  // DefaultTinyPriorConfig's; a resume keeps the checkpoint's
   uint64_t seed = 0;
   std::vector<int> steps{6000, 7000};  // per stage
   std::vector<int> batch{64, 32};

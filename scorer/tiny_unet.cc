@@ -42,43 +42,83 @@ std::vector<int64_t> TokenizePrompt(const TinyPriorConfig& config, const std::st
   return ids;
 }
 
-TokenEncoderImpl::TokenEncoderImpl(int vocabulary, int max_tokens, int width, int cond_dim) {
+TokenEncoderImpl::TokenEncoderImpl(int vocabulary, int max_tokens, int width, int cond_dim, bool per_token) {
   words = register_module("words", torch::nn::Embedding(vocabulary, width));
   positions = register_module("positions", torch::nn::Embedding(max_tokens, width));
   fc1 = register_module("fc1", torch::nn::Linear(width, cond_dim));
   fc2 = register_module("fc2", torch::nn::Linear(cond_dim, cond_dim));
   null = register_parameter("null", torch::zeros({cond_dim}));
+  if (per_token) {
+    token1 = register_module("token1", torch::nn::Linear(width, cond_dim));
+    token2 = register_module("token2", torch::nn::Linear(cond_dim, cond_dim));
+    null_token = register_parameter("null_token", torch::zeros({cond_dim}));
+  }
 }
 
-torch::Tensor TokenEncoderImpl::forward(const torch::Tensor& tokens) {
-  const int64_t L = tokens.size(1);
-  const torch::Tensor mask = (tokens != 0).to(torch::kFloat).unsqueeze(2);  // [B,L,1]
+TextCondition TokenEncoderImpl::forward(const torch::Tensor& tokens) {
+  const int64_t B = tokens.size(0), L = tokens.size(1);
+  const torch::Tensor real = tokens != 0;                      // [B,L]
+  const torch::Tensor mask = real.to(torch::kFloat).unsqueeze(2);  // [B,L,1]
   const torch::Tensor e = words(tokens) + positions(torch::arange(L, torch::kInt64)).unsqueeze(0);
   const torch::Tensor count = mask.sum(1);  // [B,1]
   const torch::Tensor mean = (e * mask).sum(1) / count.clamp_min(1);
   const torch::Tensor out = fc2(torch::silu(fc1(mean)));
-  return torch::where(count > 0, out, null.unsqueeze(0).expand_as(out));
+  TextCondition text;
+  text.pooled = torch::where(count > 0, out, null.unsqueeze(0).expand_as(out));
+  if (token1) {
+    const torch::Tensor per = token2(torch::silu(token1(e)));  // [B,L,D]
+    text.tokens = torch::cat({null_token.view({1, 1, -1}).expand({B, 1, per.size(2)}), per}, 1);
+    text.mask = torch::cat({torch::ones({B, 1}, torch::kBool), real}, 1);
+  }
+  return text;
 }
 
-ResBlockImpl::ResBlockImpl(int in, int out, int cond_dim) {
+CrossAttentionImpl::CrossAttentionImpl(int channels, int cond_dim, int heads_) : heads(heads_) {
+  norm = register_module("norm", torch::nn::GroupNorm(kGroups, channels));
+  q = register_module("q", torch::nn::Linear(channels, channels));
+  k = register_module("k", torch::nn::Linear(cond_dim, channels));
+  v = register_module("v", torch::nn::Linear(cond_dim, channels));
+  out = register_module("out", torch::nn::Linear(channels, channels));
+  torch::NoGradGuard no_grad;
+  out->weight.zero_();
+  out->bias.zero_();
+}
+
+torch::Tensor CrossAttentionImpl::forward(const torch::Tensor& x, const TextCondition& text) {
+  const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3), L = text.tokens.size(1);
+  const int64_t d = C / heads;
+  const torch::Tensor h = norm(x).flatten(2).transpose(1, 2);                   // [B,HW,C]
+  const torch::Tensor qh = q(h).view({B, H * W, heads, d}).transpose(1, 2);     // [B,h,HW,d]
+  const torch::Tensor kh = k(text.tokens).view({B, L, heads, d}).transpose(1, 2);  // [B,h,L,d]
+  const torch::Tensor vh = v(text.tokens).view({B, L, heads, d}).transpose(1, 2);
+  torch::Tensor logits = torch::matmul(qh, kh.transpose(2, 3)) / std::sqrt(double(d));  // [B,h,HW,L]
+  logits = logits.masked_fill(text.mask.logical_not().view({B, 1, 1, L}), -1e9);
+  const torch::Tensor a = torch::matmul(torch::softmax(logits, -1), vh);        // [B,h,HW,d]
+  const torch::Tensor o = out(a.transpose(1, 2).reshape({B, H * W, C}));        // [B,HW,C]
+  return x + o.transpose(1, 2).view({B, C, H, W});
+}
+
+ResBlockImpl::ResBlockImpl(int in, int out, int cond_dim, bool attention) {
   norm1 = register_module("norm1", torch::nn::GroupNorm(kGroups, in));
   conv1 = register_module("conv1", Conv3(in, out));
   film = register_module("film", torch::nn::Linear(cond_dim, 2 * out));
   norm2 = register_module("norm2", torch::nn::GroupNorm(kGroups, out));
   conv2 = register_module("conv2", Conv3(out, out));
   if (in != out) skip = register_module("skip", torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, 1)));
+  if (attention) attend = register_module("attend", CrossAttention(out, cond_dim, 4));
   // Start each block as the identity, as diffusion UNets do.
   torch::NoGradGuard no_grad;
   conv2->weight.zero_();
   conv2->bias.zero_();
 }
 
-torch::Tensor ResBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& cond) {
+torch::Tensor ResBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& cond, const TextCondition& text) {
   torch::Tensor h = conv1(torch::silu(norm1(x)));
   const auto ss = film(torch::silu(cond)).unsqueeze(2).unsqueeze(3).chunk(2, 1);
   h = norm2(h) * (1 + ss[0]) + ss[1];
   h = conv2(torch::silu(h));
-  return (skip ? skip(x) : x) + h;
+  h = (skip ? skip(x) : x) + h;
+  return attend ? attend(h, text) : h;
 }
 
 TinyUNetImpl::TinyUNetImpl(const TinyStageConfig& stage, int cond_dim) : config(stage) {
@@ -96,12 +136,16 @@ TinyUNetImpl::TinyUNetImpl(const TinyStageConfig& stage, int cond_dim) : config(
   downsample = register_module("downsample", torch::nn::ModuleList());
   up = register_module("up", torch::nn::ModuleList());
   const int levels = int(c.size()) - 1;
+  // Feature maps are R/f at level 0 and halve per level; attend where they are small enough.
+  auto attends = [&](int level) {
+    return stage.attention_resolution > 0 && (stage.resolution / f >> level) <= stage.attention_resolution;
+  };
   for (int l = 0; l < levels; ++l) {
-    down->push_back(ResBlock(l == 0 ? c[0] : c[l - 1], c[l], cond_dim));
+    down->push_back(ResBlock(l == 0 ? c[0] : c[l - 1], c[l], cond_dim, attends(l)));
     downsample->push_back(Conv3(c[l], c[l], 2));
   }
-  mid = register_module("mid", ResBlock(c[levels - 1], c[levels], cond_dim));
-  for (int l = levels - 1; l >= 0; --l) up->push_back(ResBlock(c[l + 1] + c[l], c[l], cond_dim));
+  mid = register_module("mid", ResBlock(c[levels - 1], c[levels], cond_dim, attends(levels)));
+  for (int l = levels - 1; l >= 0; --l) up->push_back(ResBlock(c[l + 1] + c[l], c[l], cond_dim, attends(l)));
   head_norm = register_module("head_norm", torch::nn::GroupNorm(kGroups, c[0]));
   head = register_module("head", Conv3(c[0], 3 * f * f));
   torch::NoGradGuard no_grad;
@@ -109,9 +153,9 @@ TinyUNetImpl::TinyUNetImpl(const TinyStageConfig& stage, int cond_dim) : config(
   head->bias.zero_();
 }
 
-torch::Tensor TinyUNetImpl::forward(const torch::Tensor& z_t, const torch::Tensor& t, const torch::Tensor& cond,
+torch::Tensor TinyUNetImpl::forward(const torch::Tensor& z_t, const torch::Tensor& t, const TextCondition& text,
                                     const torch::Tensor& z_s_up, const torch::Tensor& s) {
-  torch::Tensor c = cond + t2(torch::silu(t1(TimeFeatures(t))));
+  torch::Tensor c = text.pooled + t2(torch::silu(t1(TimeFeatures(t))));
   torch::Tensor x = z_t;
   if (config.stage > 1) {
     c = c + s2(torch::silu(s1(TimeFeatures(s))));
@@ -122,15 +166,15 @@ torch::Tensor TinyUNetImpl::forward(const torch::Tensor& z_t, const torch::Tenso
   torch::Tensor h = stem(x);
   std::vector<torch::Tensor> skips;
   for (size_t l = 0; l < down->size(); ++l) {
-    h = down[l]->as<ResBlock>()->forward(h, c);
+    h = down[l]->as<ResBlock>()->forward(h, c, text);
     skips.push_back(h);
     h = downsample[l]->as<torch::nn::Conv2d>()->forward(h);
   }
-  h = mid->forward(h, c);
+  h = mid->forward(h, c, text);
   for (size_t k = 0; k < up->size(); ++k) {
     const torch::Tensor& skip = skips[skips.size() - 1 - k];
     h = torch::upsample_nearest2d(h, {skip.size(2), skip.size(3)});
-    h = up[k]->as<ResBlock>()->forward(torch::cat({h, skip}, 1), c);
+    h = up[k]->as<ResBlock>()->forward(torch::cat({h, skip}, 1), c, text);
   }
   h = head(torch::silu(head_norm(h)));
   return f > 1 ? torch::pixel_shuffle(h, f) : h;
@@ -140,7 +184,7 @@ TinyStageNetImpl::TinyStageNetImpl(const TinyPriorConfig& prior, int stage_numbe
   predicts_v = prior.stages.at(stage_number - 1).prediction == "v";
   abar = AlphasCumprod(prior).to(torch::kFloat);
   text = register_module("text", TokenEncoder(int(prior.vocabulary.size()), prior.max_tokens, prior.text_width,
-                                              prior.cond_dim));
+                                              prior.cond_dim, prior.text_encoder == "tokens"));
   unet = register_module("unet", TinyUNet(prior.stages.at(stage_number - 1), prior.cond_dim));
 }
 
@@ -155,7 +199,7 @@ torch::Tensor TinyStageNetImpl::forward(const torch::Tensor& z_t, const torch::T
 
 torch::Tensor TinyStageNetImpl::Raw(const torch::Tensor& z_t, const torch::Tensor& t, const torch::Tensor& tokens,
                                     const torch::Tensor& z_s, const torch::Tensor& s) {
-  const torch::Tensor cond = text(tokens);
+  const TextCondition cond = text(tokens);
   if (stage == 1) return unet(z_t, t, cond);
   const torch::Tensor up = torch::upsample_bilinear2d(z_s, {z_t.size(2), z_t.size(3)}, /*align_corners=*/false);
   return unet(z_t, t, cond, up, s);

@@ -17,24 +17,46 @@ namespace pb {
 /// 1. The empty prompt is all padding: the unconditional input of classifier-free guidance.
 std::vector<int64_t> TokenizePrompt(const TinyPriorConfig& config, const std::string& prompt);
 
-/// Token ids [B, L] -> conditioning vectors [B, cond_dim]: embeddings of (word, position),
-/// averaged over the real tokens, through an MLP. An all-padding row gets a learned null vector.
+/// What a stage is conditioned on: a pooled vector for FiLM, and (text_encoder "tokens") one
+/// vector per token with a learned null token first, and a mask of the real ones.
+struct TextCondition {
+  torch::Tensor pooled;  // [B, cond_dim]
+  torch::Tensor tokens;  // [B, 1 + L, cond_dim] or undefined
+  torch::Tensor mask;    // [B, 1 + L] bool (the null token is always on) or undefined
+};
+
+/// Token ids [B, L] -> conditioning: embeddings of (word, position), averaged over the real
+/// tokens, through an MLP. An all-padding row gets a learned null vector. With `per_token`, also
+/// each token's embedding through its own MLP, for cross-attention.
 struct TokenEncoderImpl : torch::nn::Module {
-  TokenEncoderImpl(int vocabulary, int max_tokens, int width, int cond_dim);
-  torch::Tensor forward(const torch::Tensor& tokens);
+  TokenEncoderImpl(int vocabulary, int max_tokens, int width, int cond_dim, bool per_token = false);
+  TextCondition forward(const torch::Tensor& tokens);
   torch::nn::Embedding words{nullptr}, positions{nullptr};
-  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
-  torch::Tensor null;
+  torch::nn::Linear fc1{nullptr}, fc2{nullptr}, token1{nullptr}, token2{nullptr};
+  torch::Tensor null, null_token;
 };
 TORCH_MODULE(TokenEncoder);
 
-/// Residual block: GroupNorm, SiLU, 3x3 conv, FiLM from the conditioning, GroupNorm, SiLU, 3x3 conv.
+/// Multi-head cross-attention from every pixel of a feature map to the prompt's tokens, added
+/// residually (its output projection starts at zero, so a new block is the identity).
+struct CrossAttentionImpl : torch::nn::Module {
+  CrossAttentionImpl(int channels, int cond_dim, int heads);
+  torch::Tensor forward(const torch::Tensor& x, const TextCondition& text);
+  int heads;
+  torch::nn::GroupNorm norm{nullptr};
+  torch::nn::Linear q{nullptr}, k{nullptr}, v{nullptr}, out{nullptr};
+};
+TORCH_MODULE(CrossAttention);
+
+/// Residual block: GroupNorm, SiLU, 3x3 conv, FiLM from the conditioning, GroupNorm, SiLU, 3x3
+/// conv; then, with `attention`, cross-attention to the prompt's tokens.
 struct ResBlockImpl : torch::nn::Module {
-  ResBlockImpl(int in, int out, int cond_dim);
-  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& cond);
+  ResBlockImpl(int in, int out, int cond_dim, bool attention = false);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& cond, const TextCondition& text = {});
   torch::nn::GroupNorm norm1{nullptr}, norm2{nullptr};
   torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, skip{nullptr};
   torch::nn::Linear film{nullptr};
+  CrossAttention attend{nullptr};
 };
 TORCH_MODULE(ResBlock);
 
@@ -42,8 +64,8 @@ TORCH_MODULE(ResBlock);
 /// f first (the UNet runs at R/f with f^2 times the channels) and shuffled back at the end.
 struct TinyUNetImpl : torch::nn::Module {
   TinyUNetImpl(const TinyStageConfig& stage, int cond_dim);
-  /// z_t [B,3,R,R]; t [B] int64; cond [B,cond_dim]; stage 2: z_s_up [B,3,R,R] and s [B].
-  torch::Tensor forward(const torch::Tensor& z_t, const torch::Tensor& t, const torch::Tensor& cond,
+  /// z_t [B,3,R,R]; t [B] int64; text (pooled [B,cond_dim]); stage 2: z_s_up [B,3,R,R] and s [B].
+  torch::Tensor forward(const torch::Tensor& z_t, const torch::Tensor& t, const TextCondition& text,
                         const torch::Tensor& z_s_up = {}, const torch::Tensor& s = {});
   TinyStageConfig config;
   torch::nn::Linear t1{nullptr}, t2{nullptr}, s1{nullptr}, s2{nullptr};

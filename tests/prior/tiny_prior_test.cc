@@ -148,6 +148,65 @@ TEST(TinyPriorTraining, RefusesToResumeOnOtherDataAndBadOptions) {
   EXPECT_FALSE(TrainTinyPrior(empty, MicroOptions(dir.path())).ok());
 }
 
+// Architecture v2: per-token cross-attention. It round-trips through prior.json, attends where
+// the feature maps are 8^2 or smaller, reads which token is where, and masks the padding.
+TEST(TinyPriorArchitecture, V2AttendsToTokensAndRoundTrips) {
+  test_support::ScratchDir dir;
+  const TinyPriorConfig c = DefaultTinyPriorConfig({"blue", "red", "tail", "head", "with"}, "v2");
+  ASSERT_TRUE(WriteTinyPriorConfig(c, dir.path()).ok());
+  const TinyPriorConfig r = ReadTinyPriorConfig(dir.path()).value();
+  EXPECT_EQ(r.text_encoder, "tokens");
+  EXPECT_EQ(r.stages[0].attention_resolution, 8);
+  EXPECT_EQ(r.stages[0].prediction, "v");
+  EXPECT_EQ(DefaultTinyPriorConfig({"tail"}).text_encoder, "mean");  // v1 stays the default
+
+  torch::manual_seed(3);
+  TinyStageNet net(r, 1);
+  int attention_blocks = 0;
+  for (const auto& item : net->named_modules())
+    if (item.key().find("attend") != std::string::npos && item.key().find('.', item.key().find("attend")) == std::string::npos)
+      ++attention_blocks;
+  EXPECT_EQ(attention_blocks, 3);  // 16^2: down at 8^2, the 4^2 middle, up at 8^2
+  torch::NoGradGuard no_grad;
+  const torch::Tensor z = torch::randn({2, 3, 16, 16});
+  const torch::Tensor t = torch::full({2}, 500, torch::kInt64);
+  const torch::Tensor a = torch::tensor({{4, 5, 2, 0}, {4, 5, 3, 0}}, torch::kInt64);
+  const torch::Tensor b = torch::tensor({{2, 5, 4, 0}, {3, 5, 4, 0}}, torch::kInt64);  // the same words, another order
+  for (auto& p : net->parameters()) p.add_(torch::randn_like(p) * 0.05);
+  const torch::Tensor out_a = net->Raw(z, t, a), out_b = net->Raw(z, t, b);
+  EXPECT_GT((out_a - out_b).abs().max().item<double>(), 1e-4);
+  // Padding is masked out of the attention, and the empty prompt (only the null token) works.
+  const torch::Tensor padded = torch::tensor({{4, 5, 2, 0, 0, 0}, {4, 5, 3, 0, 0, 0}}, torch::kInt64);
+  EXPECT_TRUE(torch::allclose(out_a, net->Raw(z, t, padded), 0, 1e-5));
+  EXPECT_TRUE(torch::isfinite(net->Raw(z, t, torch::zeros({2, 4}, torch::kInt64))).all().item<bool>());
+  // A bad key is named.
+  dir.Write("prior.json", "");
+  TinyPriorConfig bad = c;
+  bad.text_encoder = "mean";
+  ASSERT_TRUE(WriteTinyPriorConfig(bad, dir.path()).ok());
+  EXPECT_THAT(std::string(ReadTinyPriorConfig(dir.path()).status().message()),
+              HasSubstr("attention_resolution needs text_encoder"));
+}
+
+TEST(TinyPriorTraining, V2TrainsAndResumesToTheSameWeights) {
+  test_support::ScratchDir straight, stopped;
+  PriorTrainingOptions o = MicroOptions(straight.path());
+  o.architecture = "v2";
+  o.steps = {4, 4};
+  ASSERT_TRUE(TrainTinyPrior(Training(), o).ok());
+  EXPECT_EQ(ReadTinyPriorConfig(straight.path()).value().text_encoder, "tokens");
+  o.out = stopped.path();
+  std::atomic<int> asked{0};
+  ASSERT_EQ(TrainTinyPrior(Training(), o, [&] { return ++asked > 5; }).code(), absl::StatusCode::kCancelled);
+  o.architecture = "v1";  // a resume keeps the checkpoint's architecture
+  ASSERT_TRUE(TrainTinyPrior(Training(), o).ok());
+  for (int stage : {1, 2}) {
+    const auto x = Weights(straight.path(), stage), y = Weights(stopped.path(), stage);
+    ASSERT_EQ(x.size(), y.size());
+    for (size_t i = 0; i < x.size(); ++i) EXPECT_TRUE(torch::equal(x[i], y[i])) << "stage " << stage << " tensor " << i;
+  }
+}
+
 StageConfig TinyConfig(int stage, const std::string& folder) {
   StageConfig c;
   c.type = "tiny";

@@ -80,6 +80,7 @@ int TrainPriorCommand(int argc, char** argv) {
             "Writes OUT/prior.json, stage1.pt, stage2.pt, log.csv and samples.png.");
   args.Value("out", "DIR", "output folder (the weights folder of scorer type tiny)")
       .Value("seed", "S", "seed of the data, the initial weights and every draw", "0")
+      .Value("arch", "NAME", "architecture: v1 (FiLM from the averaged prompt) or v2 (per-token cross-attention, v in both stages)", "v1")
       .Value("examples", "N", "training renders", "40000")
       .Value("mesh-seeds", "N", "creatures: builtin:creature seeds [0, N)", "400")
       .Value("steps1", "N", "base-stage optimizer steps", "6000")
@@ -101,6 +102,9 @@ int TrainPriorCommand(int argc, char** argv) {
   PriorDatasetOptions data_options;
   PriorTrainingOptions options;
   options.out = args.Get("out");
+  options.architecture = args.Get("arch");
+  if (options.architecture != "v1" && options.architecture != "v2")
+    return Fail(2, absl::InvalidArgumentError(absl::StrCat("--arch: \"", options.architecture, "\" is not v1 or v2")), "train-prior");
   auto seed = args.GetInt("seed", 0, 1 << 30);
   auto examples = args.GetInt("examples", 16, 1 << 22);
   auto mesh_seeds = args.GetInt("mesh-seeds", 1, 100000);
