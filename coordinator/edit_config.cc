@@ -108,7 +108,9 @@ Json ToJson(const EditConfig& c) {
         {"t_range", {c.distillation.t_min, c.distillation.t_max}},
         {"s_range", {c.distillation.s_min, c.distillation.s_max}},
         {"weighting", NameOf(kWeightings, c.distillation.weighting)},
-        {"nan_to_num", c.distillation.nan_to_num}, {"grad_clip", c.distillation.grad_clip}}},
+        {"nan_to_num", c.distillation.nan_to_num}, {"grad_clip", c.distillation.grad_clip},
+        {"anneal_after", c.distillation.anneal_after}, {"anneal_t_max", c.distillation.anneal_t_max},
+        {"branch_weights", c.branch_weights}}},
       {"ablation",
        {{"composition", NameOf(kCompositions, c.composition)}, {"background_branch", m.background_branch},
         {"background_from_texture", m.background_from_texture}}},
@@ -208,6 +210,15 @@ absl::Status FromJson(const Json& j, EditConfig& c) {
   RETURN_IF_ERROR(ParseEnum(kWeightings, "guidance.weighting", g["weighting"], c.distillation.weighting));
   c.distillation.nan_to_num = g["nan_to_num"];
   c.distillation.grad_clip = g["grad_clip"];
+  c.distillation.anneal_after = g["anneal_after"];
+  c.distillation.anneal_t_max = g["anneal_t_max"];
+  c.branch_weights.clear();
+  for (size_t i = 0; i < g["branch_weights"].size(); ++i) {
+    const Json& w = g["branch_weights"][i];
+    if (w.size() != 3)
+      return absl::InvalidArgumentError(absl::StrCat("guidance.branch_weights[", i, "]: expected 3 numbers (localization, texture, background), got ", w.size()));
+    c.branch_weights.push_back({w[0].get<double>(), w[1].get<double>(), w[2].get<double>()});
+  }
   const Json& a = j["ablation"];
   RETURN_IF_ERROR(ParseEnum(kCompositions, "ablation.composition", a["composition"], c.composition));
   m.background_branch = a["background_branch"];
@@ -289,6 +300,7 @@ const Json& ConfigShape() {
     example.stage_types = {"mock"};
     example.stage_params = {{}};
     example.stage_addresses = {"127.0.0.1:50051"};
+    example.branch_weights = {{1.0, 1.0, 1.0}};
     return new Json(ToJson(example));
   }();
   return *shape;
@@ -516,6 +528,13 @@ absl::Status ValidateEditConfig(const EditConfig& c) {
   if (d.s_min < 0 || d.s_max < d.s_min || d.s_max > 999)
     return Bad("guidance.s_range: need 0 <= min <= max <= 999, got [", d.s_min, ", ", d.s_max, "]");
   RETURN_IF_ERROR(InRange("guidance.grad_clip", d.grad_clip, 0, 1e9));
+  RETURN_IF_ERROR(InRange("guidance.anneal_after", d.anneal_after, 0, 1));
+  if (d.anneal_t_max < 0 || d.anneal_t_max > 999)
+    return Bad("guidance.anneal_t_max: need 0 <= value <= 999, got ", d.anneal_t_max);
+  if (!c.branch_weights.empty() && c.branch_weights.size() != c.stage_resolutions.size())
+    return Bad("guidance.branch_weights: ", c.branch_weights.size(), " triples for ", c.stage_resolutions.size(), " stages");
+  for (size_t i = 0; i < c.branch_weights.size(); ++i)
+    for (double v : c.branch_weights[i]) RETURN_IF_ERROR(InRange(absl::StrCat("guidance.branch_weights[", i, "]"), v, 0, 1e4));
   RETURN_IF_ERROR(InRange("guidance.guidance_scale", c.guidance_scale, 0, 1e4));
   const auto& cam = c.cameras;
   RETURN_IF_ERROR(InRange("cameras.radius", cam.radius_min, 1e-3, 1e4));

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <array>
 #include <map>
 #include <string>
 #include <vector>
@@ -75,6 +76,9 @@ struct EditConfig {
   /// text-conditioned prediction alone. The paper: 20.
   double guidance_scale = 20;
   DistillationSettings distillation;
+  /// Per stage, a factor on its lambda per branch (localization, texture, background): e.g.
+  /// stage 2 on the texture branch only, since patterns are a texture matter. Empty = all 1.
+  std::vector<std::array<double, 3>> branch_weights;
   StageSelection stages = StageSelection::kCascade;
   Composition composition = Composition::kSimultaneous;
 };

@@ -338,9 +338,11 @@ absl::StatusOr<StepReport> EditLoop::Step() {
     StageWork& w = work[i];
     w.lambda = c.lambdas[i].At(k, c.steps);
     if (!s.StageActive(int(i)) || w.lambda == 0) continue;  // a zero weight contributes nothing
+    const DistillationSettings settings = c.distillation.At(k, c.steps);
     for (int br = 0; br < kNumBranches; ++br) {
       if (!phase.scored[br] || render.images[br].empty()) continue;
-      const TimestepDraw draw = DrawTimesteps(c.distillation, c.seed, k, int(i) + 1, br, c.views);
+      if (!c.branch_weights.empty() && c.branch_weights[i][br] == 0) continue;
+      const TimestepDraw draw = DrawTimesteps(settings, c.seed, k, int(i) + 1, br, c.views);
       ScoreRequest req;
       req.stage = int(i) + 1;
       req.images = render.images[br][i];
@@ -381,8 +383,9 @@ absl::StatusOr<StepReport> EditLoop::Step() {
         return absl::Status(w.residuals[j].status().code(),
                             absl::StrCat("step ", k, ", stage ", i + 1, ", ", BranchName(br),
                                          " branch: ", w.residuals[j].status().message()));
+      const double weight = c.branch_weights.empty() ? 1.0 : c.branch_weights[i][br];
       ASSIGN_OR_RETURN(StageGradient g, ImageGradient(*w.residuals[j], w.draws[j].t, s.stages[i]->info().schedule,
-                                                      w.lambda, c.distillation));
+                                                      w.lambda * weight, c.distillation));
       grads.images[br][i] = std::move(g.gradient);
       report.losses[i][br] = g.loss;
     }

@@ -8,6 +8,13 @@
 
 namespace pb {
 
+DistillationSettings DistillationSettings::At(int step, int total_steps) const {
+  DistillationSettings d = *this;
+  if (anneal_after < 1 && double(step) >= anneal_after * total_steps)
+    d.t_max = std::max(t_min, std::min(t_max, anneal_t_max));
+  return d;
+}
+
 TimestepDraw DrawTimesteps(const DistillationSettings& settings, uint64_t seed, int step, int stage, int branch,
                            int views) {
   // A stream of its own per (step, stage, branch), so ablations that skip a branch or a stage

@@ -28,6 +28,12 @@ struct DistillationSettings {
   TimestepWeighting weighting = TimestepWeighting::kOneMinusAlphaBar;
   bool nan_to_num = true;
   double grad_clip = 0;  // clamp w(t) * residual to +-grad_clip; 0 = off (the authors' default)
+  /// The authors' anneal_t: from step anneal_after * steps on, t's upper bound is at most
+  /// anneal_t_max (their [20, 500] after half the run). 1 = never (their default).
+  double anneal_after = 1;
+  int anneal_t_max = 500;
+  /// The settings in force at `step` of `total_steps` (t_max lowered once annealing is on).
+  DistillationSettings At(int step, int total_steps) const;
 };
 
 /// Per-view timesteps of one (step, stage, branch): t and s uniform integers in their ranges.

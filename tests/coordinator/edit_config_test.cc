@@ -91,6 +91,9 @@ EditConfig EveryFieldChanged() {
   c.distillation.weighting = TimestepWeighting::kUniform;
   c.distillation.nan_to_num = false;
   c.distillation.grad_clip = 2.5;
+  c.distillation.anneal_after = 0.5;
+  c.distillation.anneal_t_max = 400;
+  c.branch_weights = {{1, 1, 1}, {0, 1, 0}, {0.5, 2, 0.5}};
   c.stages = StageSelection::kStage2Only;
   c.composition = Composition::kInSeries;
   return c;
@@ -438,6 +441,12 @@ TEST(ValidateEditConfigTest, RejectsBadGuidanceNumbers) {
   ExpectInvalid([](EditConfig& c) { c.distillation.grad_clip = kNaN; }, "guidance.grad_clip");
   ExpectInvalid([](EditConfig& c) { c.guidance_scale = -2; }, "guidance.guidance_scale");
   ExpectInvalid([](EditConfig& c) { c.guidance_scale = kNaN; }, "guidance.guidance_scale");
+  ExpectInvalid([](EditConfig& c) { c.distillation.anneal_after = 1.5; }, "guidance.anneal_after");
+  ExpectInvalid([](EditConfig& c) { c.distillation.anneal_t_max = 1000; }, "guidance.anneal_t_max");
+  ExpectInvalid([](EditConfig& c) { c.branch_weights = {{1, 1, 1}}; }, "guidance.branch_weights: 1 triples for 2 stages");
+  ExpectInvalid([](EditConfig& c) { c.branch_weights = {{1, 1, 1}, {1, -1, 1}}; }, "guidance.branch_weights[1]");
+  ExpectMergeFails(R"({"guidance": {"branch_weights": [[1, 1]]}})", {"guidance.branch_weights[0]", "expected 3 numbers"});
+  ExpectMergeFails(R"({"guidance": {"branch_weights": [["x", 1, 1]]}})", {"guidance.branch_weights[0]"});
 }
 
 TEST(ValidateEditConfigTest, RejectsBadCameras) {

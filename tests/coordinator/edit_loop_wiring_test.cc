@@ -206,6 +206,50 @@ TEST(EditLoopWiring, GradientIsLambdaTimesWeightTimesResidual) {
   for (int br = 0; br < kNumBranches; ++br) EXPECT_EQ(h->renderer->gradients[0].images[br][1].batch, 0);
 }
 
+TEST(EditLoopWiring, BranchWeightsScaleEachStagesLambdaAndZeroSkipsTheRequest) {
+  EditConfig c = WiringConfig();
+  c.branch_weights = {{1.0, 2.0, 1.0}, {0.0, 3.0, 0.0}};  // stage 2 on the texture branch only
+  const auto h = Ran(c);
+  const NoiseSchedule schedule = CosineSchedule();
+  int stage2 = 0;
+  for (const Recorded& rec : h->log) {
+    const ScoreRequest& r = rec.request;
+    const int br = BranchOf(r.prompt), s = r.stage;
+    if (s == 2) {
+      ++stage2;
+      EXPECT_EQ(br, kTextureBranch) << "stage 2 asked for a branch of weight 0";
+    }
+    const double weight = s == 1 ? (br == kTextureBranch ? 2.0 : 1.0) : 3.0;
+    const double lambda = (s == 1 ? 1.0 : 0.8 * rec.step / kSteps) * weight;
+    const ImageBatch& g = h->renderer->gradients[rec.step].images[br][s - 1];
+    ASSERT_EQ(g.batch, kViews);
+    for (int v = 0; v < kViews; ++v) {
+      const double abar = schedule.alphas_cumprod[r.t[v]];
+      EXPECT_NEAR(g.image(v)[0], 2 * lambda * (1 - abar) * kResidual[s - 1] / kViews, 1e-6);
+    }
+  }
+  EXPECT_EQ(stage2, kSteps - 1);
+  EXPECT_EQ(h->renderer->gradients[2].images[kLocalizationBranch][1].batch, 0);
+}
+
+TEST(EditLoopWiring, AnnealingLowersTheUpperTimestepFromItsStepOn) {
+  EditConfig c = WiringConfig();
+  c.distillation.t_min = 20, c.distillation.t_max = 980;
+  c.distillation.anneal_after = 0.5;  // steps 2 and 3 of 4
+  c.distillation.anneal_t_max = 200;
+  const auto h = Ran(c);
+  int above_before = 0;
+  for (const Recorded& rec : h->log)
+    for (int t : rec.request.t) {
+      if (rec.step >= 2) {
+        EXPECT_LE(t, 200) << "step " << rec.step;
+      } else {
+        above_before += t > 200;
+      }
+    }
+  EXPECT_GT(above_before, 0) << "the full range before annealing";
+}
+
 TEST(EditLoopWiring, StageTwoAloneGivesNoGradientToItsLowResolutionImage) {
   EditConfig c = WiringConfig();
   c.stages = StageSelection::kStage2Only;
