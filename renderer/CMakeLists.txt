@@ -40,6 +40,8 @@ target_link_libraries(pb_geometry PUBLIC pb_common PRIVATE TinyGLTF::TinyGLTF Pk
 # Neural half (LibTorch): the three fields, branch renders, Apply, checkpoints, texture export.
 add_library(pb_model STATIC
   neural_field.cc
+  hash_grid.cc
+  hash_grid_layout.cc
   edit_model.cc
   edit_memory.cc
 )

@@ -42,11 +42,44 @@ std::mutex& CreationMutex() {
 }
 
 absl::Status ValidateField(const FieldConfig& f, const char* name) {
+  if (f.encoding == FieldEncoding::kHashGrid) {
+    const HashGridConfig& h = f.hashgrid;
+    if (h.levels < 1 || h.levels > 32 || h.features_per_level < 1 || h.features_per_level > 8)
+      return absl::InvalidArgumentError(absl::StrCat(name, ".hashgrid: levels must be in [1, 32], features_per_level in [1, 8]"));
+    if (h.log2_table_size < 4 || h.log2_table_size > 24)
+      return absl::InvalidArgumentError(absl::StrCat(name, ".hashgrid.log2_table_size must be in [4, 24]"));
+    if (h.base_resolution < 1 || h.finest_resolution < h.base_resolution || h.finest_resolution > (1 << 20))
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, ".hashgrid: need 1 <= base_resolution <= finest_resolution <= 2^20"));
+    if (h.width < 1 || h.depth < 0)
+      return absl::InvalidArgumentError(absl::StrCat(name, ".hashgrid: width must be >= 1, depth >= 0"));
+    return absl::OkStatus();
+  }
   if (f.fourier_features < 1 || f.width < 1 || f.depth < 0)
     return absl::InvalidArgumentError(absl::StrCat(name, ": fourier_features and width must be >= 1, depth >= 0"));
   if (!(f.sigma > 0) || !std::isfinite(f.sigma))
     return absl::InvalidArgumentError(absl::StrCat(name, ".sigma must be a positive number"));
   return absl::OkStatus();
+}
+
+// The cube a hash grid spans: the mesh's bounding box, squared up and padded by 2%.
+FieldDomain DomainOf(const Mesh& mesh) {
+  Vec3 lo{1e30f, 1e30f, 1e30f}, hi{-1e30f, -1e30f, -1e30f};
+  for (const Vec3& p : mesh.positions) {
+    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
+    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+  }
+  const float size = std::max({hi.x - lo.x, hi.y - lo.y, hi.z - lo.z, 1e-6f}) * 1.02f;
+  const Vec3 centre = (lo + hi) * 0.5f;
+  return {centre - Vec3{size, size, size} * 0.5f, size};
+}
+
+// Instant-NGP's Adam for hash tables: beta2 0.99 and eps 1e-15, since a table entry's gradient is
+// sparse and a larger eps would damp the entries few points touch.
+torch::optim::AdamOptions AdamFor(const FieldConfig& field, double learning_rate) {
+  auto options = torch::optim::AdamOptions(learning_rate);
+  if (field.encoding == FieldEncoding::kHashGrid) options.betas({0.9, 0.99}).eps(1e-15);
+  return options;
 }
 
 absl::Status ValidateConfig(const ModelConfig& c) {
@@ -65,6 +98,8 @@ absl::Status ValidateConfig(const ModelConfig& c) {
       return absl::InvalidArgumentError(
           absl::StrCat("stage_resolutions[", i, "] = ", r, " must divide the highest resolution ", top));
   }
+  if (c.chunk_points < 256 || c.chunk_points > (1 << 26))
+    return absl::InvalidArgumentError("chunk_points must be in [256, 2^26]");
   if (c.supersample < 1 || c.supersample > 8) return absl::InvalidArgumentError("supersample must be in [1, 8]");
   if (c.texture_resolution < 8 || c.texture_resolution > 8192)
     return absl::InvalidArgumentError("texture_resolution must be in [8, 8192]");
@@ -127,12 +162,63 @@ struct EditModel::Impl {
 
   std::array<std::vector<torch::Tensor>, kNumBranches> pending;  // graph of the last Render
   bool has_pending = false;
+  // The last Render's field evaluation: its points, the branch colours per point as leaves the
+  // images' graph starts from, and (when one chunk held every point) that chunk's own graph.
+  torch::Tensor field_points;
+  std::array<torch::Tensor, kNumBranches> colour_leaves, kept_colours;
   std::vector<int> coverage;
 
   std::unique_ptr<TexelMap> texel_map;  // texel mode only
   torch::Tensor texel_points;           // [M,3]
 
   absl::Status Backprop(const BranchImages& gradients);
+
+  // The branch colours at `points`, chunk_points at a time. One chunk keeps its graph; more are
+  // evaluated without one and recomputed chunk by chunk in Backprop, so no more than one
+  // chunk's activations are alive at once. Returns the leaves the images are built from.
+  std::array<torch::Tensor, kNumBranches> EvaluateColours(const torch::Tensor& points) {
+    const int64_t n = points.size(0), chunk = config.chunk_points;
+    field_points = points;
+    if (n <= chunk) {
+      kept_colours = Composite(Evaluate(points));
+    } else {
+      torch::NoGradGuard no_grad;
+      std::array<std::vector<torch::Tensor>, kNumBranches> parts;
+      for (int64_t begin = 0; begin < n; begin += chunk) {
+        const auto c = Composite(Evaluate(points.narrow(0, begin, std::min(chunk, n - begin))));
+        for (int br = 0; br < kNumBranches; ++br)
+          if (c[br].defined()) parts[br].push_back(c[br]);
+      }
+      for (int br = 0; br < kNumBranches; ++br) kept_colours[br] = parts[br].empty() ? torch::Tensor() : torch::cat(parts[br]);
+    }
+    for (int br = 0; br < kNumBranches; ++br)
+      colour_leaves[br] = kept_colours[br].defined() ? kept_colours[br].detach().requires_grad_(true) : torch::Tensor();
+    if (n > chunk) kept_colours = {};
+    return colour_leaves;
+  }
+
+  // d loss / d colour per point (from the images' graph) through the fields, chunk by chunk.
+  void BackpropFields(const std::array<torch::Tensor, kNumBranches>& colour_grads) {
+    const int64_t n = field_points.size(0), chunk = config.chunk_points;
+    for (int64_t begin = 0; begin < n; begin += chunk) {
+      const int64_t count = std::min(chunk, n - begin);
+      const auto colours = n <= chunk ? kept_colours : Composite(Evaluate(field_points.narrow(0, begin, count)));
+      std::vector<torch::Tensor> outputs, grads;
+      for (int br = 0; br < kNumBranches; ++br) {
+        if (!colour_grads[br].defined() || !colours[br].defined() || !colours[br].requires_grad()) continue;
+        outputs.push_back(colours[br]);
+        grads.push_back(colour_grads[br].narrow(0, begin, count));
+      }
+      if (!outputs.empty()) torch::autograd::backward(outputs, grads);
+    }
+  }
+
+  void ClearPending() {
+    for (auto& p : pending) p.clear();
+    has_pending = false;
+    field_points = torch::Tensor();
+    colour_leaves = kept_colours = {};
+  }
 
   // Names and shapes of every parameter and buffer: torch's archive loader would silently
   // adopt tensors of another shape, so checkpoints carry this and loading compares it.
@@ -218,14 +304,15 @@ absl::StatusOr<std::unique_ptr<EditModel>> EditModel::Create(Mesh mesh, const Mo
     {
       std::lock_guard<std::mutex> lock(CreationMutex());
       torch::manual_seed(config.seed);
-      impl->loc = NeuralField(config.localization, 2);
-      impl->tex = NeuralField(config.texture, 3);
-      impl->bg = NeuralField(config.background, 3);
+      const FieldDomain domain = DomainOf(impl->mesh);
+      impl->loc = NeuralField(config.localization, 2, domain);
+      impl->tex = NeuralField(config.texture, 3, domain);
+      impl->bg = NeuralField(config.background, 3, domain);
     }
-    const auto adam = torch::optim::AdamOptions(config.learning_rate);
-    impl->opt_loc = std::make_unique<torch::optim::Adam>(impl->loc->parameters(), adam);
-    impl->opt_tex = std::make_unique<torch::optim::Adam>(impl->tex->parameters(), adam);
-    impl->opt_bg = std::make_unique<torch::optim::Adam>(impl->bg->parameters(), adam);
+    const double lr = config.learning_rate;
+    impl->opt_loc = std::make_unique<torch::optim::Adam>(impl->loc->parameters(), AdamFor(config.localization, lr));
+    impl->opt_tex = std::make_unique<torch::optim::Adam>(impl->tex->parameters(), AdamFor(config.texture, lr));
+    impl->opt_bg = std::make_unique<torch::optim::Adam>(impl->bg->parameters(), AdamFor(config.background, lr));
 
     if (config.sampling == SamplingMode::kTexel) {
       impl->texel_map = std::make_unique<TexelMap>(BuildTexelMap(impl->mesh, config.texture_resolution));
@@ -312,12 +399,12 @@ absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& camera
 
     std::array<torch::Tensor, kNumBranches> colours;
     if (!texel) {
-      colours = m.Composite(m.Evaluate(from(points, {N, 3}, torch::kFloat32)));
+      colours = m.EvaluateColours(from(points, {N, 3}, torch::kFloat32));
     } else {
       // Evaluate only the texels this step's pixels read: the same maps, a fraction of the work.
       const torch::Tensor corners = from(corner, {N * 4}, torch::kInt64);
       auto [unique, inverse] = torch::_unique(corners, /*sorted=*/true, /*return_inverse=*/true);
-      const auto texel_colours = m.Composite(m.Evaluate(m.texel_points.index_select(0, unique)));
+      const auto texel_colours = m.EvaluateColours(m.texel_points.index_select(0, unique));
       const torch::Tensor w = from(weight, {N, 4, 1}, torch::kFloat32);
       for (int br = 0; br < kNumBranches; ++br) {
         if (!texel_colours[br].defined()) continue;
@@ -329,6 +416,7 @@ absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& camera
 
     BranchImages out;
     for (auto& p : m.pending) p.clear();
+    m.has_pending = false;
     const int stages = int(m.config.stage_resolutions.size());
     for (int br = 0; br < kNumBranches; ++br) {
       if (!colours[br].defined()) continue;
@@ -378,10 +466,20 @@ absl::Status EditModel::Impl::Backprop(const BranchImages& gradients) {
   }
   const auto t0 = std::chrono::steady_clock::now();
   for (torch::optim::Adam* o : {opt_loc.get(), opt_tex.get(), opt_bg.get()}) o->zero_grad();
-  if (!outputs.empty()) torch::autograd::backward(outputs, grads);
+  if (!outputs.empty()) {
+    // Images -> per-point colours, then the colours through the fields one chunk at a time.
+    std::vector<torch::Tensor> leaves;
+    std::vector<int> branch_of;
+    for (int br = 0; br < kNumBranches; ++br)
+      if (colour_leaves[br].defined()) leaves.push_back(colour_leaves[br]), branch_of.push_back(br);
+    const auto leaf_grads = torch::autograd::grad(outputs, leaves, grads, /*retain_graph=*/false,
+                                                  /*create_graph=*/false, /*allow_unused=*/true);
+    std::array<torch::Tensor, kNumBranches> colour_grads;
+    for (size_t i = 0; i < leaves.size(); ++i) colour_grads[branch_of[i]] = leaf_grads[i];
+    BackpropFields(colour_grads);
+  }
   timings.backward += SecondsSince(t0);
-  for (auto& p : pending) p.clear();
-  has_pending = false;
+  ClearPending();
   return absl::OkStatus();
 }
 
@@ -444,7 +542,7 @@ absl::Status EditModel::SetFlatParameters(const std::vector<float>& values) {
     p.copy_(torch::from_blob(const_cast<float*>(values.data() + offset), p.sizes(), torch::kFloat32));
     offset += p.numel();
   }
-  impl_->has_pending = false;
+  impl_->ClearPending();
   return absl::OkStatus();
 }
 
@@ -487,7 +585,7 @@ absl::Status EditModel::LoadCheckpoint(const std::string& bytes) {
       return absl::InvalidArgumentError("checkpoint has no model signature: not a paintbrush checkpoint");
     if (signature.toStringRef() != m.Signature())
       return absl::InvalidArgumentError(
-          "checkpoint was saved from a model with other field sizes (width, depth or Fourier features differ)");
+          "checkpoint was saved from a model with other fields (encoding, width, depth, Fourier features or hash-grid sizes differ)");
     const std::pair<const char*, NeuralField*> fields[] = {{"localization", &m.loc}, {"texture", &m.tex},
                                                            {"background", &m.bg}};
     for (const auto& [name, field] : fields) {
@@ -509,8 +607,7 @@ absl::Status EditModel::LoadCheckpoint(const std::string& bytes) {
     return absl::InvalidArgumentError(
         absl::StrCat("checkpoint does not match this model (architecture or file): ", e.what_without_backtrace()));
   }
-  for (auto& p : m.pending) p.clear();
-  m.has_pending = false;
+  m.ClearPending();
   return absl::OkStatus();
 }
 

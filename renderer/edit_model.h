@@ -32,18 +32,41 @@ enum class TextureMasking {
 };
 enum class AtlasMode { kAuto, kAlways, kNever };  // kAuto: re-atlas when UVs are missing or overlap
 
+/// How a field encodes its input point before the MLP.
+enum class FieldEncoding {
+  kFourier,   // Gaussian Fourier features (the authors'): fourier_features, sigma, width, depth
+  kHashGrid,  // multiresolution hash grid (Instant-NGP): the `hashgrid` settings
+};
+
+/// The hash-grid encoding and the small MLP behind it. Resolutions count grid cells across the
+/// cube around the normalized mesh.
+struct HashGridConfig {
+  int levels = 16;
+  int log2_table_size = 16;  // T = 2^log2 entries per level (coarse levels that fit are dense)
+  int features_per_level = 2;
+  int base_resolution = 16;
+  int finest_resolution = 2048;
+  int width = 64;  // MLP: Linear(L*F, width), ReLU, depth x (Linear(width, width), ReLU), Linear(out)
+  int depth = 1;
+};
+
 struct FieldConfig {
   int fourier_features = 256;
   float sigma = 12.f;
   int width = 256;
   int depth = 4;  // hidden 256x256 blocks after the first; 6 linear layers in all at depth 4
   OutputActivation activation = OutputActivation::kSigmoid;
+  FieldEncoding encoding = FieldEncoding::kFourier;
+  HashGridConfig hashgrid = {};
 };
 
 struct ModelConfig {
   FieldConfig localization{256, 12.f};
   FieldConfig texture{256, 24.f};
   FieldConfig background{256, 24.f};
+  /// Fields are evaluated and back-propagated this many points at a time (recomputing each
+  /// chunk's activations in Apply), so memory grows with the chunk, not with views x pixels.
+  int chunk_points = 16384;
   SamplingMode sampling = SamplingMode::kSurface;
   /// Ascending stage resolutions; the highest is rendered, the others are area-downsampled
   /// from it, so each must divide the highest.
@@ -65,8 +88,8 @@ struct ModelConfig {
 };
 
 /// Peak memory one edit needs beyond the mesh, estimated before it exists: the fields with
-/// gradients and Adam moments, the activations autograd keeps for every rendered pixel, and the
-/// texel map. The renderer service's budget and local edits refuse a config over it up front.
+/// gradients and Adam moments, the activations autograd keeps for one chunk of points, the
+/// per-pixel colours and images of every rendered view, and the texel map. The renderer service's budget and local edits refuse a config over it up front.
 int64_t EstimateEditBytes(const ModelConfig& model, int views);
 
 enum Branch : int { kLocalizationBranch = 0, kTextureBranch = 1, kBackgroundBranch = 2 };
@@ -84,6 +107,9 @@ struct ApplyOptions {
   bool update_texture = true;
   bool update_background = true;
 };
+
+/// Parameters of one field with `outputs` channels (its encoding's table and its MLP).
+int64_t FieldParameterCount(const FieldConfig& field, int outputs);
 
 struct ApplyStats {
   double grad_norm = 0;  // L2 norm of all parameter gradients before the Adam step

@@ -61,9 +61,26 @@ torch::Tensor FourierFeatures(const torch::Tensor& points, const torch::Tensor& 
   return out;
 }
 
-NeuralFieldImpl::NeuralFieldImpl(const FieldConfig& config, int out_channels) : config_(config) {
-  fourier_ = register_buffer("fourier", torch::randn({3, config.fourier_features}) * config.sigma);
+NeuralFieldImpl::NeuralFieldImpl(const FieldConfig& config, int out_channels, const FieldDomain& domain)
+    : config_(config) {
   mlp_ = register_module("mlp", torch::nn::Sequential());
+  if (config.encoding == FieldEncoding::kHashGrid) {
+    const HashGridConfig& h = config.hashgrid;
+    layout_ = MakeHashGridLayout(h.levels, h.log2_table_size, h.features_per_level, h.base_resolution,
+                                 h.finest_resolution);
+    // Instant-NGP's initialization: uniform in [-1e-4, 1e-4].
+    table_ = register_parameter("table", torch::rand({layout_.entries(), int64_t(h.features_per_level)}) * 2e-4 - 1e-4);
+    domain_ = register_buffer("domain", torch::tensor({domain.origin.x, domain.origin.y, domain.origin.z, domain.size}));
+    int in = h.levels * h.features_per_level;
+    for (int i = 0; i < h.depth + 1; ++i) {
+      mlp_->push_back(torch::nn::Linear(in, h.width));
+      mlp_->push_back(torch::nn::ReLU());
+      in = h.width;
+    }
+    mlp_->push_back(torch::nn::Linear(in, out_channels));
+    return;
+  }
+  fourier_ = register_buffer("fourier", torch::randn({3, config.fourier_features}) * config.sigma);
   int in = 3 + 2 * config.fourier_features;
   for (int i = 0; i < config.depth + 1; ++i) {
     mlp_->push_back(torch::nn::Linear(in, config.width));
@@ -74,7 +91,11 @@ NeuralFieldImpl::NeuralFieldImpl(const FieldConfig& config, int out_channels) : 
   mlp_->push_back(torch::nn::Linear(in, out_channels));
 }
 
-torch::Tensor NeuralFieldImpl::Encode(const torch::Tensor& points) const { return FourierFeatures(points, fourier_); }
+torch::Tensor NeuralFieldImpl::Encode(const torch::Tensor& points) const {
+  if (config_.encoding != FieldEncoding::kHashGrid) return FourierFeatures(points, fourier_);
+  const torch::Tensor unit = (points.to(torch::kFloat32) - domain_.narrow(0, 0, 3)) / domain_[3];
+  return HashGridEncode(unit, table_, layout_);
+}
 
 torch::Tensor ApplyActivation(const torch::Tensor& raw, OutputActivation activation) {
   switch (activation) {

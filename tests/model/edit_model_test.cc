@@ -14,12 +14,19 @@
 namespace pb {
 namespace {
 
-ModelConfig TinyConfig(SamplingMode sampling = SamplingMode::kSurface) {
+ModelConfig TinyConfig(SamplingMode sampling = SamplingMode::kSurface,
+                       FieldEncoding encoding = FieldEncoding::kFourier) {
   ModelConfig c;
   for (FieldConfig* f : {&c.localization, &c.texture, &c.background}) {
     f->fourier_features = 8;
     f->width = 16;
     f->depth = 1;
+    f->encoding = encoding;
+    f->hashgrid.levels = 4;
+    f->hashgrid.log2_table_size = 10;
+    f->hashgrid.base_resolution = 4;
+    f->hashgrid.finest_resolution = 64;
+    f->hashgrid.width = 16;
   }
   c.localization.sigma = 2;
   c.texture.sigma = c.background.sigma = 3;
@@ -62,8 +69,8 @@ double Functional(const BranchImages& img, const BranchImages& w) {
   return sum;
 }
 
-void CheckGradientByFiniteDifferences(SamplingMode sampling) {
-  auto model = MakeModel(TinyConfig(sampling));
+void CheckGradientByFiniteDifferences(const ModelConfig& config) {
+  auto model = MakeModel(config);
   auto render = model->Render(Views());
   ASSERT_TRUE(render.ok()) << render.status();
   const BranchImages w = RandomWeights(*render, 42);
@@ -82,6 +89,7 @@ void CheckGradientByFiniteDifferences(SamplingMode sampling) {
                       [&](size_t a, size_t b) { return std::abs((*grad)[a]) > std::abs((*grad)[b]); });
     probes.insert(probes.end(), idx.begin(), idx.begin() + 3);
   }
+  double worst = 0;
   for (size_t i : probes) {
     // ReLU and clamp kinks make large steps inexact; 1e-4 is well inside float precision here.
     const float h = 1e-4f * std::max(1.f, std::abs(theta[i]));
@@ -94,11 +102,74 @@ void CheckGradientByFiniteDifferences(SamplingMode sampling) {
     const double lm = Functional(*model->Render(Views()), w);
     const double fd = (lp - lm) / (double(plus[i]) - double(minus[i]));
     EXPECT_NEAR(fd, (*grad)[i], 0.01 * std::abs((*grad)[i]) + 2e-2) << "parameter " << i;
+    worst = std::max(worst, std::abs(fd - (*grad)[i]) / std::max(1.0, std::abs(double((*grad)[i]))));
+  }
+  std::printf("model vs finite differences (%s, %s, chunks of %d): max relative error %.3g over %zu parameters\n",
+              config.texture.encoding == FieldEncoding::kHashGrid ? "hashgrid" : "fourier",
+              config.sampling == SamplingMode::kTexel ? "texel" : "surface", config.chunk_points, worst, probes.size());
+}
+
+TEST(EditModelGradient, SurfaceModeMatchesFiniteDifferences) {
+  CheckGradientByFiniteDifferences(TinyConfig(SamplingMode::kSurface));
+}
+TEST(EditModelGradient, TexelModeMatchesFiniteDifferences) {
+  CheckGradientByFiniteDifferences(TinyConfig(SamplingMode::kTexel));
+}
+// In chunks of 256 points: each chunk's activations are recomputed in Backward.
+TEST(EditModelGradient, HashGridAndChunksMatchFiniteDifferences) {
+  for (SamplingMode sampling : {SamplingMode::kSurface, SamplingMode::kTexel}) {
+    ModelConfig c = TinyConfig(sampling, FieldEncoding::kHashGrid);
+    CheckGradientByFiniteDifferences(c);
+    c.chunk_points = 256;
+    CheckGradientByFiniteDifferences(c);
+    c = TinyConfig(sampling);
+    c.chunk_points = 256;
+    CheckGradientByFiniteDifferences(c);
   }
 }
 
-TEST(EditModelGradient, SurfaceModeMatchesFiniteDifferences) { CheckGradientByFiniteDifferences(SamplingMode::kSurface); }
-TEST(EditModelGradient, TexelModeMatchesFiniteDifferences) { CheckGradientByFiniteDifferences(SamplingMode::kTexel); }
+// Chunked evaluation changes only the order of float sums: images and gradients stay close.
+TEST(EditModelGradient, ChunkedEqualsWholeWithinRounding) {
+  for (FieldEncoding encoding : {FieldEncoding::kFourier, FieldEncoding::kHashGrid}) {
+    ModelConfig c = TinyConfig(SamplingMode::kSurface, encoding);
+    auto whole = MakeModel(c);
+    c.chunk_points = 256;
+    auto chunked = MakeModel(c);
+    auto rw = whole->Render(Views());
+    auto rc = chunked->Render(Views());
+    ASSERT_TRUE(rw.ok() && rc.ok());
+    ASSERT_GT(whole->last_coverage()[0] + whole->last_coverage()[1], 256);  // more than one chunk
+    const BranchImages w = RandomWeights(*rw, 11);
+    EXPECT_NEAR(Functional(*rw, w), Functional(*rc, w), 1e-4 * std::abs(Functional(*rw, w)) + 1e-5);
+    auto gw = whole->Backward(w);
+    auto gc = chunked->Backward(w);
+    ASSERT_TRUE(gw.ok() && gc.ok());
+    double scale = 0, diff = 0;
+    for (size_t i = 0; i < gw->size(); ++i) {
+      scale = std::max(scale, double(std::abs((*gw)[i])));
+      diff = std::max(diff, double(std::abs((*gw)[i] - (*gc)[i])));
+    }
+    EXPECT_LT(diff, 1e-4 * scale) << (encoding == FieldEncoding::kHashGrid ? "hashgrid" : "fourier");
+  }
+}
+
+// The hash grid's sums run in a fixed order: one and two threads give the same bytes.
+TEST(EditModelDeterminism, HashGridOneAndTwoThreadsGiveTheSameBytes) {
+  std::vector<float> params[2];
+  for (int threads : {1, 2}) {
+    ModelConfig c = TinyConfig(SamplingMode::kSurface, FieldEncoding::kHashGrid);
+    c.threads = threads;
+    c.chunk_points = 512;
+    auto model = MakeModel(c);
+    for (int i = 0; i < 3; ++i) {
+      auto r = model->Render(Views());
+      ASSERT_TRUE(r.ok());
+      ASSERT_TRUE(model->Apply(RandomWeights(*r, 7 + i)).ok());
+    }
+    params[threads - 1] = model->FlatParameters();
+  }
+  EXPECT_TRUE(params[0] == params[1]);
+}
 
 TEST(EditModelRender, BackgroundIsWhiteAndLowerStagesAreAreaDownsampled) {
   auto model = MakeModel(TinyConfig());
@@ -236,8 +307,13 @@ TEST(EditModelApply, RejectsMismatchedGradients) {
   EXPECT_NE(st.status().message().find("expected [2,3,16,16]"), std::string::npos) << st.status();
 }
 
-TEST(EditModelCheckpoint, RestoresFieldsOptimizerAndStep) {
-  auto model = MakeModel(TinyConfig());
+class EditModelCheckpoint : public ::testing::TestWithParam<FieldEncoding> {};
+INSTANTIATE_TEST_SUITE_P(Encodings, EditModelCheckpoint,
+                         ::testing::Values(FieldEncoding::kFourier, FieldEncoding::kHashGrid),
+                         [](const auto& info) { return info.param == FieldEncoding::kFourier ? "Fourier" : "HashGrid"; });
+
+TEST_P(EditModelCheckpoint, RestoresFieldsOptimizerAndStep) {
+  auto model = MakeModel(TinyConfig(SamplingMode::kSurface, GetParam()));
   auto r = model->Render(Views());
   const BranchImages w = RandomWeights(*r, 5);
   ASSERT_TRUE(model->Apply(w).ok());
@@ -256,10 +332,15 @@ TEST(EditModelCheckpoint, RestoresFieldsOptimizerAndStep) {
   }
   EXPECT_EQ(results[0], results[1]);
 
-  ModelConfig wider = TinyConfig();
+  ModelConfig wider = TinyConfig(SamplingMode::kSurface, GetParam());
   wider.texture.width = 32;
+  wider.texture.hashgrid.log2_table_size = 11;
   auto other = MakeModel(wider);
-  const absl::Status st = other->LoadCheckpoint(*saved);
+  absl::Status st = other->LoadCheckpoint(*saved);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << st;
+  ModelConfig other_encoding = TinyConfig(
+      SamplingMode::kSurface, GetParam() == FieldEncoding::kFourier ? FieldEncoding::kHashGrid : FieldEncoding::kFourier);
+  st = MakeModel(other_encoding)->LoadCheckpoint(*saved);
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << st;
   EXPECT_EQ(other->LoadCheckpoint("not a checkpoint").code(), absl::StatusCode::kInvalidArgument);
 }
