@@ -1,7 +1,8 @@
 // Time per edit step, split into render (rasterize + field forward + compositing), scoring per
-// stage and apply (backward + Adam), at the authors' settings and at the fast CPU preset; and
-// one field forward+backward in each sampling mode.
+// stage and apply (backward + Adam), at the authors' settings (Fourier fields), the same with
+// hash-grid fields and the fast CPU preset; and one field forward+backward in each sampling mode.
 //   build/bench/edit_step_bench --benchmark_counters_tabular=true
+// Peak memory per configuration needs a process each: bench/field_table.sh.
 #include <benchmark/benchmark.h>
 
 #include "common/allocator.h"
@@ -51,18 +52,31 @@ void RunSteps(benchmark::State& state, const EditConfig& c) {
   state.counters["stage1_s"] = (t.stage[0] - before.stage[0]) / steps;
   state.counters["stage2_s"] = (t.stage[1] - before.stage[1]) / steps;
   state.counters["params"] = double((*loop)->local_model()->num_parameters());
+  int64_t points = 0;
+  for (int v : (*loop)->local_model()->last_coverage()) points += v;
+  state.counters["visible_px"] = double(points);
 }
 
 void BM_EditStep_Paper_Surface(benchmark::State& s) { RunSteps(s, Config("paper", SamplingMode::kSurface)); }
 void BM_EditStep_Paper_Texel(benchmark::State& s) { RunSteps(s, Config("paper", SamplingMode::kTexel)); }
+void BM_EditStep_PaperHashGrid_Surface(benchmark::State& s) {
+  RunSteps(s, Config("paper-hashgrid", SamplingMode::kSurface));
+}
+void BM_EditStep_PaperHashGrid_Texel(benchmark::State& s) { RunSteps(s, Config("paper-hashgrid", SamplingMode::kTexel)); }
 void BM_EditStep_Fast_Surface(benchmark::State& s) { RunSteps(s, Config("fast", SamplingMode::kSurface)); }
 void BM_EditStep_Fast_Texel(benchmark::State& s) { RunSteps(s, Config("fast", SamplingMode::kTexel)); }
 
-// One Render + Backward of the three fields (no scoring) at a given width, per sampling mode.
+// One Render + Backward of the three fields (no scoring) at a given width (Fourier) or with
+// hash-grid fields (width 0), per sampling mode.
 void FieldStep(benchmark::State& state, SamplingMode sampling) {
-  EditConfig c = Config("paper", sampling);
+  EditConfig c = Config(state.range(0) == 0 ? "paper-hashgrid" : "paper", sampling);
   for (FieldConfig* f : {&c.model.localization, &c.model.texture, &c.model.background})
-    f->width = int(state.range(0));
+    if (state.range(0) > 0) f->width = int(state.range(0));
+  if (state.range(1) > 0) c.model.threads = int(state.range(1));
+  if (state.range(2) > 0)
+    for (FieldConfig* f : {&c.model.localization, &c.model.texture, &c.model.background})
+      f->hashgrid.log2_table_size = int(state.range(2));
+  if (state.range(3) > 0) c.model.chunk_points = int(state.range(3));
   c.model.texture_resolution = 512;
   auto mesh = LoadMesh(kSpot);
   ModelConfig mc = c.model;
@@ -82,16 +96,24 @@ void FieldStep(benchmark::State& state, SamplingMode sampling) {
     for (int v : (*model)->last_coverage()) points += v;
   }
   state.counters["visible_px"] = double(points);
+  state.counters["params"] = double((*model)->num_parameters());
 }
 void BM_FieldFwdBwd_Surface(benchmark::State& s) { FieldStep(s, SamplingMode::kSurface); }
 void BM_FieldFwdBwd_Texel(benchmark::State& s) { FieldStep(s, SamplingMode::kTexel); }
 
 BENCHMARK(BM_EditStep_Paper_Surface)->Unit(benchmark::kSecond)->Iterations(2);
 BENCHMARK(BM_EditStep_Paper_Texel)->Unit(benchmark::kSecond)->Iterations(2);
+BENCHMARK(BM_EditStep_PaperHashGrid_Surface)->Unit(benchmark::kMillisecond)->Iterations(5);
+BENCHMARK(BM_EditStep_PaperHashGrid_Texel)->Unit(benchmark::kMillisecond)->Iterations(5);
 BENCHMARK(BM_EditStep_Fast_Surface)->Unit(benchmark::kMillisecond)->Iterations(10);
 BENCHMARK(BM_EditStep_Fast_Texel)->Unit(benchmark::kMillisecond)->Iterations(10);
-BENCHMARK(BM_FieldFwdBwd_Surface)->Arg(256)->Arg(32)->Unit(benchmark::kMillisecond)->Iterations(3);
-BENCHMARK(BM_FieldFwdBwd_Texel)->Arg(256)->Arg(32)->Unit(benchmark::kMillisecond)->Iterations(3);
+// Args: width (0 = hash grid), threads (0 = all), hash-grid log2 table size and chunk points
+// (0 = the preset's).
+BENCHMARK(BM_FieldFwdBwd_Surface)->Args({256, 0, 0, 0})->Args({32, 0, 0, 0})->Args({0, 0, 0, 0})->Args({0, 1, 0, 0})
+    ->Args({0, 0, 0, 16384})->Args({0, 0, 14, 0})
+    ->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_FieldFwdBwd_Texel)->Args({256, 0, 0, 0})->Args({32, 0, 0, 0})->Args({0, 0, 0, 0})
+    ->Unit(benchmark::kMillisecond)->Iterations(3);
 
 }  // namespace
 }  // namespace pb

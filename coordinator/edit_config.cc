@@ -25,6 +25,8 @@ struct EnumName {
 
 constexpr EnumName<OutputActivation> kActivations[] = {
     {OutputActivation::kSigmoid, "sigmoid"}, {OutputActivation::kClamp, "clamp"}, {OutputActivation::kTanh, "tanh"}};
+constexpr EnumName<FieldEncoding> kEncodings[] = {{FieldEncoding::kFourier, "fourier"},
+                                                 {FieldEncoding::kHashGrid, "hashgrid"}};
 constexpr EnumName<SamplingMode> kSampling[] = {{SamplingMode::kSurface, "surface"}, {SamplingMode::kTexel, "texel"}};
 constexpr EnumName<AtlasMode> kAtlas[] = {{AtlasMode::kAuto, "auto"}, {AtlasMode::kAlways, "always"}, {AtlasMode::kNever, "never"}};
 constexpr EnumName<StageSelection> kStages[] = {
@@ -57,8 +59,14 @@ absl::Status ParseEnum(const EnumName<E> (&table)[N], const std::string& key, co
 }
 
 Json FieldToJson(const FieldConfig& f) {
-  return Json{{"fourier_features", f.fourier_features}, {"sigma", f.sigma}, {"width", f.width},
-              {"depth", f.depth}, {"activation", NameOf(kActivations, f.activation)}};
+  const HashGridConfig& h = f.hashgrid;
+  return Json{{"encoding", NameOf(kEncodings, f.encoding)},
+              {"fourier_features", f.fourier_features}, {"sigma", f.sigma}, {"width", f.width},
+              {"depth", f.depth}, {"activation", NameOf(kActivations, f.activation)},
+              {"hashgrid",
+               {{"levels", h.levels}, {"log2_table_size", h.log2_table_size},
+                {"features_per_level", h.features_per_level}, {"base_resolution", h.base_resolution},
+                {"finest_resolution", h.finest_resolution}, {"width", h.width}, {"depth", h.depth}}}};
 }
 
 Json ToJson(const EditConfig& c) {
@@ -86,7 +94,8 @@ Json ToJson(const EditConfig& c) {
         {"background", FieldToJson(m.background)}}},
       {"render",
        {{"sampling", NameOf(kSampling, m.sampling)}, {"texture_resolution", m.texture_resolution},
-        {"supersample", m.supersample}, {"shade_localization", m.shade_localization},
+        {"supersample", m.supersample}, {"chunk_points", m.chunk_points},
+        {"shade_localization", m.shade_localization},
         {"highlight", {m.highlight.x, m.highlight.y, m.highlight.z}}, {"gray", {m.gray.x, m.gray.y, m.gray.z}},
         {"atlas", NameOf(kAtlas, m.atlas_mode)}, {"atlas_gutter_texels", m.atlas.gutter_texels},
         {"normalize", m.normalize.enabled}, {"normalize_scale", m.normalize.scale},
@@ -146,11 +155,22 @@ absl::Status FromJson(const Json& j, EditConfig& c) {
     f->width = fj["width"];
     f->depth = fj["depth"];
     RETURN_IF_ERROR(ParseEnum(kActivations, absl::StrCat("fields.", name, ".activation"), fj["activation"], f->activation));
+    RETURN_IF_ERROR(ParseEnum(kEncodings, absl::StrCat("fields.", name, ".encoding"), fj["encoding"], f->encoding));
+    const Json& hj = fj["hashgrid"];
+    HashGridConfig& h = f->hashgrid;
+    h.levels = hj["levels"];
+    h.log2_table_size = hj["log2_table_size"];
+    h.features_per_level = hj["features_per_level"];
+    h.base_resolution = hj["base_resolution"];
+    h.finest_resolution = hj["finest_resolution"];
+    h.width = hj["width"];
+    h.depth = hj["depth"];
   }
   const Json& r = j["render"];
   RETURN_IF_ERROR(ParseEnum(kSampling, "render.sampling", r["sampling"], m.sampling));
   m.texture_resolution = r["texture_resolution"];
   m.supersample = r["supersample"];
+  m.chunk_points = r["chunk_points"];
   m.shade_localization = r["shade_localization"];
   auto vec3 = [](const Json& a, const std::string& key, Vec3& out) -> absl::Status {
     if (!a.is_array() || a.size() != 3) return absl::InvalidArgumentError(absl::StrCat(key, ": expected [x, y, z]"));
@@ -299,8 +319,39 @@ const Json& ConfigShape() {
 const char* StageSelectionName(StageSelection s) { return NameOf(kStages, s); }
 const char* CompositionName(Composition c) { return NameOf(kCompositions, c); }
 
+namespace {
+
+// Hash-grid fields (Instant-NGP's 16 levels of 2 features, 2^16 entries a level, a 64-wide MLP of
+// two hidden layers) from 16 to 2048 cells across the mesh's cube. Each field has 2.1M
+// parameters, 5x the authors' Fourier field, and its finest cell is 1/2048 of the object where
+// the authors' highest frequencies (sigma 24, 3 sd) resolve about 1/150.
+void UseHashGridFields(EditConfig& c) {
+  for (FieldConfig* f : {&c.model.localization, &c.model.texture, &c.model.background}) {
+    f->encoding = FieldEncoding::kHashGrid;
+    f->hashgrid = HashGridConfig{};
+  }
+  // Instant-NGP's rate: a table entry is touched by few points a step.
+  c.model.learning_rate = 1e-2;
+}
+
+}  // namespace
+
 absl::Status ApplyPreset(const std::string& name, EditConfig& c) {
   if (name == "paper") return absl::OkStatus();
+  if (name == "paper-hashgrid") {
+    UseHashGridFields(c);
+    return absl::OkStatus();
+  }
+  if (name == "tiny-hashgrid") {
+    RETURN_IF_ERROR(ApplyPreset("tiny", c));
+    UseHashGridFields(c);
+    // 64^2 renders: a 512-cell finest level and 2^14 entries a level (1.5M parameters in all).
+    for (FieldConfig* f : {&c.model.localization, &c.model.texture, &c.model.background}) {
+      f->hashgrid.log2_table_size = 14;
+      f->hashgrid.finest_resolution = 512;
+    }
+    return absl::OkStatus();
+  }
   if (name == "tiny") {
     // The fast fields against the project's own prior (scorer type tiny): 16^2 and 64^2 stages.
     RETURN_IF_ERROR(ApplyPreset("fast", c));
@@ -321,7 +372,7 @@ absl::Status ApplyPreset(const std::string& name, EditConfig& c) {
     return absl::OkStatus();
   }
   if (name != "fast")
-    return absl::InvalidArgumentError(absl::StrCat("unknown preset \"", name, "\"; expected paper, fast or tiny"));
+    return absl::InvalidArgumentError(absl::StrCat("unknown preset \"", name, "\"; expected paper, paper-hashgrid, fast, tiny or tiny-hashgrid"));
   // Narrow fields and small renders: seconds per step on two CPU cores instead of minutes.
   // Lower Fourier frequencies too: with ~20k supervised points a step, sigma 12/24 fields stay
   // speckled for thousands of steps.
@@ -385,10 +436,14 @@ absl::Status CheckEditMemory(const EditConfig& config, int64_t budget_bytes, con
   if (estimate <= budget_bytes) return absl::OkStatus();
   auto mib = [](int64_t b) { return (b + (1 << 20) - 1) >> 20; };
   return absl::ResourceExhaustedError(absl::StrCat(
-      "this edit needs an estimated ", mib(estimate), " MiB (fields ", config.model.texture.width, " wide, ",
+      "this edit needs an estimated ", mib(estimate), " MiB (",
+      config.model.texture.encoding == FieldEncoding::kHashGrid
+          ? absl::StrCat("hash-grid fields of 2^", config.model.texture.hashgrid.log2_table_size, " entries a level")
+          : absl::StrCat("Fourier fields ", config.model.texture.width, " wide"),
+      ", ", ChunkPoints(ModelConfigFor(config, config.stage_resolutions)), " points a chunk, ",
       config.views, " views at ", config.stage_resolutions.back(), " px), over the memory budget of ",
-      mib(budget_bytes), " MiB (", budget_name, "); use --preset fast or tiny, fewer views, narrower fields "
-      "or smaller stage resolutions"));
+      mib(budget_bytes), " MiB (", budget_name, "); use --preset tiny or paper-hashgrid, fewer views, smaller "
+      "render.chunk_points, smaller fields or smaller stage resolutions"));
 }
 
 namespace {
@@ -413,7 +468,20 @@ absl::Status CheckField(const FieldConfig& f, const std::string& name) {
   RETURN_IF_ERROR(InRange(key + ".fourier_features", f.fourier_features, config_range::kFourierFeatures));
   RETURN_IF_ERROR(InRange(key + ".width", f.width, config_range::kFieldWidth));
   RETURN_IF_ERROR(InRange(key + ".depth", f.depth, config_range::kFieldDepth));
-  return InRange(key + ".sigma", f.sigma, 1e-6, 1e4);
+  RETURN_IF_ERROR(InRange(key + ".sigma", f.sigma, 1e-6, 1e4));
+  const HashGridConfig& h = f.hashgrid;
+  const std::string hk = key + ".hashgrid";
+  RETURN_IF_ERROR(InRange(hk + ".levels", h.levels, config_range::kHashLevels));
+  RETURN_IF_ERROR(InRange(hk + ".log2_table_size", h.log2_table_size, config_range::kHashLog2TableSize));
+  RETURN_IF_ERROR(InRange(hk + ".features_per_level", h.features_per_level, config_range::kHashFeaturesPerLevel));
+  if ((h.features_per_level & (h.features_per_level - 1)) != 0)
+    return Bad(hk, ".features_per_level: must be 1, 2, 4 or 8, got ", h.features_per_level);
+  RETURN_IF_ERROR(InRange(hk + ".base_resolution", h.base_resolution, config_range::kHashResolution));
+  RETURN_IF_ERROR(InRange(hk + ".finest_resolution", h.finest_resolution, config_range::kHashResolution));
+  if (h.finest_resolution < h.base_resolution)
+    return Bad(hk, ".finest_resolution: must be >= base_resolution (", h.base_resolution, "), got ", h.finest_resolution);
+  RETURN_IF_ERROR(InRange(hk + ".width", h.width, config_range::kFieldWidth));
+  return InRange(hk + ".depth", h.depth, config_range::kFieldDepth);
 }
 
 absl::Status CheckColour(const std::string& key, const Vec3& v) {
@@ -469,6 +537,7 @@ absl::Status ValidateEditConfig(const EditConfig& c) {
   RETURN_IF_ERROR(CheckField(m.background, "background"));
   RETURN_IF_ERROR(InRange("render.texture_resolution", m.texture_resolution, r::kTextureResolution));
   RETURN_IF_ERROR(InRange("render.supersample", m.supersample, r::kSupersample));
+  if (m.chunk_points != 0) RETURN_IF_ERROR(InRange("render.chunk_points (0 = automatic)", m.chunk_points, r::kChunkPoints));
   RETURN_IF_ERROR(InRange("render.threads", m.threads, r::kThreads));
   RETURN_IF_ERROR(InRange("render.atlas_gutter_texels", m.atlas.gutter_texels, r::kGutterTexels));
   RETURN_IF_ERROR(CheckColour("render.highlight", m.highlight));

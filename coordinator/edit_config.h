@@ -31,6 +31,11 @@ inline constexpr Range kDilateTexels{0, 64};
 inline constexpr Range kFourierFeatures{1, 4096};
 inline constexpr Range kFieldWidth{1, 4096};
 inline constexpr Range kFieldDepth{0, 32};
+inline constexpr Range kHashLevels{1, 32};
+inline constexpr Range kHashLog2TableSize{4, 24};
+inline constexpr Range kHashFeaturesPerLevel{1, 8};
+inline constexpr Range kHashResolution{1, 1 << 20};
+inline constexpr Range kChunkPoints{256, 1 << 26};
 inline constexpr Range kTextureResolution{8, 8192};
 inline constexpr Range kSupersample{1, 8};
 inline constexpr Range kGutterTexels{0, 64};
@@ -79,7 +84,8 @@ struct EditConfig {
   Composition composition = Composition::kSimultaneous;
 };
 
-/// The authors' settings (the defaults above) or a CPU-friendly set: "paper" | "fast".
+/// The authors' settings (the defaults above), the same with hash-grid fields, or a CPU-friendly
+/// set: "paper" | "paper-hashgrid" | "fast" | "tiny" | "tiny-fourier".
 absl::Status ApplyPreset(const std::string& name, EditConfig& config);
 
 /// Full config as JSON text (every key, every default).

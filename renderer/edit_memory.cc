@@ -51,6 +51,15 @@ int64_t FieldParameterCount(const FieldConfig& f, int outputs) {
   return MlpParameters(3 + 2 * int64_t(f.fourier_features), f.width, f.depth, outputs);
 }
 
+int64_t ChunkPoints(const ModelConfig& model) {
+  if (model.chunk_points > 0) return model.chunk_points;
+  const bool background = model.background_branch && !model.background_from_texture;
+  const int64_t per_point = ActivationsPerPoint(model.localization) + ActivationsPerPoint(model.texture) +
+                            (background ? ActivationsPerPoint(model.background) : 0);
+  constexpr int64_t kChunkActivationFloats = int64_t(64) << 20;
+  return std::max<int64_t>(1024, kChunkActivationFloats / std::max<int64_t>(per_point, 1) / 1024 * 1024);
+}
+
 int64_t EstimateEditBytes(const ModelConfig& model, int views) {
   const bool background = model.background_branch && !model.background_from_texture;
   const int64_t parameters = FieldParameterCount(model.localization, 2) + FieldParameterCount(model.texture, 3) +
@@ -63,7 +72,7 @@ int64_t EstimateEditBytes(const ModelConfig& model, int views) {
   // The points the fields see: every pixel at most (an object that fills the frame), or in texel
   // mode the texels those pixels read.
   const int64_t points = model.sampling == SamplingMode::kTexel ? std::min(4 * frame_pixels, texels) : frame_pixels;
-  const int64_t chunk = std::min<int64_t>(points, model.chunk_points);
+  const int64_t chunk = std::min<int64_t>(points, ChunkPoints(model));
   const int64_t per_point = ActivationsPerPoint(model.localization) + ActivationsPerPoint(model.texture) +
                             (background ? ActivationsPerPoint(model.background) : 0) + kNumBranches * 3;
   // Parameters, gradients, two Adam moments and the gradient a chunk's backward returns.

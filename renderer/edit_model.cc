@@ -44,8 +44,10 @@ std::mutex& CreationMutex() {
 absl::Status ValidateField(const FieldConfig& f, const char* name) {
   if (f.encoding == FieldEncoding::kHashGrid) {
     const HashGridConfig& h = f.hashgrid;
-    if (h.levels < 1 || h.levels > 32 || h.features_per_level < 1 || h.features_per_level > 8)
-      return absl::InvalidArgumentError(absl::StrCat(name, ".hashgrid: levels must be in [1, 32], features_per_level in [1, 8]"));
+    const int fl = h.features_per_level;
+    if (h.levels < 1 || h.levels > 32 || !(fl == 1 || fl == 2 || fl == 4 || fl == 8))
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, ".hashgrid: levels must be in [1, 32], features_per_level 1, 2, 4 or 8"));
     if (h.log2_table_size < 4 || h.log2_table_size > 24)
       return absl::InvalidArgumentError(absl::StrCat(name, ".hashgrid.log2_table_size must be in [4, 24]"));
     if (h.base_resolution < 1 || h.finest_resolution < h.base_resolution || h.finest_resolution > (1 << 20))
@@ -98,8 +100,8 @@ absl::Status ValidateConfig(const ModelConfig& c) {
       return absl::InvalidArgumentError(
           absl::StrCat("stage_resolutions[", i, "] = ", r, " must divide the highest resolution ", top));
   }
-  if (c.chunk_points < 256 || c.chunk_points > (1 << 26))
-    return absl::InvalidArgumentError("chunk_points must be in [256, 2^26]");
+  if (c.chunk_points != 0 && (c.chunk_points < 256 || c.chunk_points > (1 << 26)))
+    return absl::InvalidArgumentError("chunk_points must be 0 (automatic) or in [256, 2^26]");
   if (c.supersample < 1 || c.supersample > 8) return absl::InvalidArgumentError("supersample must be in [1, 8]");
   if (c.texture_resolution < 8 || c.texture_resolution > 8192)
     return absl::InvalidArgumentError("texture_resolution must be in [8, 8192]");
@@ -177,7 +179,7 @@ struct EditModel::Impl {
   // evaluated without one and recomputed chunk by chunk in Backprop, so no more than one
   // chunk's activations are alive at once. Returns the leaves the images are built from.
   std::array<torch::Tensor, kNumBranches> EvaluateColours(const torch::Tensor& points) {
-    const int64_t n = points.size(0), chunk = config.chunk_points;
+    const int64_t n = points.size(0), chunk = ChunkPoints(config);
     field_points = points;
     if (n <= chunk) {
       kept_colours = Composite(Evaluate(points));
@@ -199,7 +201,7 @@ struct EditModel::Impl {
 
   // d loss / d colour per point (from the images' graph) through the fields, chunk by chunk.
   void BackpropFields(const std::array<torch::Tensor, kNumBranches>& colour_grads) {
-    const int64_t n = field_points.size(0), chunk = config.chunk_points;
+    const int64_t n = field_points.size(0), chunk = ChunkPoints(config);
     for (int64_t begin = 0; begin < n; begin += chunk) {
       const int64_t count = std::min(chunk, n - begin);
       const auto colours = n <= chunk ? kept_colours : Composite(Evaluate(field_points.narrow(0, begin, count)));

@@ -65,8 +65,10 @@ struct ModelConfig {
   FieldConfig texture{256, 24.f};
   FieldConfig background{256, 24.f};
   /// Fields are evaluated and back-propagated this many points at a time (recomputing each
-  /// chunk's activations in Apply), so memory grows with the chunk, not with views x pixels.
-  int chunk_points = 16384;
+  /// chunk's activations in Apply when there is more than one), so memory grows with the chunk,
+  /// not with views x pixels. 0 = as many as keep a chunk's activations near 256 MiB
+  /// (ChunkPoints).
+  int chunk_points = 0;
   SamplingMode sampling = SamplingMode::kSurface;
   /// Ascending stage resolutions; the highest is rendered, the others are area-downsampled
   /// from it, so each must divide the highest.
@@ -110,6 +112,10 @@ struct ApplyOptions {
 
 /// Parameters of one field with `outputs` channels (its encoding's table and its MLP).
 int64_t FieldParameterCount(const FieldConfig& field, int outputs);
+/// The points a chunk holds: `chunk_points`, or for 0 the count whose activations (all fields)
+/// fill 64M floats, a multiple of 1024 (about 10k points for the authors' fields, 100k for the
+/// hash grid's).
+int64_t ChunkPoints(const ModelConfig& model);
 
 struct ApplyStats {
   double grad_norm = 0;  // L2 norm of all parameter gradients before the Adam step

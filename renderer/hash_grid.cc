@@ -3,6 +3,8 @@
 #include <ATen/Parallel.h>
 
 #include <algorithm>
+#include <functional>
+#include <type_traits>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -12,30 +14,41 @@ namespace {
 
 constexpr uint32_t kPrime2 = 2654435761u, kPrime3 = 805459861u;
 
+// One level's constants.
+struct Level {
+  int res;
+  bool dense;
+  uint32_t mask;  // table_size - 1
+  int64_t offset;
+};
+
+Level LevelOf(const HashGridLayout& layout, int l) {
+  return {layout.resolution[l], layout.dense[l], uint32_t(layout.table_size - 1), layout.offset[l]};
+}
+
 // The 8 corners of a point's cell at one level: table rows and trilinear weights.
 struct Cell {
   int64_t row[8];
   float weight[8];
 };
 
-inline void LocateCell(const float* p, int res, bool dense, int64_t table_size, int64_t offset, Cell& cell) {
-  int base[3];
+inline void LocateCell(const float* p, const Level& level, Cell& cell) {
+  uint32_t base[3];
   float frac[3];
   for (int a = 0; a < 3; ++a) {
-    const float x = std::min(std::max(p[a], 0.f), 1.f) * float(res);
-    const int c = std::min(int(x), res - 1);  // x = 1 lands in the last cell, at its far side
-    base[a] = c;
+    const float x = std::min(std::max(p[a], 0.f), 1.f) * float(level.res);
+    const int c = std::min(int(x), level.res - 1);  // x = 1 lands in the last cell, at its far side
+    base[a] = uint32_t(c);
     frac[a] = x - float(c);
   }
-  const uint32_t side = uint32_t(res) + 1;
+  const uint32_t side = uint32_t(level.res) + 1;
+  const float wx[2] = {1.f - frac[0], frac[0]}, wy[2] = {1.f - frac[1], frac[1]}, wz[2] = {1.f - frac[2], frac[2]};
   for (int k = 0; k < 8; ++k) {
-    const uint32_t x = uint32_t(base[0] + (k & 1)), y = uint32_t(base[1] + ((k >> 1) & 1)),
-                   z = uint32_t(base[2] + ((k >> 2) & 1));
-    const uint32_t index = dense ? x + side * (y + side * z)
-                                 : (x ^ (y * kPrime2) ^ (z * kPrime3)) & uint32_t(table_size - 1);
-    cell.row[k] = offset + int64_t(index);
-    cell.weight[k] = ((k & 1) ? frac[0] : 1.f - frac[0]) * (((k >> 1) & 1) ? frac[1] : 1.f - frac[1]) *
-                     (((k >> 2) & 1) ? frac[2] : 1.f - frac[2]);
+    const uint32_t dx = k & 1, dy = (k >> 1) & 1, dz = (k >> 2) & 1;
+    const uint32_t x = base[0] + dx, y = base[1] + dy, z = base[2] + dz;
+    const uint32_t index = level.dense ? x + side * (y + side * z) : (x ^ (y * kPrime2) ^ (z * kPrime3)) & level.mask;
+    cell.row[k] = level.offset + int64_t(index);
+    cell.weight[k] = wx[dx] * wy[dy] * wz[dz];
   }
 }
 
@@ -66,40 +79,65 @@ HashGridLayout LoadLayout(torch::autograd::AutogradContext* ctx) {
   return layout;
 }
 
-void Forward(const float* points, const float* table, const HashGridLayout& layout, int64_t n, float* out) {
-  const int levels = layout.levels(), f = layout.features;
-  at::parallel_for(0, n, 256, [&](int64_t begin, int64_t end) {
-    Cell cell;
-    for (int64_t i = begin; i < end; ++i) {
-      float* row = out + i * levels * f;
-      for (int l = 0; l < levels; ++l) {
-        LocateCell(points + i * 3, layout.resolution[l], layout.dense[l], layout.table_size, layout.offset[l], cell);
-        for (int c = 0; c < f; ++c) row[l * f + c] = 0.f;
-        for (int k = 0; k < 8; ++k) {
-          const float* entry = table + cell.row[k] * f;
-          for (int c = 0; c < f; ++c) row[l * f + c] += cell.weight[k] * entry[c];
-        }
-      }
+// Level-major in both directions: one level's table (T * F floats) stays in cache while every
+// point reads or writes it; the fine levels' corners are scattered all over it.
+template <int F>
+void ForwardLevel(const float* points, const float* table, const Level& level, int64_t n, float* out) {
+  Cell cell;
+  for (int64_t i = 0; i < n; ++i) {
+    LocateCell(points + i * 3, level, cell);
+    float acc[F] = {};
+    for (int k = 0; k < 8; ++k) {
+      const float* entry = table + cell.row[k] * F;
+      for (int c = 0; c < F; ++c) acc[c] += cell.weight[k] * entry[c];
     }
+    for (int c = 0; c < F; ++c) out[i * F + c] = acc[c];
+  }
+}
+
+// Both `out` and `grad_out` are level-major here: [L, N, F]. A level's entries belong to it alone and its
+// points are added in order, so the bytes do not depend on the thread count.
+template <int F>
+void BackwardLevel(const float* points, const float* grad_out, const Level& level, int64_t n, float* grad) {
+  Cell cell;
+  for (int64_t i = 0; i < n; ++i) {
+    LocateCell(points + i * 3, level, cell);
+    const float* g = grad_out + i * F;
+    for (int k = 0; k < 8; ++k) {
+      float* entry = grad + cell.row[k] * F;
+      for (int c = 0; c < F; ++c) entry[c] += cell.weight[k] * g[c];
+    }
+  }
+}
+
+template <int F>
+void ForLevels(const HashGridLayout& layout, const std::function<void(const Level&, int)>& body) {
+  at::parallel_for(0, layout.levels(), 1, [&](int64_t begin, int64_t end) {
+    for (int64_t l = begin; l < end; ++l) body(LevelOf(layout, int(l)), int(l));
   });
 }
 
-// One task per level: a level's entries belong to it alone, and its points are added in order.
+template <int F>
+void Forward(const float* points, const float* table, const HashGridLayout& layout, int64_t n, float* out) {
+  ForLevels<F>(layout, [&](const Level& level, int l) { ForwardLevel<F>(points, table, level, n, out + l * n * F); });
+}
+
+template <int F>
 void Backward(const float* points, const float* grad_out, const HashGridLayout& layout, int64_t n, float* grad) {
-  const int levels = layout.levels(), f = layout.features;
-  at::parallel_for(0, levels, 1, [&](int64_t begin, int64_t end) {
-    Cell cell;
-    for (int64_t l = begin; l < end; ++l) {
-      for (int64_t i = 0; i < n; ++i) {
-        LocateCell(points + i * 3, layout.resolution[l], layout.dense[l], layout.table_size, layout.offset[l], cell);
-        const float* g = grad_out + (i * levels + l) * f;
-        for (int k = 0; k < 8; ++k) {
-          float* entry = grad + cell.row[k] * f;
-          for (int c = 0; c < f; ++c) entry[c] += cell.weight[k] * g[c];
-        }
-      }
-    }
-  });
+  ForLevels<F>(layout, [&](const Level& level, int l) { BackwardLevel<F>(points, grad_out + l * n * F, level, n, grad); });
+}
+
+// F as a compile-time constant, so the per-feature loops unroll.
+template <typename Body>
+void DispatchFeatures(int features, const Body& body) {
+  switch (features) {
+    case 1: return body(std::integral_constant<int, 1>{});
+    case 2: return body(std::integral_constant<int, 2>{});
+    case 4: return body(std::integral_constant<int, 4>{});
+    case 8: return body(std::integral_constant<int, 8>{});
+    default: break;
+  }
+  throw std::invalid_argument("HashGridEncode: features_per_level must be 1, 2, 4 or 8");
 }
 
 class HashGridFunction : public torch::autograd::Function<HashGridFunction> {
@@ -109,20 +147,26 @@ class HashGridFunction : public torch::autograd::Function<HashGridFunction> {
     CheckInputs(points, table, layout);
     const torch::Tensor p = points.contiguous();
     const torch::Tensor t = table.contiguous();
-    torch::Tensor out = torch::empty({p.size(0), int64_t(layout.levels()) * layout.features});
-    Forward(p.data_ptr<float>(), t.data_ptr<float>(), layout, p.size(0), out.data_ptr<float>());
+    const int64_t n = p.size(0), levels = layout.levels(), f = layout.features;
+    torch::Tensor out = torch::empty({levels, n, f});
+    DispatchFeatures(layout.features, [&](auto fc) {
+      Forward<decltype(fc)::value>(p.data_ptr<float>(), t.data_ptr<float>(), layout, n, out.data_ptr<float>());
+    });
     ctx->save_for_backward({p});
     SaveLayout(ctx, layout);
-    return out;
+    return out.permute({1, 0, 2}).reshape({n, levels * f});
   }
 
   static torch::autograd::tensor_list backward(torch::autograd::AutogradContext* ctx,
                                                torch::autograd::tensor_list grads) {
     const torch::Tensor p = ctx->get_saved_variables()[0];
     const HashGridLayout layout = LoadLayout(ctx);
-    const torch::Tensor g = grads[0].contiguous().to(torch::kFloat32);
-    torch::Tensor grad = torch::zeros({layout.entries(), int64_t(layout.features)});
-    Backward(p.data_ptr<float>(), g.data_ptr<float>(), layout, p.size(0), grad.data_ptr<float>());
+    const int64_t n = p.size(0), levels = layout.levels(), f = layout.features;
+    const torch::Tensor g = grads[0].to(torch::kFloat32).view({n, levels, f}).permute({1, 0, 2}).contiguous();
+    torch::Tensor grad = torch::zeros({layout.entries(), f});
+    DispatchFeatures(layout.features, [&](auto fc) {
+      Backward<decltype(fc)::value>(p.data_ptr<float>(), g.data_ptr<float>(), layout, n, grad.data_ptr<float>());
+    });
     return {torch::Tensor(), grad, torch::Tensor()};
   }
 };
