@@ -93,7 +93,7 @@ TEST(EditCliTest, HelpListsEveryFlag) {
 // The authors' settings (reference notes: 5000 steps, batch of 4 views, Adam 1e-4, seed 0,
 // timesteps [20, 980], guidance scale 20, lambda_1 = 1, lambda_2 ramped 0 -> 0.8, threshold 0.5).
 TEST(EditCliTest, PrintConfigShowsThePaperDefaults) {
-  const Json c = PrintConfig({});
+  const Json c = PrintConfig({"--preset", "paper"});
   ASSERT_TRUE(c.is_object());
   EXPECT_EQ(c["steps"], 5000);
   EXPECT_EQ(c["views"], 4);
@@ -175,6 +175,35 @@ TEST(EditCliTest, PrintConfigReflectsAConfigFile) {
   ASSERT_TRUE(c.is_object());
   EXPECT_EQ(c["steps"], 11);
   EXPECT_EQ(c["views"], 2);
+}
+
+// No preset and no scorer: the tiny prior, saying what it knows, unless DeepFloyd IF's weights
+// are configured; a scorer named alone keeps the paper's settings.
+TEST(EditCliTest, DefaultIsTheTinyPriorOrThePaperOnDeepFloydIf) {
+  CommandResult r = RunPaintbrush({"edit", "--print-config"});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  Json c = Json::parse(r.out, nullptr, false);
+  EXPECT_EQ(c["guidance"]["scorer"], "tiny");
+  EXPECT_EQ(c["steps"], 400);
+  EXPECT_THAT(r.err, HasSubstr("NOTE: no DeepFloyd IF weights"));
+  EXPECT_THAT(r.err, HasSubstr("tail"));
+  EXPECT_THAT(r.err, HasSubstr("striped"));
+
+  c = PrintConfig({"--scorer", "mock"});
+  EXPECT_EQ(c["guidance"]["scorer"], "mock");
+  EXPECT_EQ(c["steps"], 5000);
+
+  ScratchDir dir;
+  std::filesystem::create_directories(dir.path() + "/stage1");
+  r = RunPaintbrush({"edit", "--print-config", "--if-models", dir.path()});
+  EXPECT_EQ(r.exit_code, 2) << Describe(r);
+  EXPECT_THAT(r.err, HasSubstr("no stage2/ folder"));
+  std::filesystem::create_directories(dir.path() + "/stage2");
+  c = PrintConfig({"--if-models", dir.path()});
+  EXPECT_EQ(c["guidance"]["scorer"], "torchscript");
+  EXPECT_EQ(c["guidance"]["stage_params"][1]["model"], dir.path() + "/stage2");
+  EXPECT_EQ(c["steps"], 5000);
+  EXPECT_EQ(c["fields"]["texture"]["encoding"], "hashgrid");
 }
 
 TEST(EditCliTest, TinyEditWritesEveryOutput) {

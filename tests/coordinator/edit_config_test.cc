@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdint>
 #include <functional>
+#include <tuple>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -53,11 +54,21 @@ EditConfig EveryFieldChanged() {
     fields[i]->width = 20 + i;
     fields[i]->depth = 2;
     fields[i]->activation = activations[i];
+    fields[i]->encoding = FieldEncoding::kHashGrid;
+    HashGridConfig& h = fields[i]->hashgrid;
+    h.levels = 8 + i;
+    h.log2_table_size = 12 + i;
+    h.features_per_level = 4;
+    h.base_resolution = 8 + i;
+    h.finest_resolution = 300 + i;
+    h.width = 32 + i;
+    h.depth = 2 + i;
   }
   ModelConfig& m = c.model;
   m.sampling = SamplingMode::kTexel;
   m.texture_resolution = 128;
   m.supersample = 2;
+  m.chunk_points = 4096;
   m.shade_localization = false;
   m.highlight = {0.1f, 0.2f, 0.3f};
   m.gray = {0.4f, 0.5f, 0.6f};
@@ -492,6 +503,44 @@ TEST(ValidateEditConfigTest, EveryBoundedNumberNamesItsKeyAndRange) {
   ExpectInvalid([](EditConfig& c) { c.steps = 2'000'000; }, "steps: must be in [1, 1000000]");
   ExpectInvalid([](EditConfig& c) { c.cameras.azimuth_offset = float(kNaN); }, "cameras.azimuth_offset");
   ExpectInvalid([](EditConfig& c) { c.guidance_scale = 1e9; }, "guidance.guidance_scale");
+  ExpectInvalid([](EditConfig& c) { c.model.texture.hashgrid.levels = 0; }, "fields.texture.hashgrid.levels: must be in [1, 32]");
+  ExpectInvalid([](EditConfig& c) { c.model.texture.hashgrid.log2_table_size = 30; },
+                "fields.texture.hashgrid.log2_table_size: must be in [4, 24]");
+  ExpectInvalid([](EditConfig& c) { c.model.background.hashgrid.features_per_level = 3; },
+                "fields.background.hashgrid.features_per_level: must be 1, 2, 4 or 8");
+  ExpectInvalid([](EditConfig& c) { c.model.localization.hashgrid.base_resolution = 0; },
+                "fields.localization.hashgrid.base_resolution");
+  ExpectInvalid([](EditConfig& c) { c.model.texture.hashgrid.finest_resolution = 8; },
+                "fields.texture.hashgrid.finest_resolution: must be >= base_resolution");
+  ExpectInvalid([](EditConfig& c) { c.model.texture.hashgrid.width = 0; }, "fields.texture.hashgrid.width");
+  ExpectInvalid([](EditConfig& c) { c.model.texture.hashgrid.depth = 40; }, "fields.texture.hashgrid.depth");
+  ExpectInvalid([](EditConfig& c) { c.model.chunk_points = 10; }, "render.chunk_points");
+}
+
+TEST(MergeEditConfigTest, EncodingIsFourierOrHashgrid) {
+  EditConfig config;
+  ASSERT_TRUE(Merge("fields:\n  texture: {encoding: hashgrid, hashgrid: {levels: 12}}\n", config).ok());
+  EXPECT_EQ(config.model.texture.encoding, FieldEncoding::kHashGrid);
+  EXPECT_EQ(config.model.texture.hashgrid.levels, 12);
+  EXPECT_EQ(config.model.localization.encoding, FieldEncoding::kFourier);
+  ExpectMergeFails("fields: {texture: {encoding: grid}}", {"fields.texture.encoding", "\"fourier\"", "\"hashgrid\""});
+  ExpectMergeFails("fields: {texture: {hashgrid: {level: 3}}}", {"fields.texture.hashgrid.level: unknown key"});
+}
+
+TEST(ApplyPresetTest, PaperHashgridHasAtLeastTheAuthorsCapacity) {
+  EditConfig paper, hash;
+  ASSERT_TRUE(ApplyPreset("paper-hashgrid", hash).ok());
+  EXPECT_TRUE(ValidateEditConfig(hash).ok()) << ValidateEditConfig(hash);
+  for (auto [p, h, outputs] : {std::tuple{&paper.model.localization, &hash.model.localization, 2},
+                               std::tuple{&paper.model.texture, &hash.model.texture, 3}}) {
+    EXPECT_EQ(h->encoding, FieldEncoding::kHashGrid);
+    EXPECT_GE(FieldParameterCount(*h, outputs), FieldParameterCount(*p, outputs));
+    // Finer than the authors' highest frequencies (3 sd of sigma, in cycles across ~1.2 units) resolve.
+    EXPECT_GT(h->hashgrid.finest_resolution, 2 * 3 * p->sigma * 1.2);
+  }
+  EXPECT_EQ(hash.steps, paper.steps);
+  EXPECT_EQ(hash.stage_resolutions, paper.stage_resolutions);
+  EXPECT_EQ(hash.views, paper.views);
 }
 
 TEST(ValidateEditConfigTest, EveryStringMustBeUtf8) {
@@ -512,12 +561,24 @@ TEST(MergeEditConfigTest, HostileYamlIsRefusedNotFollowed) {
 
 TEST(CheckEditMemoryTest, RefusesWhatCannotFitNamingTheEstimateAndBudget) {
   EditConfig c;  // the paper's fields at 4 views of 256 px
-  const absl::Status st = CheckEditMemory(c, int64_t(8) << 30, "--memory-budget-mb");
+  const absl::Status st = CheckEditMemory(c, int64_t(1) << 30, "--memory-budget-mb");
   EXPECT_EQ(st.code(), absl::StatusCode::kResourceExhausted) << st;
-  EXPECT_THAT(std::string(st.message()), HasSubstr("over the memory budget of 8192 MiB (--memory-budget-mb)"));
+  EXPECT_THAT(std::string(st.message()), HasSubstr("over the memory budget of 1024 MiB (--memory-budget-mb)"));
   EXPECT_THAT(std::string(st.message()), HasSubstr("estimated"));
+  // Chunked fields: the paper's settings fit in a few GB whatever the views.
+  EXPECT_TRUE(CheckEditMemory(c, int64_t(4) << 30, "--memory-budget-mb").ok());
   ASSERT_TRUE(ApplyPreset("tiny", c).ok());
-  EXPECT_TRUE(CheckEditMemory(c, int64_t(8) << 30, "--memory-budget-mb").ok());
+  EXPECT_TRUE(CheckEditMemory(c, int64_t(1) << 30, "--memory-budget-mb").ok());
+}
+
+TEST(CheckEditMemoryTest, ChunkSizeNotViewsSetsTheActivations) {
+  EditConfig c;
+  ModelConfig m = ModelConfigFor(c, c.stage_resolutions);
+  const int64_t four = EstimateEditBytes(m, 4), sixteen = EstimateEditBytes(m, 16);
+  // Twelve more views cost only their per-pixel buffers, not twelve views of activations.
+  EXPECT_LT(sixteen - four, int64_t(12) * 256 * 256 * 1024);
+  m.chunk_points = 1 << 20;
+  EXPECT_GT(EstimateEditBytes(m, 16), 2 * sixteen);
 }
 
 }  // namespace

@@ -138,8 +138,21 @@ std::map<std::string, std::string> ReadOutputs(const std::string& dir) {
   return files;
 }
 
-TEST(EditLoopDeterminism, SameSeedSameFilesAndResumeEqualsUninterrupted) {
-  const EditConfig c = FastConfig();
+class EditLoopDeterminism : public ::testing::TestWithParam<FieldEncoding> {};
+INSTANTIATE_TEST_SUITE_P(Encodings, EditLoopDeterminism,
+                         ::testing::Values(FieldEncoding::kFourier, FieldEncoding::kHashGrid),
+                         [](const auto& info) { return info.param == FieldEncoding::kFourier ? "Fourier" : "HashGrid"; });
+
+TEST_P(EditLoopDeterminism, SameSeedSameFilesAndResumeEqualsUninterrupted) {
+  EditConfig c = FastConfig();
+  for (FieldConfig* f : {&c.model.localization, &c.model.texture, &c.model.background}) {
+    f->encoding = GetParam();
+    f->hashgrid.levels = 6;
+    f->hashgrid.log2_table_size = 12;
+    f->hashgrid.finest_resolution = 128;
+    f->hashgrid.width = 16;
+  }
+  c.model.chunk_points = 512;  // several chunks, recomputed in Apply
   const std::string a = TempDir("a"), b = TempDir("b"), part = TempDir("part");
   RunOptions o;
   o.progress_bar = false;

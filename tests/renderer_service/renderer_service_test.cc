@@ -92,38 +92,50 @@ class RendererServiceTest : public ::testing::Test {
   std::string target_;
 };
 
+// Both encodings; the hash grid in chunks, so its keys and the chunk size travel in the config.
 TEST_F(RendererServiceTest, RenderAndApplyMatchInProcessBitwise) {
-  const EditConfig config = test::TinyConfig();
-  auto remote = OpenRemote(target_, "a", config);
-  ASSERT_TRUE(remote.ok()) << remote.status();
-  std::unique_ptr<EditModel> local = test::LocalModel(config);
-  ASSERT_NE(local, nullptr);
-  EXPECT_EQ((*remote)->num_parameters(), local->num_parameters());
-  EXPECT_EQ((*remote)->atlas_charts(), local->atlas_stats().charts);
+  for (FieldEncoding encoding : {FieldEncoding::kFourier, FieldEncoding::kHashGrid}) {
+    SCOPED_TRACE(encoding == FieldEncoding::kFourier ? "fourier" : "hashgrid");
+    EditConfig config = test::TinyConfig();
+    for (FieldConfig* f : {&config.model.localization, &config.model.texture, &config.model.background}) {
+      f->encoding = encoding;
+      f->hashgrid.levels = 6;
+      f->hashgrid.log2_table_size = 12;
+      f->hashgrid.finest_resolution = 100;
+      f->hashgrid.width = 16;
+    }
+    if (encoding == FieldEncoding::kHashGrid) config.model.chunk_points = 256;
+    auto remote = OpenRemote(target_, encoding == FieldEncoding::kFourier ? "a" : "b", config);
+    ASSERT_TRUE(remote.ok()) << remote.status();
+    std::unique_ptr<EditModel> local = test::LocalModel(config);
+    ASSERT_NE(local, nullptr);
+    EXPECT_EQ((*remote)->num_parameters(), local->num_parameters());
+    EXPECT_EQ((*remote)->atlas_charts(), local->atlas_stats().charts);
 
-  absl::StatusOr<BranchImages> remote_images = (*remote)->Render(cameras_);
-  absl::StatusOr<BranchImages> local_images = local->Render(cameras_);
-  ASSERT_TRUE(remote_images.ok()) << remote_images.status();
-  ASSERT_TRUE(local_images.ok()) << local_images.status();
-  ExpectSameImages(*remote_images, *local_images);
-  ASSERT_EQ(remote_images->images[kTextureBranch].size(), 2u);
-  EXPECT_EQ(remote_images->images[kTextureBranch][1].height, 32);
+    absl::StatusOr<BranchImages> remote_images = (*remote)->Render(cameras_);
+    absl::StatusOr<BranchImages> local_images = local->Render(cameras_);
+    ASSERT_TRUE(remote_images.ok()) << remote_images.status();
+    ASSERT_TRUE(local_images.ok()) << local_images.status();
+    ExpectSameImages(*remote_images, *local_images);
+    ASSERT_EQ(remote_images->images[kTextureBranch].size(), 2u);
+    EXPECT_EQ(remote_images->images[kTextureBranch][1].height, 32);
 
-  const BranchImages gradients = GradientsFor(*local_images);
-  absl::StatusOr<ApplyStats> remote_stats = (*remote)->Apply(gradients);
-  absl::StatusOr<ApplyStats> local_stats = local->Apply(gradients);
-  ASSERT_TRUE(remote_stats.ok()) << remote_stats.status();
-  ASSERT_TRUE(local_stats.ok()) << local_stats.status();
-  EXPECT_EQ(remote_stats->grad_norm, local_stats->grad_norm);
-  EXPECT_GT(remote_stats->grad_norm, 0);
-  EXPECT_EQ(remote_stats->step, 1);
-  EXPECT_EQ((*remote)->step(), 1);
+    const BranchImages gradients = GradientsFor(*local_images);
+    absl::StatusOr<ApplyStats> remote_stats = (*remote)->Apply(gradients);
+    absl::StatusOr<ApplyStats> local_stats = local->Apply(gradients);
+    ASSERT_TRUE(remote_stats.ok()) << remote_stats.status();
+    ASSERT_TRUE(local_stats.ok()) << local_stats.status();
+    EXPECT_EQ(remote_stats->grad_norm, local_stats->grad_norm);
+    EXPECT_GT(remote_stats->grad_norm, 0);
+    EXPECT_EQ(remote_stats->step, 1);
+    EXPECT_EQ((*remote)->step(), 1);
 
-  remote_images = (*remote)->Render(cameras_);
-  local_images = local->Render(cameras_);
-  ASSERT_TRUE(remote_images.ok()) << remote_images.status();
-  ASSERT_TRUE(local_images.ok()) << local_images.status();
-  ExpectSameImages(*remote_images, *local_images);
+    remote_images = (*remote)->Render(cameras_);
+    local_images = local->Render(cameras_);
+    ASSERT_TRUE(remote_images.ok()) << remote_images.status();
+    ASSERT_TRUE(local_images.ok()) << local_images.status();
+    ExpectSameImages(*remote_images, *local_images);
+  }
 }
 
 TEST_F(RendererServiceTest, TwoEditsInOneServerAreIndependent) {

@@ -1,11 +1,15 @@
 #include "tools/cli/edit_flags.h"
 
+#include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "renderer/prior_dataset.h"
 
 namespace pb::cli {
 namespace {
@@ -151,8 +155,12 @@ void AddEditFlags(Args& args, bool local) {
       .Value("prefix", "WORD", "article before the style, e.g. \"a\"")
       .Value("config", "FILE", "JSON or YAML config (see --print-config for every key)")
       .Value("preset", "NAME",
-             "paper (the authors' settings), fast (CPU-friendly) or tiny (fast, scored by the tiny prior)",
-             "paper")
+             "paper (the authors' settings), paper-hashgrid (the same with hash-grid fields), fast "
+             "(CPU-friendly), tiny (fast fields, scored by the tiny prior) or tiny-hashgrid; default: "
+             "paper-hashgrid on DeepFloyd IF when --if-models or $PB_IF_MODELS names its weights, else tiny")
+      .Value("if-models", "DIR",
+             "DeepFloyd IF as TorchScript folders DIR/stage1 and DIR/stage2 (docs/torchscript-backend.md); "
+             "default: $PB_IF_MODELS")
       .Value("steps", "N", "optimization steps")
       .Value("seed", "N", "random seed (same seed, same outputs)")
       .Value("views", "N", "views per step")
@@ -187,6 +195,7 @@ const std::vector<std::string>& EditFlagNames() {
       "prefix",
       "config",
       "preset",
+      "if-models",
       "steps",
       "seed",
       "views",
@@ -208,11 +217,58 @@ const std::vector<std::string>& EditFlagNames() {
   return *names;
 }
 
+absl::StatusOr<DefaultPrior> ChooseDefaultPrior(const Args& args) {
+  DefaultPrior choice;
+  std::string dir = args.Get("if-models");
+  std::string source = "--if-models";
+  if (dir.empty()) {
+    const char* env = std::getenv(kIfModelsEnvironment);
+    dir = env != nullptr ? env : "";
+    source = absl::StrCat("$", kIfModelsEnvironment);
+  }
+  if (dir.empty()) {
+    choice.preset = "tiny";
+    choice.note = absl::StrCat(
+        "NOTE: no DeepFloyd IF weights (--if-models DIR or $", kIfModelsEnvironment,
+        "), so preset tiny: the project's tiny prior, which knows gray creatures (builtin:creature), their parts (",
+        absl::StrJoin(SemanticPartNames(), " "), ") in ", absl::StrJoin(StyleColourNames(), " "), ", plain or ",
+        absl::StrJoin(std::vector<std::string>(PatternWords().begin() + 1, PatternWords().end()), " "),
+        "; name --preset and --scorer for anything else");
+    return choice;
+  }
+  for (const char* stage : {"stage1", "stage2"})
+    if (!std::filesystem::is_directory(std::filesystem::path(dir) / stage))
+      return absl::InvalidArgumentError(
+          absl::StrCat(source, ": ", dir, " has no ", stage, "/ folder (DeepFloyd IF as TorchScript, one folder a stage)"));
+  choice.preset = kIfPreset;
+  choice.scorer = "torchscript";
+  choice.stage_params = {{{"model", (std::filesystem::path(dir) / "stage1").string()}},
+                         {{"model", (std::filesystem::path(dir) / "stage2").string()}}};
+  return choice;
+}
+
 absl::Status BuildEditConfig(const Args& args, EditConfig& config) {
-  if (absl::Status st = ApplyPreset(args.Get("preset"), config); !st.ok())
+  // Neither preset nor scorer named: the paper's settings on DeepFloyd IF when its weights are
+  // configured, else the tiny prior. A named scorer alone keeps the paper's settings; mocks run
+  // only when named.
+  std::string preset = args.Get("preset");
+  DefaultPrior prior;
+  if (!args.Has("scorer") && (preset.empty() || args.Has("if-models"))) {
+    ASSIGN_OR_RETURN(prior, ChooseDefaultPrior(args));
+    if (!preset.empty() && prior.scorer.empty()) prior = DefaultPrior{};  // --preset X, no IF: X as it is
+    if (preset.empty()) preset = prior.preset;
+  }
+  if (preset.empty()) preset = "paper";
+  if (absl::Status st = ApplyPreset(preset, config); !st.ok())
     return absl::Status(st.code(), absl::StrCat("--preset: ", st.message()));
+  if (!prior.scorer.empty()) {
+    config.scorer = prior.scorer;
+    config.stage_params = prior.stage_params;
+  }
   if (args.Has("config")) RETURN_IF_ERROR(LoadEditConfigFile(args.Get("config"), config));
-  return ApplyFlags(args, config);
+  RETURN_IF_ERROR(ApplyFlags(args, config));
+  if (!prior.note.empty() && config.scorer == "tiny") std::fprintf(stderr, "%s\n", prior.note.c_str());
+  return absl::OkStatus();
 }
 
 void AddServerTlsFlags(Args& args) {

@@ -4,7 +4,9 @@
  *  the security flags (TLS of servers and clients, bearer tokens), the same on every process. */
 #pragma once
 
+#include <map>
 #include <string>
+#include <vector>
 
 #include "common/grpc_security.h"
 #include "coordinator/edit_config.h"
@@ -17,7 +19,25 @@ namespace pb::cli {
 void AddEditFlags(Args& args, bool local);
 /// The names AddEditFlags declared (for "cannot be combined with" checks).
 const std::vector<std::string>& EditFlagNames();
-/// --preset, then --config, then the other flags, each over the last.
+/// The environment variable that names DeepFloyd IF's TorchScript folders (DIR/stage1, DIR/stage2)
+/// without --if-models.
+inline constexpr char kIfModelsEnvironment[] = "PB_IF_MODELS";
+/// The preset an edit gets on DeepFloyd IF when neither --preset nor --scorer is given.
+inline constexpr char kIfPreset[] = "paper-hashgrid";
+
+/// What an edit is scored by when no preset is named: DeepFloyd IF (torchscript, the paper's
+/// settings) when --if-models or $PB_IF_MODELS names its folders, else preset tiny with `note`
+/// saying what the tiny prior knows.
+struct DefaultPrior {
+  std::string preset;
+  std::string scorer;  // empty: the preset's
+  std::vector<std::map<std::string, std::string>> stage_params;
+  std::string note;
+};
+absl::StatusOr<DefaultPrior> ChooseDefaultPrior(const Args& args);
+
+/// --preset (default: ChooseDefaultPrior's), then --config, then the other flags, each over the
+/// last. Mock scorers only when --scorer names them.
 absl::Status BuildEditConfig(const Args& args, EditConfig& config);
 
 /// --tls-cert, --tls-key (the server's certificate) and --tls-client-ca (mutual TLS: only
