@@ -5,6 +5,8 @@
 // Peak memory per configuration needs a process each: bench/field_table.sh.
 #include <benchmark/benchmark.h>
 
+#include <cstdlib>
+
 #include "common/allocator.h"
 #include "coordinator/edit_loop.h"
 
@@ -24,6 +26,9 @@ EditConfig Config(const std::string& preset, SamplingMode sampling) {
   c.model.sampling = sampling;
   c.steps = 1000;
   c.lambdas = {{1, 1}, {0.8, 0.8}};  // score both stages every step
+  // PB_BENCH_THREADS=N: torch and rasterizer threads (default: every core). On a loaded machine
+  // one thread gives comparable numbers; spinning OpenMP workers do not.
+  if (const char* t = std::getenv("PB_BENCH_THREADS")) c.model.threads = std::atoi(t);
   return c;
 }
 

@@ -3,9 +3,14 @@
 # resolutions (Spot, 4 views, renders 64/256, both stages every step, mock scorers), side by side
 # in one run: a process per setting, so each peak resident memory is its own.
 #   bench/field_table.sh [build-dir]  ->  a markdown table on stdout
+# PB_BENCH_THREADS=1 (the default here) runs every setting on one thread, OpenBLAS's included:
+# on a shared machine spinning workers make multi-threaded wall times meaningless.
 set -euo pipefail
 build="${1:-build}"
 bench="$build/bench/edit_step_bench"
+export PB_BENCH_THREADS="${PB_BENCH_THREADS:-1}"
+if [ "$PB_BENCH_THREADS" = 1 ]; then export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1; fi
+echo "threads: $PB_BENCH_THREADS"
 echo "| setting | step (wall) | step (CPU) | fields forward | backward | Adam | parameters | peak RSS |"
 echo "|---|---|---|---|---|---|---|---|"
 for filter in PaperHashGrid_Surface PaperHashGrid_Texel Paper_Surface Paper_Texel; do
