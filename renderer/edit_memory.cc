@@ -25,9 +25,11 @@ int64_t ActivationsPerPoint(const FieldConfig& f) {
 }
 
 // Bytes of autograd state per activation float of the fields, for the points of one chunk.
-// Measured peak RSS on builtin:sphere with 2 threads: 7 to 12 bytes, over Fourier fields of width
-// 64 and 256 at 128 and 256 px. More threads keep more buffers; 16 errs on the side of refusing,
-// so an admitted edit is not killed halfway.
+// Measured unchunked, peak RSS on builtin:sphere with 2 threads: 7 to 12 bytes, over Fourier
+// fields of width 64 and 256 at 128 and 256 px. More threads keep more buffers; 16 errs on the
+// side of refusing, so an admitted edit is not killed halfway. Chunked, builtin:sphere at the
+// paper's 4 views of 256 px, one thread (peak RSS against this estimate + 512 MiB of process):
+// Fourier surface 945 against 1637 MiB, hash grid surface 802 against 1788, texel 987 against 1940.
 constexpr int64_t kBytesPerActivation = 16;
 // Bytes per field point outside the chunk: its position, light and pixel index, each branch's
 // colour and colour gradient, and the rasterizer's vectors.

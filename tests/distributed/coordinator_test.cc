@@ -125,6 +125,37 @@ TEST_F(Distributed, SubmitWaitWritesTheFilesOfTheInProcessEdit) {
   EXPECT_EQ(status, 2);
 }
 
+// The hash-grid encoding through the services: its keys and the chunk size reach the renderers
+// in the config, and the files equal the in-process edit's.
+TEST_F(Distributed, HashGridEditEqualsTheInProcessEdit) {
+  nlohmann::json config = nlohmann::json::parse(TinyEditConfig(12, 6));
+  for (const char* field : {"localization", "texture", "background"})
+    config["fields"][field].update({{"encoding", "hashgrid"},
+                                    {"hashgrid", {{"levels", 6}, {"log2_table_size", 12}, {"finest_resolution", 128},
+                                                  {"width", 16}}}});
+  config["render"]["chunk_points"] = 512;
+  const std::string file = dir_.Write("hash.json", config.dump());
+  int status = -1;
+  std::string out = RunCommand(absl::StrCat(Binary(), " edit --preset fast --config ", file,
+                                            " --threads 1 --quiet --out ", dir_ / "local"),
+                               &status);
+  ASSERT_EQ(status, 0) << out;
+  Cluster cluster(dir_.path(), {});
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  out = RunCommand(absl::StrCat(Binary(), " submit --coordinator ", cluster.coordinator().address(),
+                                " --preset fast --config ", file, " --threads 1 --wait --quiet --out ", dir_ / "remote"),
+                   &status);
+  ASSERT_EQ(status, 0) << out << cluster.coordinator().Log();
+  const auto local = ResultFiles(dir_ / "local"), remote = ResultFiles(dir_ / "remote");
+  ASSERT_EQ(local.size(), 7u);
+  for (const auto& [name, bytes] : local) {
+    auto it = remote.find(name);
+    ASSERT_NE(it, remote.end()) << name;
+    EXPECT_TRUE(it->second == bytes) << name << " differs from the in-process run";
+  }
+}
+
 TEST_F(Distributed, WatchStreamsEveryStepUntilTheEditEnds) {
   Cluster cluster(dir_.path(), {});
   ASSERT_TRUE(cluster.ok());
