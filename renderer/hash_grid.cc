@@ -4,10 +4,9 @@
 
 #include <algorithm>
 #include <functional>
-#include <type_traits>
-#include <cmath>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 namespace pb {
 namespace {
@@ -95,8 +94,8 @@ void ForwardLevel(const float* points, const float* table, const Level& level, i
   }
 }
 
-// Both `out` and `grad_out` are level-major here: [L, N, F]. A level's entries belong to it alone and its
-// points are added in order, so the bytes do not depend on the thread count.
+// Both `out` and `grad_out` are level-major here: [L, N, F]. A level's entries belong to it
+// alone and its points are added in order, so the bytes do not depend on the thread count.
 template <int F>
 void BackwardLevel(const float* points, const float* grad_out, const Level& level, int64_t n, float* grad) {
   Cell cell;
@@ -110,7 +109,6 @@ void BackwardLevel(const float* points, const float* grad_out, const Level& leve
   }
 }
 
-template <int F>
 void ForLevels(const HashGridLayout& layout, const std::function<void(const Level&, int)>& body) {
   at::parallel_for(0, layout.levels(), 1, [&](int64_t begin, int64_t end) {
     for (int64_t l = begin; l < end; ++l) body(LevelOf(layout, int(l)), int(l));
@@ -119,12 +117,12 @@ void ForLevels(const HashGridLayout& layout, const std::function<void(const Leve
 
 template <int F>
 void Forward(const float* points, const float* table, const HashGridLayout& layout, int64_t n, float* out) {
-  ForLevels<F>(layout, [&](const Level& level, int l) { ForwardLevel<F>(points, table, level, n, out + l * n * F); });
+  ForLevels(layout, [&](const Level& level, int l) { ForwardLevel<F>(points, table, level, n, out + l * n * F); });
 }
 
 template <int F>
 void Backward(const float* points, const float* grad_out, const HashGridLayout& layout, int64_t n, float* grad) {
-  ForLevels<F>(layout, [&](const Level& level, int l) { BackwardLevel<F>(points, grad_out + l * n * F, level, n, grad); });
+  ForLevels(layout, [&](const Level& level, int l) { BackwardLevel<F>(points, grad_out + l * n * F, level, n, grad); });
 }
 
 // F as a compile-time constant, so the per-feature loops unroll.
@@ -162,7 +160,7 @@ class HashGridFunction : public torch::autograd::Function<HashGridFunction> {
     const torch::Tensor p = ctx->get_saved_variables()[0];
     const HashGridLayout layout = LoadLayout(ctx);
     const int64_t n = p.size(0), levels = layout.levels(), f = layout.features;
-    const torch::Tensor g = grads[0].to(torch::kFloat32).view({n, levels, f}).permute({1, 0, 2}).contiguous();
+    const torch::Tensor g = grads[0].to(torch::kFloat32).reshape({n, levels, f}).permute({1, 0, 2}).contiguous();
     torch::Tensor grad = torch::zeros({layout.entries(), f});
     DispatchFeatures(layout.features, [&](auto fc) {
       Backward<decltype(fc)::value>(p.data_ptr<float>(), g.data_ptr<float>(), layout, n, grad.data_ptr<float>());
