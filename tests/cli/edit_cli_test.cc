@@ -410,7 +410,7 @@ TEST(EditCliTest, PresetTinyAndTheLearnedBackendFlags) {
   EXPECT_THAT(bad.err, HasSubstr("--stage-param: expected KEY=VALUE"));
   const CommandResult preset = RunPaintbrush({"edit", "--preset", "huge", "--print-config"});
   EXPECT_EQ(preset.exit_code, 2);
-  EXPECT_THAT(preset.err, HasSubstr("expected paper, fast or tiny"));
+  EXPECT_THAT(preset.err, HasSubstr("expected paper, paper-hashgrid, fast, tiny or tiny-hashgrid"));
 }
 
 }  // namespace
