@@ -192,6 +192,12 @@ TEST(EditCliTest, DefaultIsTheTinyPriorOrThePaperOnDeepFloydIf) {
   c = PrintConfig({"--scorer", "mock"});
   EXPECT_EQ(c["guidance"]["scorer"], "mock");
   EXPECT_EQ(c["steps"], 5000);
+  // A preset whose scorer is the mock says so; naming the mock is asking for it.
+  r = RunPaintbrush({"edit", "--print-config", "--preset", "fast"});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_THAT(r.err, HasSubstr("NOTE: scorer mock, an analytic mock that ignores the prompt"));
+  r = RunPaintbrush({"edit", "--print-config", "--preset", "fast", "--scorer", "mock"});
+  EXPECT_THAT(r.err, Not(HasSubstr("NOTE")));
 
   ScratchDir dir;
   std::filesystem::create_directories(dir.path() + "/stage1");

@@ -77,6 +77,14 @@ int EditCommand(int argc, char** argv) {
         config.stage_addresses[i - 1] = args.Get(absl::StrCat("stage", i));
   } else {
     if (absl::Status st = BuildEditConfig(args, config); !st.ok()) return Fail(st, 2);
+    // A preset's own scorer is the analytic mock: say so, since it knows no words.
+    const bool mock = config.stage_types.empty() && (config.scorer == "mock" || config.scorer == "gaussian" ||
+                                                     config.scorer == "region" || config.scorer == "zero");
+    if (mock && !args.Has("scorer") && !args.Has("config") && !args.On("quiet"))
+      std::fprintf(stderr,
+                   "NOTE: scorer %s, an analytic mock that ignores the prompt; for a prior that reads it: no "
+                   "--preset (the tiny prior, or DeepFloyd IF with --if-models DIR), --preset tiny, or --scorer\n",
+                   config.scorer.c_str());
   }
   if (absl::Status st = ValidateEditConfig(config); !st.ok()) return Fail(st, 2);
   absl::StatusOr<TlsOptions> tls = ClientTlsFromFlags(args);
