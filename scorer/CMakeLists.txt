@@ -16,9 +16,14 @@ target_include_directories(pb_sentencepiece_shim PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(pb_sentencepiece_shim PRIVATE PkgConfig::SPM)
 set_target_properties(pb_sentencepiece_shim PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 
+# Device/dtype params and the z_s order, shared by the learned backends.
+add_library(pb_torch_placement STATIC torch_placement.cc)
+target_include_directories(pb_torch_placement PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(pb_torch_placement PUBLIC pb_scorer torch)
+
 add_library(pb_scorer_torch STATIC torchscript_stage.cc text_encoder.cc)
 target_link_libraries(pb_scorer_torch PUBLIC pb_scorer
-  PRIVATE torch nlohmann_json::nlohmann_json pb_structured_text ${CMAKE_DL_LIBS})
+  PRIVATE pb_torch_placement torch nlohmann_json::nlohmann_json pb_structured_text ${CMAKE_DL_LIBS})
 target_compile_definitions(pb_scorer_torch PRIVATE
   PB_SENTENCEPIECE_SHIM="$<TARGET_FILE:pb_sentencepiece_shim>")
 add_dependencies(pb_scorer_torch pb_sentencepiece_shim)
@@ -37,5 +42,5 @@ target_link_libraries(pb_scorer_service PUBLIC pb_scorer pb_proto pb_grpc_securi
 # The project's own cascaded prior (type "tiny"): networks, backend, trainer, sampler. Its
 # committed weights are the default folder.
 add_library(pb_scorer_tiny STATIC tiny_unet.cc tiny_prior.cc tiny_stage.cc prior_training.cc)
-target_link_libraries(pb_scorer_tiny PUBLIC pb_scorer PRIVATE torch nlohmann_json::nlohmann_json pb_structured_text)
+target_link_libraries(pb_scorer_tiny PUBLIC pb_scorer PRIVATE pb_torch_placement torch nlohmann_json::nlohmann_json pb_structured_text)
 target_compile_definitions(pb_scorer_tiny PRIVATE PB_TINY_PRIOR_DIR="${PROJECT_SOURCE_DIR}/scorer/models/tiny")

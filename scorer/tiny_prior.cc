@@ -52,6 +52,7 @@ absl::Status WriteTinyPriorConfig(const TinyPriorConfig& c, const std::string& f
                   {"num_timesteps", c.num_timesteps},
                   {"guidance_scale", c.guidance_scale},
                   {"augment_max", c.augment_max},
+                  {"z_s_order", c.z_s_order},
                   {"provenance",
                    {{"command", c.command},
                     {"seed", c.seed},
@@ -78,6 +79,11 @@ absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder) {
     c.num_timesteps = j.at("num_timesteps").get<int>();
     c.guidance_scale = j.at("guidance_scale").get<double>();
     c.augment_max = j.value("augment_max", c.num_timesteps);
+    c.z_s_order = j.value("z_s_order", c.z_s_order);
+    if (c.z_s_order != "noise_then_upsample" && c.z_s_order != "upsample_then_noise")
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": z_s_order must be \"noise_then_upsample\" or \"upsample_then_noise\", got '",
+                       c.z_s_order, "'"));
     for (const Json& s : j.at("stages")) {
       TinyStageConfig st;
       st.stage = s.at("stage").get<int>();
@@ -167,7 +173,11 @@ absl::StatusOr<std::vector<ImageBatch>> SampleTinyPrior(const std::string& folde
   const int r1 = prior.stages[0].resolution, r2 = prior.stages[1].resolution;
   const torch::Tensor low = ddim(base, r1, {}, 0);
   const float as = abar[o.augment_level].item<float>();
-  const torch::Tensor z_s = std::sqrt(as) * low + std::sqrt(1 - as) * torch::randn_like(low);
+  // prior.json's z_s_order; in IF's the net's own upsampling of the 64^2 z_s changes nothing.
+  const torch::Tensor base_image = prior.z_s_order == "upsample_then_noise"
+                                       ? torch::upsample_bilinear2d(low, {r2, r2}, /*align_corners=*/true)
+                                       : low;
+  const torch::Tensor z_s = std::sqrt(as) * base_image + std::sqrt(1 - as) * torch::randn_like(base_image);
   const torch::Tensor high = ddim(sr, r2, z_s, o.augment_level);
   std::vector<ImageBatch> out;
   for (const torch::Tensor& x : {low, high}) {

@@ -39,6 +39,11 @@ struct TinyPriorConfig {
   /// Stage 2 saw its low-resolution image noised at s in [0, augment_max) only: above that the
   /// image says too little for a small model to learn to use it.
   int augment_max = 1000;
+  /// How stage 2 is given z_s (ZsOrder of scorer/torch_placement.h): "noise_then_upsample", the
+  /// order the trainer uses (noise at 16^2, the net upsamples, bilinear, align_corners=False) and
+  /// the default when prior.json has no z_s_order; or IF's "upsample_then_noise". The backend and
+  /// the sampler follow it; the trainer writes its own.
+  std::string z_s_order = "noise_then_upsample";
   // Provenance (written by the trainer, informational).
   std::string command;
   uint64_t seed = 0;
@@ -57,7 +62,7 @@ std::string DefaultTinyPriorFolder();
 
 /// Makes MakeStage() accept type "tiny". params: `weights` (folder, default
 /// DefaultTinyPriorFolder()), `guidance_scale` (default prior.json's), `max_batch` (default 64),
-/// `num_threads`. The config's resolution and lower_resolution must match the weights'.
+/// `num_threads`, `device` (cpu | cuda:N) and `dtype` (fp32 | fp16; fp16 only on a GPU). The config's resolution and lower_resolution must match the weights'.
 void RegisterTinyBackend();
 
 struct PriorTrainingOptions {

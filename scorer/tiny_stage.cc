@@ -13,6 +13,7 @@
 #include "scorer/cascade_stage.h"
 #include "scorer/tiny_prior.h"
 #include "scorer/tiny_unet.h"
+#include "scorer/torch_placement.h"
 
 namespace pb {
 namespace {
@@ -30,8 +31,15 @@ absl::StatusOr<double> NumberParam(const std::map<std::string, std::string>& par
 
 class TinyStage : public CascadeStage {
  public:
-  TinyStage(StageInfo info, TinyPriorConfig prior, TinyStageNet net, double guidance, int threads)
-      : info_(std::move(info)), prior_(std::move(prior)), net_(std::move(net)), guidance_(guidance), threads_(threads) {}
+  TinyStage(StageInfo info, TinyPriorConfig prior, TinyStageNet net, double guidance, int threads, ZsOrder zs_order,
+            TorchPlacement placement)
+      : info_(std::move(info)),
+        prior_(std::move(prior)),
+        net_(std::move(net)),
+        guidance_(guidance),
+        threads_(threads),
+        zs_order_(zs_order),
+        placement_(placement) {}
 
   const StageInfo& info() const override { return info_; }
 
@@ -68,19 +76,28 @@ class TinyStage : public CascadeStage {
               z_t.data_ptr<float>() + v * plane);
         t[v] = t[n + v] = r->t[b];
         if (info_.stage > 1) {
-          NoiseView(info_.schedule, r->lower_images.image(b), r->s[b], seed, kNoiseS, low_plane, x.data(), eps_s.data(),
-                z_s.data_ptr<float>() + v * low_plane);
+          // The trained order (prior.json's z_s_order): noise at the low resolution; the net upsamples.
+          if (zs_order_ == ZsOrder::kNoiseThenUpsample)
+            NoiseView(info_.schedule, r->lower_images.image(b), r->s[b], seed, kNoiseS, low_plane, x.data(),
+                      eps_s.data(), z_s.data_ptr<float>() + v * low_plane);
           s[v] = s[n + v] = r->s[b];
         }
         tokens.insert(tokens.end(), ids.begin(), ids.end());
       }
     }
+    // IF's order: z_s already at R x R, which the net's own upsampling leaves as it is.
+    if (info_.stage > 1 && zs_order_ == ZsOrder::kUpsampleThenNoise) z_s = MakeZs(info_, zs_order_, requests);
     tokens.resize(size_t(2 * n) * prior_.max_tokens, 0);  // the unconditional half: empty prompts
-    const torch::Tensor tok = torch::tensor(tokens, torch::kInt64).view({2 * n, prior_.max_tokens});
-    const torch::Tensor tt = torch::tensor(t, torch::kInt64);
-    const torch::Tensor eps2 = info_.stage > 1 ? net_(torch::cat({z_t, z_t}), tt, tok, torch::cat({z_s, z_s}),
-                                                      torch::tensor(s, torch::kInt64))
-                                               : net_(torch::cat({z_t, z_t}), tt, tok);
+    // On the CPU in fp32 these are no-ops.
+    const c10::Device dev = placement_.device;
+    const c10::ScalarType dt = placement_.dtype;
+    const torch::Tensor tok = torch::tensor(tokens, torch::kInt64).view({2 * n, prior_.max_tokens}).to(dev);
+    const torch::Tensor tt = torch::tensor(t, torch::kInt64).to(dev);
+    const torch::Tensor zz = torch::cat({z_t, z_t}).to(dev, dt);
+    const torch::Tensor eps2 =
+        (info_.stage > 1 ? net_(zz, tt, tok, torch::cat({z_s, z_s}).to(dev, dt), torch::tensor(s, torch::kInt64).to(dev))
+                         : net_(zz, tt, tok))
+            .to(torch::kCPU, torch::kFloat);
     const torch::Tensor eps_c = eps2.slice(0, 0, n), eps_u = eps2.slice(0, n, 2 * n);
     // eps_c + g (eps_c - eps_u), written as eps_u + (g + 1) (eps_c - eps_u): the same value, and
     // bit for bit the form the committed preset was tuned with (its old g + 1 = 100).
@@ -100,10 +117,13 @@ class TinyStage : public CascadeStage {
   TinyStageNet net_;
   const double guidance_;
   const int threads_;
+  const ZsOrder zs_order_;
+  const TorchPlacement placement_;
 };
 
 absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTinyStage(const StageConfig& config) {
-  static const std::vector<std::string> kKeys = {"guidance_scale", "max_batch", "num_threads", "weights"};
+  static const std::vector<std::string> kKeys = {"device", "dtype", "guidance_scale", "max_batch", "num_threads",
+                                                 "weights"};
   for (const auto& [key, value] : config.params)
     if (std::find(kKeys.begin(), kKeys.end(), key) == kKeys.end())
       return absl::InvalidArgumentError(absl::StrCat("params: unknown key '", key,
@@ -126,7 +146,13 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTinyStage(const StageConfig& c
   ASSIGN_OR_RETURN(const double guidance, NumberParam(config.params, "guidance_scale", prior.guidance_scale, 0, 1e4));
   ASSIGN_OR_RETURN(const double max_batch, NumberParam(config.params, "max_batch", 64, 1, 4096));
   ASSIGN_OR_RETURN(const double threads, NumberParam(config.params, "num_threads", 0, 0, 256));
+  ASSIGN_OR_RETURN(const ZsOrder zs_order, ParseZsOrder(prior.z_s_order));
+  ASSIGN_OR_RETURN(const TorchPlacement placement, ReadTorchPlacement(config.params, "tiny", torch::kFloat));
   ASSIGN_OR_RETURN(TinyStageNet net, LoadTinyStage(folder, prior, config.stage));
+  if (placement.device != c10::Device(c10::kCPU) || placement.dtype != torch::kFloat) {
+    net->to(placement.device, placement.dtype);
+    net->abar = net->abar.to(placement.device, placement.dtype);  // a plain member, not a buffer
+  }
   ASSIGN_OR_RETURN(NoiseSchedule schedule, MakeSchedule(prior.schedule, prior.num_timesteps));
   StageInfo info;
   info.stage = config.stage;
@@ -134,10 +160,13 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTinyStage(const StageConfig& c
   info.lower_resolution = sc.lower_resolution;
   info.schedule = std::move(schedule);
   info.max_batch = int(max_batch);
-  info.model_id = absl::StrFormat("tiny:%s stage=%d guidance_scale=%g", folder, config.stage, guidance);
+  info.model_id = absl::StrFormat("tiny:%s stage=%d guidance_scale=%g %s", folder, config.stage, guidance,
+                                  placement.Describe());
+  if (config.stage > 1) absl::StrAppend(&info.model_id, " z_s_order=", ZsOrderName(zs_order));
   info.vocabulary.assign(prior.vocabulary.begin() + 2, prior.vocabulary.end());  // less <pad>, <unk>
   info.max_prompt_words = prior.max_tokens;
-  return std::make_unique<TinyStage>(std::move(info), prior, std::move(net), guidance, int(threads));
+  return std::make_unique<TinyStage>(std::move(info), prior, std::move(net), guidance, int(threads), zs_order,
+                                     placement);
 }
 
 }  // namespace

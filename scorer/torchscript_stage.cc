@@ -21,6 +21,7 @@
 #include "common/structured_text.h"
 #include "nlohmann/json.hpp"
 #include "scorer/text_encoder.h"
+#include "scorer/torch_placement.h"
 
 namespace pb {
 namespace {
@@ -79,6 +80,8 @@ class ManifestReader {
     return value->get<std::string>();
   }
 
+  bool Has(const char* key) const { return json_.find(key) != json_.end(); }
+
   absl::Status Error(const std::string& message) const {
     return absl::InvalidArgumentError(absl::StrCat(path_, ": ", message));
   }
@@ -102,8 +105,9 @@ class ManifestReader {
 class ParamReader {
  public:
   static absl::StatusOr<ParamReader> Make(const std::map<std::string, std::string>& params) {
-    static const std::vector<std::string> kKeys = {"guidance_scale", "max_batch", "model",
-                                                   "num_threads", "text_cache_size"};
+    static const std::vector<std::string> kKeys = {"device",      "dtype",      "guidance_scale",
+                                                   "max_batch",   "model",      "num_threads",
+                                                   "text_cache_size"};
     for (const auto& [key, value] : params) {
       if (std::find(kKeys.begin(), kKeys.end(), key) == kKeys.end()) {
         return absl::InvalidArgumentError(absl::StrCat(
@@ -164,13 +168,15 @@ absl::Status CheckModelFolder(const std::string& folder) {
 }
 
 // Checks that the UNet's forward takes the stage's inputs, before any request needs it.
-absl::StatusOr<torch::jit::Module> LoadUNet(const std::string& path, int stage) {
+absl::StatusOr<torch::jit::Module> LoadUNet(const std::string& path, int stage,
+                                            const TorchPlacement& placement) {
   torch::jit::Module module;
   try {
-    module = torch::jit::load(path, torch::kCPU);
+    // Straight onto the device, so float16 weights never pass through host memory as float32.
+    module = torch::jit::load(path, placement.device);
     module.eval();
-    // CPU LibTorch 1.13 has no float16 convolution, GroupNorm or matmul kernels.
-    module.to(torch::kFloat);
+    // CPU LibTorch 1.13 has no float16 convolution, GroupNorm or matmul kernels: fp32 there.
+    module.to(placement.dtype);
   } catch (const std::exception& e) {
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": cannot load the TorchScript UNet: ", e.what()));
@@ -195,10 +201,13 @@ absl::StatusOr<torch::jit::Module> LoadUNet(const std::string& path, int stage) 
 // stream), exactly as the mock stages do; `x` is scratch of n floats.
 class TorchScriptStage : public CascadeStage {
  public:
-  TorchScriptStage(StageInfo info, double guidance_scale, std::string unet_path,
-                   torch::jit::Module unet, std::unique_ptr<TextEncoder> text, torch::Tensor uncond)
+  TorchScriptStage(StageInfo info, double guidance_scale, ZsOrder zs_order,
+                   TorchPlacement placement, std::string unet_path, torch::jit::Module unet,
+                   std::unique_ptr<TextEncoder> text, torch::Tensor uncond)
       : info_(std::move(info)),
         guidance_scale_(guidance_scale),
+        zs_order_(zs_order),
+        placement_(placement),
         unet_path_(std::move(unet_path)),
         unet_(std::move(unet)),
         text_(std::move(text)),
@@ -222,18 +231,16 @@ class TorchScriptStage : public CascadeStage {
   absl::StatusOr<std::vector<ImageBatch>> Forward(
       const std::vector<const ScoreRequest*>& requests) {
     c10::InferenceMode inference;
-    const int64_t res = info_.resolution, low = info_.lower_resolution;
-    const size_t plane = size_t(3 * res * res), low_plane = size_t(3 * low * low);
+    const int64_t res = info_.resolution;
+    const size_t plane = size_t(3 * res * res);
     int64_t n = 0;
     for (const ScoreRequest* request : requests) n += request->images.batch;
 
     torch::Tensor z_t = torch::empty({n, 3, res, res}, torch::kFloat);
     torch::Tensor eps_t = torch::empty({n, 3, res, res}, torch::kFloat);
-    torch::Tensor z_s =
-        info_.stage > 1 ? torch::empty({n, 3, low, low}, torch::kFloat) : torch::Tensor();
     std::vector<int64_t> t(2 * n), s(2 * n);
     std::vector<torch::Tensor> texts;
-    std::vector<float> x(std::max(plane, low_plane)), eps_s(low_plane);
+    std::vector<float> x(plane);
     int64_t v = 0;
     for (const ScoreRequest* request : requests) {
       ASSIGN_OR_RETURN(const torch::Tensor text, text_->Embed(request->prompt));
@@ -242,26 +249,24 @@ class TorchScriptStage : public CascadeStage {
         NoiseView(info_.schedule, request->images.image(b), request->t[b], seed, kNoiseT, plane,
                   x.data(), eps_t.data_ptr<float>() + v * plane, z_t.data_ptr<float>() + v * plane);
         t[v] = t[n + v] = request->t[b];
-        if (info_.stage > 1) {
-          NoiseView(info_.schedule, request->lower_images.image(b), request->s[b], seed, kNoiseS,
-                    low_plane, x.data(), eps_s.data(), z_s.data_ptr<float>() + v * low_plane);
-          s[v] = s[n + v] = request->s[b];
-        }
+        if (info_.stage > 1) s[v] = s[n + v] = request->s[b];
         texts.push_back(text);
       }
     }
 
-    // IF-II conditions on z_s noised at the lower resolution, then upsampled.
+    // IF-II's second input: z_s at this stage's resolution, in the manifest's z_s_order (IF's:
+    // the clean low image upsampled, then noised at R x R).
     const torch::Tensor sample =
-        info_.stage > 1
-            ? torch::cat({z_t, at::upsample_bilinear2d(z_s, {res, res}, /*align_corners=*/false)},
-                         1)
-            : z_t;
+        info_.stage > 1 ? torch::cat({z_t, MakeZs(info_, zs_order_, requests)}, 1) : z_t;
     const torch::Tensor hidden =
         torch::cat({torch::stack(texts), uncond_.expand({n, uncond_.size(0), uncond_.size(1)})});
-    std::vector<torch::jit::IValue> inputs = {torch::cat({sample, sample}),
-                                              torch::tensor(t, torch::kInt64), hidden};
-    if (info_.stage > 1) inputs.emplace_back(torch::tensor(s, torch::kInt64));
+    // On the CPU in fp32 these are no-ops; on a GPU one host-to-device copy per forward.
+    const c10::Device device = placement_.device;
+    const c10::ScalarType dtype = placement_.dtype;
+    std::vector<torch::jit::IValue> inputs = {
+        torch::cat({sample, sample}).to(device, dtype),
+        torch::tensor(t, torch::kInt64).to(device), hidden.to(device, dtype)};
+    if (info_.stage > 1) inputs.emplace_back(torch::tensor(s, torch::kInt64).to(device));
 
     torch::Tensor out;
     try {
@@ -272,7 +277,7 @@ class TorchScriptStage : public CascadeStage {
         return absl::InternalError(
             absl::StrCat(unet_path_, ": forward returned ", result.tagKind(), ", not a tensor"));
       }
-      out = result.toTensor();
+      out = result.toTensor().to(torch::kCPU, torch::kFloat);
     } catch (const std::exception& e) {
       return absl::InternalError(absl::StrCat(unet_path_, ": forward failed: ", e.what()));
     }
@@ -300,6 +305,8 @@ class TorchScriptStage : public CascadeStage {
 
   const StageInfo info_;
   const double guidance_scale_;
+  const ZsOrder zs_order_;
+  const TorchPlacement placement_;
   const std::string unet_path_;  // for error messages
   std::mutex unet_mutex_;
   torch::jit::Module unet_;
@@ -320,7 +327,8 @@ absl::StatusOr<TorchScriptManifest> ReadTorchScriptManifest(const std::string& f
   if (!json.is_object()) return reader.Error("expected a JSON object");
   static const std::vector<std::string> kKeys = {
       "dtype",         "guidance_scale", "lower_resolution", "max_length", "model_id",
-      "num_timesteps", "resolution",     "schedule",         "stage",      "text_dim"};
+      "num_timesteps", "resolution",     "schedule",         "stage",      "text_dim",
+      "z_s_order",     "compute_dtype"};
   for (const auto& item : json.items()) {
     if (std::find(kKeys.begin(), kKeys.end(), item.key()) == kKeys.end()) {
       return reader.Error(
@@ -338,6 +346,15 @@ absl::StatusOr<TorchScriptManifest> ReadTorchScriptManifest(const std::string& f
   ASSIGN_OR_RETURN(m.text_dim, reader.Int("text_dim", 1, 1 << 16));
   ASSIGN_OR_RETURN(m.max_length, reader.Int("max_length", 2, 4096));
   ASSIGN_OR_RETURN(m.model_id, reader.String("model_id"));
+  // Optional: float32 (what a graph traced in float32 runs in) unless the folder says otherwise.
+  if (reader.Has("compute_dtype")) {
+    ASSIGN_OR_RETURN(m.compute_dtype, reader.String("compute_dtype", {"float32", "float16"}));
+  }
+  // Optional: IF's order unless the folder says otherwise.
+  if (reader.Has("z_s_order")) {
+    ASSIGN_OR_RETURN(m.z_s_order,
+                     reader.String("z_s_order", {"upsample_then_noise", "noise_then_upsample"}));
+  }
   if (m.stage == 1 && m.lower_resolution != 0) {
     return reader.Error(
         absl::StrCat("'lower_resolution' must be 0 for stage 1, got ", m.lower_resolution));
@@ -391,8 +408,25 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTorchScriptStage(const StageCo
     ASSIGN_OR_RETURN(const int threads, params.Int("num_threads", 0, 1, 1024));
     at::set_num_threads(threads);
   }
-  info.model_id =
-      absl::StrFormat("torchscript:%s guidance_scale=%g", manifest.model_id, guidance_scale);
+  ASSIGN_OR_RETURN(const ZsOrder zs_order, ParseZsOrder(manifest.z_s_order));
+  const c10::ScalarType compute = manifest.compute_dtype == "float16" ? torch::kHalf : torch::kFloat;
+  ASSIGN_OR_RETURN(const TorchPlacement placement,
+                   ReadTorchPlacement(config.params, "torchscript", compute));
+  // A traced graph keeps the casts it was traced with (diffusers casts the time embedding to the
+  // sample's dtype), so it runs in the dtype it was traced in and no other.
+  if (placement.dtype != compute) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        manifest_path, ": the UNet was traced to compute in ", manifest.compute_dtype,
+        " (manifest compute_dtype), not in ", placement.dtype == torch::kHalf ? "fp16" : "fp32",
+        compute == torch::kHalf
+            ? ": a float16 graph runs on a GPU only (dtype=fp16, device=cuda:N); for the CPU "
+              "export with --compute-dtype float32"
+            : ": for dtype=fp16 export with --compute-dtype float16 on a CUDA machine "
+              "(docs/torchscript-backend.md)"));
+  }
+  info.model_id = absl::StrFormat("torchscript:%s guidance_scale=%g %s", manifest.model_id,
+                                  guidance_scale, placement.Describe());
+  if (info.stage > 1) absl::StrAppend(&info.model_id, " z_s_order=", ZsOrderName(zs_order));
 
   TextEncoder::Options options;
   options.max_length = manifest.max_length;
@@ -403,9 +437,10 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTorchScriptStage(const StageCo
                                      (fs::path(*folder) / kTextEncoderFile).string(), options));
   ASSIGN_OR_RETURN(torch::Tensor uncond, text->Embed(""));
   const std::string unet_path = (fs::path(*folder) / kUNetFile).string();
-  ASSIGN_OR_RETURN(torch::jit::Module unet, LoadUNet(unet_path, manifest.stage));
-  return std::make_unique<TorchScriptStage>(std::move(info), guidance_scale, unet_path,
-                                            std::move(unet), std::move(text), std::move(uncond));
+  ASSIGN_OR_RETURN(torch::jit::Module unet, LoadUNet(unet_path, manifest.stage, placement));
+  return std::make_unique<TorchScriptStage>(std::move(info), guidance_scale, zs_order, placement,
+                                            unet_path, std::move(unet), std::move(text),
+                                            std::move(uncond));
 }
 
 void RegisterTorchScriptBackend() { RegisterStageBackend("torchscript", MakeTorchScriptStage); }

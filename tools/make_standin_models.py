@@ -8,8 +8,9 @@ reference folder that the C++ tests compare against:
 
   stage1/       IF-I stand-in: unet.pt (sample [B,3,64,64], timestep [B], encoder_hidden_states
                 [B,77,D]) -> [B,6,64,64], text_encoder.pt, tokenizer.model, manifest.json
-  stage2/       IF-II stand-in: unet.pt (sample [B,6,256,256] = concat(x_t, up(z_s)), timestep [B],
-                encoder_hidden_states [B,77,D], class_labels [B]) -> [B,6,256,256]
+  stage2/       IF-II stand-in: unet.pt (sample [B,6,256,256] = concat(x_t, z_s), timestep [B],
+                encoder_hidden_states [B,77,D], class_labels [B]) -> [B,6,256,256]; its manifest
+                has no z_s_order, so it gets IF's (upsample, then noise at 256^2)
   stage1_fp16/  stage1 with float16 weights (manifest dtype "float16")
   reference/    fixed requests, their renders (raw little-endian float32), the residuals Python
                 computes for them, token ids and text embeddings (see _write_reference)
@@ -361,7 +362,24 @@ def smooth_renders(batch, resolution, phase):
     return images.float()
 
 
-def residual(unet, encoder, sp, stage, images, t, seeds, guidance_scale, lower=None, s=None):
+def make_z_s(abar, lower, res, s, seeds, order):
+    """z_s at res x res from the renders `lower` in [0, 1], in the manifest's z_s_order."""
+    low = lower.shape[-1]
+    x_low = 2 * lower - 1
+    if order == "upsample_then_noise":
+        # DeepFloyd IF's: upsample the clean image, then fresh noise at res x res.
+        up = F.interpolate(x_low, size=(res, res), mode="bilinear", align_corners=True)
+        return torch.stack([add_noise(abar[s[b]], up[b],
+                                      fill_normal(seeds[b], NOISE_S, up[b].numel())
+                                      .view(3, res, res)) for b in range(len(seeds))])
+    z_s = torch.stack([add_noise(abar[s[b]], x_low[b],
+                                 fill_normal(seeds[b], NOISE_S, x_low[b].numel())
+                                 .view(3, low, low)) for b in range(len(seeds))])
+    return F.interpolate(z_s, size=(res, res), mode="bilinear", align_corners=False)
+
+
+def residual(unet, encoder, sp, stage, images, t, seeds, guidance_scale, lower=None, s=None,
+             order="upsample_then_noise"):
     """The backend's residual eps_hat - eps_t, computed from scratch."""
     abar = cosine_alphas_cumprod(NUM_TIMESTEPS)
     batch, _, res, _ = images.shape
@@ -372,13 +390,7 @@ def residual(unet, encoder, sp, stage, images, t, seeds, guidance_scale, lower=N
     inputs_t = torch.tensor(t + t, dtype=torch.int64)
     extra = []
     if stage == 2:
-        low = lower.shape[-1]
-        x_low = 2 * lower - 1
-        z_s = torch.stack([add_noise(abar[s[b]], x_low[b],
-                                     fill_normal(seeds[b], NOISE_S, x_low[b].numel())
-                                     .view(3, low, low)) for b in range(batch)])
-        up = F.interpolate(z_s, size=(res, res), mode="bilinear", align_corners=False)
-        sample = torch.cat([sample, up], dim=1)
+        sample = torch.cat([sample, make_z_s(abar, lower, res, s, seeds, order)], dim=1)
         extra = [torch.tensor(s + s, dtype=torch.int64)]
     text = encode_text(encoder, sp, PROMPT)
     uncond = encode_text(encoder, sp, "")
@@ -421,9 +433,11 @@ def _write_reference(out_dir, folders, sp):
     lower = F.avg_pool2d(images, 4)
     save_raw(os.path.join(ref, "stage2_images.f32"), images)
     save_raw(os.path.join(ref, "stage2_lower_images.f32"), lower)
-    r, _ = residual(unet, encoder, sp, 2, images, STAGE2_T, STAGE2_SEEDS, GUIDANCE_SCALE,
-                    lower, STAGE2_S)
-    save_raw(os.path.join(ref, "stage2_residual.f32"), r)
+    for order, name in (("upsample_then_noise", "stage2_residual.f32"),
+                        ("noise_then_upsample", "stage2_residual_noise_then_upsample.f32")):
+        r, _ = residual(unet, encoder, sp, 2, images, STAGE2_T, STAGE2_SEEDS, GUIDANCE_SCALE,
+                        lower, STAGE2_S, order)
+        save_raw(os.path.join(ref, name), r)
     lines += [f"stage2.t {' '.join(map(str, STAGE2_T))}",
               f"stage2.s {' '.join(map(str, STAGE2_S))}",
               f"stage2.seeds {' '.join(map(str, STAGE2_SEEDS))}"]

@@ -13,6 +13,7 @@
 #include "renderer/prior_dataset.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/tiny_unet.h"
+#include "scorer/torch_placement.h"
 #include "tests/support/scratch_dir.h"
 
 namespace pb {
@@ -247,6 +248,67 @@ TEST(TinyBackend, GuidanceIsTheAuthorsForm) {
       ASSERT_NEAR(r7[i], rc[i] + 7 * (rc[i] - ru[i]), 1e-4 * (1 + scale)) << "stage " << stage << " value " << i;
     }
   }
+}
+
+// A copy of the micro prior whose prior.json has `z_s_order` replaced by `line` ("" drops it).
+std::string PriorWithOrder(const test_support::ScratchDir& dir, const std::string& line) {
+  for (const char* f : {"stage1.pt", "stage2.pt"}) fs::copy(fs::path(MicroPrior()) / f, dir / f);
+  std::string json = ReadFile((fs::path(MicroPrior()) / "prior.json").string()).value();
+  const std::string key = "\"z_s_order\": \"noise_then_upsample\"";
+  const size_t at = json.find(key);
+  EXPECT_NE(at, std::string::npos) << "the trainer writes its order";
+  json.replace(at, key.size(), line.empty() ? "\"unrelated\": 0" : line);
+  dir.Write("prior.json", json);
+  return dir.path();
+}
+
+// prior.json says how stage 2 was given z_s; without the key the trained order, bit for bit.
+TEST(TinyBackend, ZsOrderComesFromPriorJson) {
+  RegisterTinyBackend();
+  EXPECT_EQ(ReadTinyPriorConfig(MicroPrior()).value().z_s_order, "noise_then_upsample");
+  const ScoreRequest request = Request(2, 2);
+  auto score = [&](const std::string& folder) {
+    auto stage = MakeStage(TinyConfig(2, folder));
+    EXPECT_TRUE(stage.ok()) << stage.status();
+    return stage.ok() ? (*stage)->Score(request).value().data : std::vector<float>();
+  };
+  const std::vector<float> trained = score(MicroPrior());
+  test_support::ScratchDir absent, if_order, bad;
+  EXPECT_EQ(score(PriorWithOrder(absent, "")), trained);
+  const std::vector<float> upsampled = score(PriorWithOrder(if_order, "\"z_s_order\": \"upsample_then_noise\""));
+  ASSERT_EQ(upsampled.size(), trained.size());
+  EXPECT_NE(upsampled, trained);
+  EXPECT_THAT(MakeStage(TinyConfig(2, if_order.path())).value()->info().model_id,
+              HasSubstr("z_s_order=upsample_then_noise"));
+  EXPECT_THAT(std::string(MakeStage(TinyConfig(2, PriorWithOrder(bad, "\"z_s_order\": \"sideways\""))).status().message()),
+              HasSubstr("prior.json: z_s_order must be"));
+  // The sampler follows it too.
+  PriorSampleOptions o;
+  o.steps = 2;
+  EXPECT_TRUE(SampleTinyPrior(if_order.path(), "a 3d render of a gray creature with yellow tail", 1, o).ok());
+}
+
+TEST(TinyBackend, DeviceAndDtypeParams) {
+  RegisterTinyBackend();
+  StageConfig cpu = TinyConfig(1, MicroPrior());
+  cpu.params = {{"weights", MicroPrior()}, {"device", "cpu"}, {"dtype", "fp32"}};
+  auto stage = MakeStage(cpu);
+  ASSERT_TRUE(stage.ok()) << stage.status();
+  EXPECT_THAT((*stage)->info().model_id, HasSubstr("device=cpu dtype=fp32"));
+  if (!LibTorchHasCuda()) {  // Debian's LibTorch
+    StageConfig gpu = TinyConfig(2, MicroPrior());
+    gpu.params["device"] = "cuda:0";
+    const absl::Status refused = MakeStage(gpu).status();
+    EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
+    EXPECT_THAT(std::string(refused.message()), HasSubstr("LibTorch built without CUDA"));
+    EXPECT_THAT(std::string(refused.message()), HasSubstr("docker build --target runtime-cuda"));
+  }
+  StageConfig half = TinyConfig(1, MicroPrior());
+  half.params["dtype"] = "fp16";
+  EXPECT_THAT(std::string(MakeStage(half).status().message()), HasSubstr("params.dtype=fp16 needs device=cuda:N"));
+  StageConfig odd = TinyConfig(1, MicroPrior());
+  odd.params["device"] = "tpu";
+  EXPECT_THAT(std::string(MakeStage(odd).status().message()), HasSubstr("expected cpu or cuda:N"));
 }
 
 TEST(TinySampler, GivesBothStagesInRangeAndRepeatsWithTheSeed) {

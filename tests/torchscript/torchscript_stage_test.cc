@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -17,6 +18,8 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "scorer/cascade_stage.h"
+#include "scorer/torch_placement.h"
+#include "tests/support/run_command.h"
 #include "tests/torchscript/torchscript_test_util.h"
 
 namespace pb {
@@ -59,6 +62,20 @@ class ScratchFolder {
  private:
   fs::path path_;
 };
+
+// The stand-in stage-2 manifest, as raw JSON values (no z_s_order: IF's default).
+Params StageTwoManifest() {
+  return {{"stage", "2"},
+          {"resolution", "256"},
+          {"lower_resolution", "64"},
+          {"schedule", "\"cosine\""},
+          {"num_timesteps", "1000"},
+          {"dtype", "\"float32\""},
+          {"guidance_scale", "20"},
+          {"text_dim", "32"},
+          {"max_length", "77"},
+          {"model_id", "\"standin-if-ii\""}};
+}
 
 // The stand-in stage-1 manifest, as raw JSON values.
 Params StageOneManifest() {
@@ -175,6 +192,127 @@ TEST_F(TorchScriptStageTest, StageTwoResidualsMatchPython) {
   ASSERT_NE(stage, nullptr);
   const std::vector<float> residual = Residual(*stage, ReferenceRequest(models_, 2));
   EXPECT_LE(MaxAbsDiff(residual, ReadFloats(models_, "stage2_residual.f32")), kTolerance);
+}
+
+// The key keeps the order the project used before IF's, bit for bit what Python computes for it.
+TEST_F(TorchScriptStageTest, NoiseThenUpsampleKeyKeepsTheLowResolutionNoise) {
+  const ScratchFolder folder(models_.stage2, "noise-first");
+  Params manifest = StageTwoManifest();
+  manifest["z_s_order"] = "\"noise_then_upsample\"";
+  folder.WriteManifest(manifest);
+  std::unique_ptr<CascadeStage> stage = Make(TorchScriptConfig(folder.path(), 2));
+  ASSERT_NE(stage, nullptr);
+  EXPECT_THAT(stage->info().model_id, HasSubstr("z_s_order=noise_then_upsample"));
+  const std::vector<float> residual = Residual(*stage, ReferenceRequest(models_, 2));
+  EXPECT_LE(MaxAbsDiff(residual,
+                       ReadFloats(models_, "stage2_residual_noise_then_upsample.f32")),
+            kTolerance);
+  // The two orders really feed the UNet different inputs.
+  EXPECT_GT(MaxAbsDiff(residual, ReadFloats(models_, "stage2_residual.f32")), 1e-2);
+  manifest["z_s_order"] = "\"noise_first\"";
+  folder.WriteManifest(manifest);
+  ExpectError(TorchScriptConfig(folder.path(), 2), absl::StatusCode::kInvalidArgument,
+              "'z_s_order' must be one of \"upsample_then_noise\", \"noise_then_upsample\"");
+}
+
+// An IF folder without the key gets IF's order, checked against tests/torchscript/
+// if_sr_reference.py: the stage-2 input exactly as diffusers' IFSuperResolutionPipeline makes it
+// (bilinear align_corners=True to 256^2, then DDPMScheduler.add_noise at noise_level s with
+// diffusers' float32 schedule), and the CSD residual with it.
+TEST_F(TorchScriptStageTest, StageTwoInputIsDiffusersIfSuperResolutionInput) {
+  const std::string root = fs::path(models_.stage2).parent_path().string();
+  const std::string out =
+      (fs::path(::testing::TempDir()) / absl::StrCat("if-sr-reference-", getpid())).string();
+  const std::string script = (fs::path(PB_SOURCE_DIR) / "tests/torchscript/if_sr_reference.py").string();
+  int status = -1;
+  const std::string output = test_support::RunCommand(
+      absl::StrCat("/usr/bin/python3 '", script, "' '", root, "' '", out, "'"), &status);
+  ASSERT_EQ(status, 0) << output;
+  StandinModels reference = models_;
+  reference.reference = out;
+
+  const ScoreRequest request = ReferenceRequest(models_, 2);
+  std::unique_ptr<CascadeStage> stage = Make(TorchScriptConfig(models_.stage2, 2));
+  ASSERT_NE(stage, nullptr);
+  EXPECT_THAT(stage->info().model_id, HasSubstr("z_s_order=upsample_then_noise"));
+  const std::vector<float> z_s = ZsOfRequest(stage->info(), ZsOrder::kUpsampleThenNoise, request);
+  const std::vector<float> python_z_s = ReadFloats(reference, "z_s.f32");
+  ASSERT_EQ(z_s.size(), size_t(2 * 3 * 256 * 256));
+  // Only the schedule's arithmetic differs: diffusers' abar is a float32 cumprod, ours double.
+  // At s = 20 sqrt(1 - abar) differs by 6.9e-7, times |eps_s| up to ~4.6: 3.2e-6 measured.
+  const double z_s_diff = MaxAbsDiff(z_s, python_z_s);
+  EXPECT_LE(z_s_diff, 1e-5);
+  const double residual_diff = MaxAbsDiff(Residual(*stage, request), ReadFloats(reference, "residual.f32"));
+  EXPECT_LE(residual_diff, kBatchTolerance);
+  std::printf("IF-II input vs diffusers' order: max |z_s diff| %.3g, max |residual diff| %.3g\n",
+              z_s_diff, residual_diff);
+  std::error_code error;
+  fs::remove_all(out, error);
+}
+
+// Why the order matters: IF's z_s carries noise of variance 1 - abar_s at every pixel, as the
+// noise-level embedding promises; noise drawn at 64^2 and upsampled 4x is blurred, its
+// neighbour differences far smaller.
+TEST_F(TorchScriptStageTest, IfOrderNoisesEveryFrequencyFully) {
+  std::unique_ptr<CascadeStage> stage = Make(TorchScriptConfig(models_.stage2, 2));
+  ASSERT_NE(stage, nullptr);
+  ScoreRequest request = ReferenceRequest(models_, 2);
+  for (float& v : request.lower_images.data) v = 0.5f;  // x_low = 0: z_s is pure scaled noise
+  request.s = {980, 980};
+  const double sigma2 = 1.0 - stage->info().schedule.alphas_cumprod[980];
+  auto neighbour_variance = [&](ZsOrder order) {
+    const std::vector<float> z = ZsOfRequest(stage->info(), order, request);
+    double sum = 0;
+    size_t count = 0;
+    for (size_t row = 0; row < z.size() / 256; ++row) {
+      for (size_t x = 0; x + 1 < 256; ++x, ++count) {
+        const double d = double(z[row * 256 + x + 1]) - z[row * 256 + x];
+        sum += d * d;
+      }
+    }
+    return sum / double(count);
+  };
+  const double if_order = neighbour_variance(ZsOrder::kUpsampleThenNoise);
+  const double noise_first = neighbour_variance(ZsOrder::kNoiseThenUpsample);
+  EXPECT_NEAR(if_order, 2 * sigma2, 0.02 * 2 * sigma2);  // independent pixels: 2 sigma^2
+  EXPECT_LT(noise_first, 0.25 * 2 * sigma2);
+}
+
+// Debian's LibTorch is CPU-only: a GPU is refused at stage creation, saying how to get one.
+TEST_F(TorchScriptStageTest, DeviceAndDtypeParams) {
+  std::unique_ptr<CascadeStage> cpu =
+      Make(TorchScriptConfig(models_.stage1, 1, {{"device", "cpu"}, {"dtype", "fp32"}}));
+  ASSERT_NE(cpu, nullptr);
+  EXPECT_THAT(cpu->info().model_id, HasSubstr("device=cpu dtype=fp32"));
+  EXPECT_LE(MaxAbsDiff(Residual(*cpu, ReferenceRequest(models_, 1)),
+                       ReadFloats(models_, "stage1_residual_g20.f32")),
+            kTolerance);
+  if (!LibTorchHasCuda()) {
+    for (const char* device : {"cuda:0", "cuda:3"}) {
+      ExpectError(TorchScriptConfig(models_.stage2, 2, {{"device", device}}),
+                  absl::StatusCode::kFailedPrecondition,
+                  absl::StrCat("params.device=", device,
+                               ": this paintbrush is linked against a LibTorch built without CUDA"));
+    }
+    ExpectError(TorchScriptConfig(models_.stage1, 1, {{"device", "cuda:0"}}),
+                absl::StatusCode::kFailedPrecondition, "docker build --target runtime-cuda");
+  }
+  for (const char* device : {"gpu", "cuda", "cuda:", "cuda:x", "cuda:01", "CPU"}) {
+    ExpectError(TorchScriptConfig(models_.stage1, 1, {{"device", device}}),
+                absl::StatusCode::kInvalidArgument, "params.device: expected cpu or cuda:N");
+  }
+  ExpectError(TorchScriptConfig(models_.stage1_fp16, 1, {{"dtype", "fp16"}}),
+              absl::StatusCode::kFailedPrecondition, "params.dtype=fp16 needs device=cuda:N");
+  ExpectError(TorchScriptConfig(models_.stage1, 1, {{"dtype", "bf16"}}),
+              absl::StatusCode::kInvalidArgument, "params.dtype: expected fp32 or fp16");
+  // A graph traced in float16 runs on a GPU only.
+  const ScratchFolder folder(models_.stage1_fp16, "compute-fp16");
+  Params manifest = StageOneManifest();
+  manifest["dtype"] = "\"float16\"";
+  manifest["compute_dtype"] = "\"float16\"";
+  folder.WriteManifest(manifest);
+  ExpectError(TorchScriptConfig(folder.path(), 1), absl::StatusCode::kFailedPrecondition,
+              "a float16 graph runs on a GPU only");
 }
 
 // CPU LibTorch has no half kernels: the fp16 weights run in float32.
