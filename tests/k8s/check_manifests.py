@@ -439,9 +439,16 @@ def shell_commands(script):
     return cleaned
 
 
+def runtime_stage(dockerfile):
+    """The text of the stage named `runtime` (the CPU image the manifests run), else the last."""
+    stages = re.split(r"(?im)^FROM\s", dockerfile)[1:] or [dockerfile]
+    named = [st for st in stages if re.match(r"(?i)\S+\s+AS\s+runtime\s*$", st.split("\n", 1)[0])]
+    return named[0] if named else stages[-1]
+
+
 def entrypoint(dockerfile):
-    """The final stage's ENTRYPOINT as a list (exec form), or []."""
-    stage = re.split(r"(?im)^FROM\s", dockerfile)[-1]
+    """The runtime stage's ENTRYPOINT as a list (exec form), or []."""
+    stage = runtime_stage(dockerfile)
     found = re.findall(r"(?im)^ENTRYPOINT\s+(\[.*\])\s*$", stage)
     return json.loads(found[-1]) if found else []
 
@@ -1218,7 +1225,7 @@ def dry_run(where, label, words, mounts, volumes, binary, problems):
 
 def check_dockerfile(dockerfile, binary_path, problems):
     """The runtime stage installs the package of every library the binary and shim need."""
-    stage = re.split(r"(?im)^FROM\s", dockerfile)[-1]
+    stage = runtime_stage(dockerfile)
     if not entrypoint(dockerfile) or os.path.basename(entrypoint(dockerfile)[-1]) != "paintbrush":
         problems.add("Dockerfile", "the runtime ENTRYPOINT does not end in paintbrush")
     if "libpb_sentencepiece_shim.so" not in stage:
@@ -1275,7 +1282,7 @@ def check_all(k8s_dir, dockerfile_path, binary, renderer, names=TREES):
     with open(dockerfile_path, encoding="utf-8") as fh:
         dockerfile = fh.read()
     image_entrypoint = entrypoint(dockerfile)
-    user = re.findall(r"(?im)^USER\s+(\d+)", re.split(r"(?im)^FROM\s", dockerfile)[-1])
+    user = re.findall(r"(?im)^USER\s+(\d+)", runtime_stage(dockerfile))
     uid = int(user[-1]) if user else None
     if uid is None:
         problems.add("Dockerfile", "the runtime stage sets no numeric USER")

@@ -1,6 +1,7 @@
 # Paintbrush with DeepFloyd IF scorers (the `torchscript` backend) on GPU nodes: the exported
-# model folders (tools/export_deepfloyd_if.py) on a read-only volume, one GPU per scorer pod,
-# startup probes long enough to load tens of GB of weights.
+# model folders (tools/export_deepfloyd_if.py --compute-dtype float16 --device cuda) on a read-only
+# volume, one GPU per scorer pod running the CUDA image with device=cuda:0, startup probes long
+# enough to load tens of GB of weights.
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
 namespace: paintbrush
@@ -8,6 +9,12 @@ resources:
   - namespace.yaml
   - models-volume.yaml
   - ../../base
+# The scorer pods run the CUDA image (docker build --target runtime-cuda -t paintbrush:0.1.0-cuda .);
+# the coordinator and renderers keep the CPU image.
+images:
+  - name: paintbrush-cuda
+    newName: paintbrush
+    newTag: 0.1.0-cuda
 configMapGenerator:
   - name: paintbrush-settings
     behavior: merge

@@ -1,4 +1,5 @@
-# What both IF stages share: the GPU taint, the model volume, slow start, slow drain.
+# What both IF stages share: the CUDA image, the GPU taint, the model volume, slow start, slow
+# drain.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -14,6 +15,9 @@ spec:
           effect: NoSchedule
       containers:
         - name: scorer
+          # The CUDA image (Dockerfile target runtime-cuda; kustomization.yaml maps the name).
+          # The CPU image would refuse device=cuda:0 at start: its Debian LibTorch has no CUDA.
+          image: paintbrush-cuda
           # Loading T5-XXL and a UNet from the volume takes minutes: up to 30 min here.
           startupProbe:
             grpc:

@@ -1,5 +1,5 @@
-# IF-II-L (256x256 over 64x64) with its T5-XXL encoder, held in float32
-# (docs/torchscript-backend.md).
+# IF-II-L (256x256 over 64x64): the UNet in float16 on one GPU, its T5-XXL encoder in float32 in host
+# memory (sizing: docs/torchscript-backend.md).
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -23,12 +23,16 @@ spec:
             - --max-queue=$(SCORER_MAX_QUEUE)
             - --drain-notice-ms=10000
             - --grace-seconds=60
+            # The UNet on the pod's GPU in float16 (a folder exported with --compute-dtype
+            # float16); T5-XXL stays on the CPU in float32.
+            - --param=device=cuda:0
+            - --param=dtype=fp16
           resources:
             requests:
               cpu: "4"
-              memory: 28Gi
+              memory: 24Gi
               nvidia.com/gpu: 1
             limits:
               cpu: "8"
-              memory: 40Gi
+              memory: 32Gi
               nvidia.com/gpu: 1
