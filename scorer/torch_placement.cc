@@ -18,8 +18,8 @@ constexpr char kNoCudaHelp[] =
     "this paintbrush is linked against a LibTorch built without CUDA (Debian's libtorch is "
     "CPU-only), so it cannot place a model on a GPU. Build the CUDA scorer image instead: "
     "`docker build --target runtime-cuda -t paintbrush:0.1.0-cuda .`, which compiles the scorer "
-    "against the CUDA LibTorch of an official PyTorch CUDA image (docs/kubernetes.md, \"The GPU "
-    "image\"); or run with device=cpu";
+    "against PyTorch's own CUDA LibTorch (docs/kubernetes.md, \"The GPU image\"); or run with "
+    "device=cpu";
 
 std::string DtypeName(c10::ScalarType dtype) { return dtype == c10::kHalf ? "fp16" : "fp32"; }
 

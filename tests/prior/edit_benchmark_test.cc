@@ -13,6 +13,7 @@
 #include "common/image_io.h"
 #include "common/rng.h"
 #include "renderer/prior_dataset.h"
+#include "scorer/torch_placement.h"
 #include "tests/support/run_command.h"
 #include "tests/support/scratch_dir.h"
 
@@ -193,6 +194,19 @@ TEST(BenchScores, TheSeenScoresLeaveOutWhatNoCameraSees) {
 
 std::string Paintbrush(const std::string& args, int* status) {
   return test_support::RunCommand(kBinary + " " + args + " 2>&1", status);
+}
+
+// The scorer refuses at start, before serving anything, a device this build cannot use.
+TEST(PriorCommands, ScorerRefusesACudaDeviceOnACpuOnlyLibTorch) {
+  if (LibTorchHasCuda()) GTEST_SKIP() << "this LibTorch has CUDA";
+  int status = -1;
+  std::string out = Paintbrush("scorer --backend tiny --stage 1 --port 0 --metrics-port -1 --param device=cuda:0", &status);
+  EXPECT_EQ(status, 1) << out;
+  EXPECT_THAT(out, HasSubstr("params.device=cuda:0: this paintbrush is linked against a LibTorch built without CUDA"));
+  EXPECT_THAT(out, HasSubstr("docker build --target runtime-cuda"));
+  out = Paintbrush("scorer --backend tiny --stage 2 --port 0 --metrics-port -1 --param dtype=fp16", &status);
+  EXPECT_EQ(status, 1) << out;
+  EXPECT_THAT(out, HasSubstr("params.dtype=fp16 needs device=cuda:N"));
 }
 
 TEST(PriorCommands, TrainPriorThenSamplePrior) {
