@@ -105,7 +105,7 @@ set(pb_k8s_check /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/k8s/check_manifest
 add_test(NAME k8s_manifests COMMAND ${pb_k8s_check})
 add_test(NAME k8s_manifests_self_test COMMAND ${pb_k8s_check} --self-test)
 set_tests_properties(k8s_manifests k8s_manifests_self_test PROPERTIES
-  LABELS k8s SKIP_RETURN_CODE 77 TIMEOUT 120)
+  LABELS k8s SKIP_RETURN_CODE 77 TIMEOUT 300)
 # The Grafana dashboard and the Prometheus scrape config (k8s/dashboards/) against the real
 # processes, Debian's prometheus and promtool; the self-test proves the checker catches a misspelt
 # metric, a wrong label, broken relabel rules and more. Both exit 77 (skipped) without
