@@ -36,7 +36,8 @@ target_link_libraries(pb_fuzz_codec PUBLIC pb_scorer pb_fuzz_proto)
 add_library(pb_fuzz_config STATIC
   ${PROJECT_SOURCE_DIR}/coordinator/edit_config.cc
   ${PROJECT_SOURCE_DIR}/coordinator/prompts.cc
-  ${PROJECT_SOURCE_DIR}/renderer/edit_memory.cc)
+  ${PROJECT_SOURCE_DIR}/renderer/edit_memory.cc
+  ${PROJECT_SOURCE_DIR}/renderer/hash_grid_layout.cc)
 target_link_libraries(pb_fuzz_config PUBLIC pb_common PRIVATE pb_structured_text)
 
 pb_fuzzer(obj pb_fuzz_support pb_geometry)
