@@ -32,6 +32,15 @@ bool EveryStageRemote(const EditConfig& config) {
                      [](const std::string& type) { return type == "grpc"; });
 }
 
+// Some stage is scored by one of the analytic mocks of scorer/mock_stages.h.
+bool ScoresWithMock(const EditConfig& config) {
+  auto mock = [](const std::string& type) {
+    return type == "mock" || type == "region" || type == "gaussian" || type == "zero";
+  };
+  if (config.stage_types.empty()) return mock(config.scorer);
+  return std::any_of(config.stage_types.begin(), config.stage_types.end(), mock);
+}
+
 }  // namespace
 
 int EditCommand(int argc, char** argv) {
@@ -77,13 +86,13 @@ int EditCommand(int argc, char** argv) {
         config.stage_addresses[i - 1] = args.Get(absl::StrCat("stage", i));
   } else {
     if (absl::Status st = BuildEditConfig(args, config); !st.ok()) return Fail(st, 2);
-    // A preset's own scorer is the analytic mock: say so, since it knows no words.
-    const bool mock = config.stage_types.empty() && (config.scorer == "mock" || config.scorer == "gaussian" ||
-                                                     config.scorer == "region" || config.scorer == "zero");
-    if (mock && !args.Has("scorer") && !args.Has("config") && !args.On("quiet"))
+    // The analytic mock knows no words: say so when the user did not ask for it by name.
+    if (ScoresWithMock(config) && !args.Has("scorer") && !args.Has("config"))
       std::fprintf(stderr,
-                   "NOTE: scorer %s, an analytic mock that ignores the prompt; for a prior that reads it: no "
-                   "--preset (the tiny prior, or DeepFloyd IF with --if-models DIR), --preset tiny, or --scorer\n",
+                   "NOTE: scorer %s, an analytic mock that ignores the prompt (no learned prior is loaded;\n"
+                   "      it pulls the top of the object towards the prompt's colour, to show the pipeline end\n"
+                   "      to end). For a prior that reads the prompt: no --preset (the tiny prior, or DeepFloyd\n"
+                   "      IF with --if-models DIR), --preset tiny, or --scorer.\n",
                    config.scorer.c_str());
   }
   if (absl::Status st = ValidateEditConfig(config); !st.ok()) return Fail(st, 2);
@@ -112,21 +121,12 @@ int EditCommand(int argc, char** argv) {
   if (out.empty()) out = resume;
   if (out.empty()) return Fail(absl::InvalidArgumentError("--out DIR is required"), 2);
 
-  const bool mock = config.scorer == "mock" || config.scorer == "region" ||
-                    config.scorer == "gaussian" || config.scorer == "zero";
   if (config.scorer == "grpc")
     for (size_t i = 0; i < config.stage_addresses.size(); ++i)
       std::fprintf(stderr, "stage %zu: remote scorers %s\n", i + 1,
                    config.stage_addresses[i].c_str());
   std::fprintf(stderr, "paintbrush edit: %s, %d steps, seed %llu -> %s\n", config.mesh.c_str(),
                config.steps, (unsigned long long)config.seed, out.c_str());
-  if (mock)
-    std::fprintf(stderr,
-                 "NOTE: scoring with the analytic MOCK scorer \"%s\" (no learned diffusion prior "
-                 "is loaded):\n"
-                 "      it pulls the top of the object towards the prompt's colour, to show the "
-                 "pipeline end to end.\n",
-                 config.scorer.c_str());
   RunOptions options;
   options.out_dir = out;
   options.progress_bar = !args.On("quiet");
