@@ -105,6 +105,9 @@ absl::StatusOr<CheckpointState> ParseCheckpointState(const std::string& text, co
   ASSIGN_OR_RETURN(const Json* stage, r.Get(*timings, "stage", "timings.stage"));
   if (!stage->is_array() || stage->empty() || stage->size() > 8)
     return r.Lost("timings.stage", "expected a list of 1 to 8 numbers, one per stage");
+  if (stage->size() != s.losses.size())
+    return r.Lost("timings.stage", absl::StrCat(stage->size(), " numbers, but losses has ", s.losses.size(),
+                                                " stages (one time per stage)"));
   for (size_t i = 0; i < stage->size(); ++i) {
     ASSIGN_OR_RETURN(const double v, r.Number((*stage)[i], absl::StrCat("timings.stage[", i, "]")));
     s.stage_seconds.push_back(v);

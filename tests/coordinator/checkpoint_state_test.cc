@@ -77,6 +77,8 @@ INSTANTIATE_TEST_SUITE_P(
         Corruption{"ModelAbsolute", [](Json& j) { j["model"] = "/etc/passwd"; }, "model"},
         Corruption{"TimingsMissing", [](Json& j) { j.erase("timings"); }, "timings"},
         Corruption{"StageTimingsNotAList", [](Json& j) { j["timings"]["stage"] = 1.0; }, "timings.stage"},
+        Corruption{"StageTimingsOfAnotherCount", [](Json& j) { j["timings"]["stage"] = Json::parse("[0.5]"); },
+                   "timings.stage: 1 numbers, but losses has 2 stages"},
         Corruption{"TimingNegative", [](Json& j) { j["timings"]["render"] = -3; }, "timings.render"},
         Corruption{"SnapshotRowsHuge", [](Json& j) { j["snapshot_rows"] = 100000000; }, "snapshot_rows"},
         Corruption{"ConfigNotAnObject", [](Json& j) { j["config"] = "steps: 3"; }, "config"},
