@@ -36,6 +36,11 @@ double ProgressBar::EtaSeconds() const {
   return elapsed / progressed * (total_ - done_);
 }
 
+void ProgressBar::AddResumed(int steps) {
+  start_ += steps;
+  done_ = std::min(done_ + steps, total_);
+}
+
 void ProgressBar::Update(int done, const std::string& status) {
   done_ = std::min(done, total_);
   if (!out_) return;

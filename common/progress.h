@@ -13,6 +13,8 @@ class ProgressBar {
   /// Draws to `out` (stderr by default). On a non-terminal it prints a line every ~5%.
   ProgressBar(std::string label, int total, int start = 0, std::FILE* out = stderr);
   void Update(int done, const std::string& status = "");
+  /// Counts `steps` done by an earlier run (a resume) as done but not in this run's rate.
+  void AddResumed(int steps);
   void Finish(const std::string& status = "");
   /// Seconds left at the current rate (negative when unknown).
   double EtaSeconds() const;

@@ -14,6 +14,7 @@
 #include <sstream>
 #include <thread>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/atomic_file.h"
@@ -138,6 +139,7 @@ absl::Status TrainStage(Shared& sh, int stage) {
   {
     std::lock_guard<std::mutex> lock(sh.mu);
     sh.done[stage - 1] = step;
+    if (sh.progress) sh.progress->AddResumed(step);
   }
   double running = 0;
   while (step < total) {
@@ -229,7 +231,13 @@ absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOp
   if (o.augment_max < 1 || o.augment_max > prior.num_timesteps)
     return absl::InvalidArgumentError(absl::StrCat("augment_max must be in [1, ", prior.num_timesteps, "]"));
   prior.augment_max = o.augment_max;
-  prior.command = o.command;
+  // A resume under other flags (e.g. fewer steps) keeps the first command in the record.
+  if (prior.command.empty()) {
+    prior.command = o.command;
+  } else if (!o.command.empty() && prior.command != o.command &&
+             !absl::EndsWith(prior.command, absl::StrCat("; resumed as: ", o.command))) {
+    prior.command = absl::StrCat(prior.command, "; resumed as: ", o.command);
+  }
   prior.seed = o.seed;
   prior.trained_steps = o.steps;
   prior.dataset_size = int(N);

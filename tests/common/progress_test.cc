@@ -66,6 +66,21 @@ TEST(ProgressBarTest, EtaIsUnknownBeforeProgressAndPositiveAfter) {
   std::fclose(out);
 }
 
+// A trainer learns its resumed step only after the bar exists: those steps are not this run's rate.
+TEST(ProgressBarTest, ResumedStepsCountAsDoneButNotInTheRate) {
+  std::FILE* out = std::tmpfile();
+  ASSERT_NE(out, nullptr);
+  ProgressBar bar("train", 1000, 0, out);
+  bar.AddResumed(900);
+  bar.Update(900);  // nothing done yet by this run
+  EXPECT_LT(bar.EtaSeconds(), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  bar.Update(950);
+  // 50 steps in >= 20 ms, 50 left: about as long again, not 900/950 of that.
+  EXPECT_GE(bar.EtaSeconds(), 0.015);
+  std::fclose(out);
+}
+
 TEST(ProgressBarTest, NonTerminalOutputPrintsBoundedPlainLines) {
   std::FILE* out = std::tmpfile();
   ASSERT_NE(out, nullptr);

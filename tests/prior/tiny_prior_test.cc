@@ -119,10 +119,15 @@ TEST(TinyPriorTraining, WritesTheFolderAndAnInterruptedRunResumesToTheSameWeight
 
   test_support::ScratchDir dir;
   std::atomic<int> asked{0};
-  const absl::Status stopped = TrainTinyPrior(Training(), MicroOptions(dir.path()), [&] { return ++asked > 7; });
+  PriorTrainingOptions first = MicroOptions(dir.path()), again = MicroOptions(dir.path());
+  first.command = "train-prior --first";
+  again.command = "train-prior --again";
+  const absl::Status stopped = TrainTinyPrior(Training(), first, [&] { return ++asked > 7; });
   ASSERT_EQ(stopped.code(), absl::StatusCode::kCancelled) << stopped;
   EXPECT_THAT(std::string(stopped.message()), HasSubstr("resumes"));
-  ASSERT_TRUE(TrainTinyPrior(Training(), MicroOptions(dir.path())).ok());
+  ASSERT_TRUE(TrainTinyPrior(Training(), again).ok());
+  // The record keeps the command that started the run and the one that finished it.
+  EXPECT_EQ(ReadTinyPriorConfig(dir.path()).value().command, "train-prior --first; resumed as: train-prior --again");
   for (int stage : {1, 2}) {
     const auto a = Weights(straight, stage), b = Weights(dir.path(), stage);
     ASSERT_EQ(a.size(), b.size());
