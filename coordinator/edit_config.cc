@@ -369,9 +369,9 @@ absl::Status ApplyPreset(const std::string& name, EditConfig& c) {
     RETURN_IF_ERROR(ApplyPreset("fast", c));
     c.scorer = "tiny";
     c.stage_resolutions = {16, 64};
-    // Chosen on validation tasks apart from bench-edits (docs/benchmark.md), as 100 in the form
-    // eps_u + g (eps_c - eps_u): 99 in the authors' form every backend uses.
-    c.guidance_scale = 99;
+    // Chosen on validation tasks apart from bench-edits (bench/validation_tasks.json) for the
+    // committed v2 prior: 30 localized better than 99 on every task tried (docs/tiny-prior.md).
+    c.guidance_scale = 30;
     // Its stage 2 learned to read the low-resolution image noised at s < 400 (prior.json augment_max).
     c.distillation.s_max = 380;
     // lambda_2 ramps 0 -> 0.2, not the paper's 0.8: a 64^2 stage-2 gradient reaches each surface

@@ -142,6 +142,7 @@ absl::Status TrainStage(Shared& sh, int stage) {
     if (sh.progress) sh.progress->AddResumed(step);
   }
   double running = 0;
+  bool first = true;  // a resumed run's running loss starts from its own first step, not from 0
   while (step < total) {
     if (sh.stop || (*sh.should_stop && (*sh.should_stop)())) {
       sh.stop = true;
@@ -183,7 +184,8 @@ absl::Status TrainStage(Shared& sh, int stage) {
       for (size_t i = 0; i < e.size(); ++i) e[i].mul_(d).add_(p[i].detach(), 1 - d);
     }
     const double l = loss.item<double>();
-    running = step == 1 ? l : 0.98 * running + 0.02 * l;
+    running = first ? l : 0.98 * running + 0.02 * l;
+    first = false;
     if (step % o.checkpoint_every == 0 || step == total) {
       RETURN_IF_ERROR(SaveTrainState(ckpt, net, ema, opt, step));
       // The EMA weights so far, so sample-prior can look at a run in progress.

@@ -27,7 +27,7 @@ class TinyCluster : public ::testing::Test {
     for (const char* stage : {"1", "2"})
       scorers_.push_back(new test_support::ChildProcess({"scorer", "--backend", "tiny", "--stage", stage, "--host",
                                                          "127.0.0.1", "--port", "0", "--metrics-port", "-1", "--param",
-                                                         "num_threads=1", "--param", "guidance_scale=99"}));
+                                                         "num_threads=1", "--param", "guidance_scale=30"}));
     for (auto* s : scorers_)
       listening_.push_back(s->AwaitListening(absl::Seconds(60)) ? "" : "not listening: " + s->listening_line());
   }

@@ -35,7 +35,7 @@ int BenchEditsCommand(int argc, char** argv) {
       .Value("seeds", "LIST", "comma-separated seeds; every (task, method) runs once per seed", "0,1,2")
       .Value("prior", "NAME", "tiny (the committed prior) or oracle (the pipeline's ceiling: a prior that knows each task's ground truth)", "tiny")
       .Value("weights", "DIR", "tiny prior folder", DefaultTinyPriorFolder())
-      .Value("guidance", "G", "classifier-free guidance scale (default: the prior's)")
+      .Value("guidance", "G", "classifier-free guidance scale (default: preset tiny's, 30)")
       .Value("jobs", "N", "edits run side by side (each with --threads threads)", "1")
       .Value("threads", "N", "CPU threads per edit (0 = all cores; default 1 with --jobs > 1)")
       .Switch("no-outputs", "keep only the tables (no per-edit folders)")
