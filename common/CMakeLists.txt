@@ -35,6 +35,10 @@ endif()
 set_source_files_properties(metrics_endpoint.cc PROPERTIES COMPILE_DEFINITIONS
   "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_git_sha}\"")
 
+# ImageBatch <-> the wire Tensor, for every service and client that sends images.
+add_library(pb_tensor_codec STATIC tensor_codec.cc)
+target_link_libraries(pb_tensor_codec PUBLIC pb_common pb_proto PRIVATE absl::strings)
+
 # The bounded JSON/YAML parsers every outside document goes through (configs, state files,
 # task lists).
 add_library(pb_structured_text STATIC structured_text.cc)

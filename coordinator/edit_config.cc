@@ -440,6 +440,19 @@ ModelConfig ModelConfigFor(const EditConfig& config, std::vector<int> stage_reso
   return model;
 }
 
+absl::StatusOr<ModelSpec> DecodeModelSpec(const std::string& text, const std::string& source) {
+  EditConfig config;
+  RETURN_IF_ERROR(MergeEditConfig(text, source, config));
+  if (absl::Status valid = ValidateEditConfig(config); !valid.ok())
+    return absl::InvalidArgumentError(absl::StrCat(source, ": ", valid.message()));
+  ModelSpec spec;
+  spec.mesh = config.mesh;
+  spec.mesh_limits = config.mesh_limits;
+  spec.model = ModelConfigFor(config, config.stage_resolutions);
+  spec.views = config.views;
+  return spec;
+}
+
 absl::Status CheckEditMemory(const EditConfig& config, int64_t budget_bytes, const std::string& budget_name) {
   // The process itself (torch, gRPC, the mesh) comes on top of the edit's own estimate.
   constexpr int64_t kProcessBytes = int64_t(512) << 20;

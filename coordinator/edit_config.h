@@ -14,6 +14,7 @@
 #include "coordinator/score_distillation.h"
 #include "renderer/camera.h"
 #include "renderer/edit_model.h"
+#include "renderer/model_spec.h"
 
 namespace pb {
 
@@ -41,7 +42,7 @@ inline constexpr Range kTextureResolution{8, 8192};
 inline constexpr Range kSupersample{1, 8};
 inline constexpr Range kGutterTexels{0, 64};
 inline constexpr Range kThreads{0, 256};  // 0 = every core
-inline constexpr Range kStageResolution{4, 4096};
+inline constexpr Range kStageResolution{kMinStageResolution, kMaxStageResolution};
 inline constexpr Range kMaxFaces{1, 50'000'000};
 inline constexpr Range kMaxFileBytes{1, int64_t(4) << 30};
 }  // namespace config_range
@@ -103,6 +104,10 @@ absl::Status LoadEditConfigFile(const std::string& path, EditConfig& config);
 /// resolutions (reported by the scorers), and the texture masking its composition needs. One
 /// place, so the in-process loop and the renderer service build the same model.
 ModelConfig ModelConfigFor(const EditConfig& config, std::vector<int> stage_resolutions);
+
+/// The renderer's part of a config document (a renderer's ModelSpecDecoder): merged over the
+/// defaults and validated as a whole; errors name `source`.
+absl::StatusOr<ModelSpec> DecodeModelSpec(const std::string& text, const std::string& source);
 
 /// The memory the edit's fields and renders need (EstimateEditBytes) against `budget_bytes`:
 /// ResourceExhausted with the estimate, the budget and `budget_name` (what sets it) when it

@@ -3,6 +3,7 @@
 # #include "paintbrush/v1/scorer.grpc.pb.h". (APPEND_PATH would flatten them to "scorer.pb.h";
 # protoc's include root is this folder instead, build-stack.md pitfall 3.)
 add_library(pb_proto STATIC
+  paintbrush/v1/tensor.proto
   paintbrush/v1/scorer.proto
   paintbrush/v1/renderer.proto
   paintbrush/v1/coordinator.proto

@@ -48,12 +48,13 @@ add_library(pb_model STATIC
 target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR)
 
 # The renderer as a gRPC service holding several edits, and its client (no torch in either:
-# the model comes in through edit_model.h).
+# the model comes in through edit_model.h). Only common/ and proto/ below it: the config's
+# schema comes in as a ModelSpecDecoder.
 add_library(pb_renderer_service STATIC
   renderer_service.cc
   renderer_requests.cc
   renderer_metrics.cc
   renderer_client.cc
 )
-target_link_libraries(pb_renderer_service PUBLIC pb_model pb_coordinator pb_scorer_service pb_proto
+target_link_libraries(pb_renderer_service PUBLIC pb_model pb_proto pb_tensor_codec pb_grpc_security
   gRPC::grpc++ PRIVATE pb_metrics prometheus-cpp::core)

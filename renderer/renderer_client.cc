@@ -7,8 +7,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "absl/strings/strip.h"
+#include "common/tensor_codec.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
-#include "scorer/tensor_codec.h"
 
 namespace pb {
 namespace {

@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "scorer/tensor_codec.h"
+#include "common/tensor_codec.h"
 
 namespace pb {
 namespace {

@@ -24,12 +24,12 @@
 #include "common/atomic_file.h"
 #include "common/call_gate.h"
 #include "common/exception_guard.h"
+#include "common/tensor_codec.h"
 #include "common/undecodable_request.h"
-#include "coordinator/edit_config.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
 #include "renderer/edit_model.h"
+#include "renderer/model_spec.h"
 #include "renderer/renderer_requests.h"
-#include "scorer/tensor_codec.h"
 
 namespace pb {
 namespace {
@@ -75,8 +75,8 @@ class TempDir {
   std::string path_;
 };
 
-absl::StatusOr<Mesh> LoadRequestMesh(const v1::OpenRequest& request, const EditConfig& config) {
-  if (request.mesh().empty()) return LoadMesh(config.mesh, config.mesh_limits);
+absl::StatusOr<Mesh> LoadRequestMesh(const v1::OpenRequest& request, const ModelSpec& spec) {
+  if (request.mesh().empty()) return LoadMesh(spec.mesh, spec.mesh_limits);
   std::string extension = fs::path(request.mesh_name()).extension().string();
   std::transform(extension.begin(), extension.end(), extension.begin(),
                  [](unsigned char c) { return char(std::tolower(c)); });
@@ -88,7 +88,7 @@ absl::StatusOr<Mesh> LoadRequestMesh(const v1::OpenRequest& request, const EditC
   ASSIGN_OR_RETURN(TempDir dir, TempDir::Create());
   const std::string path = (fs::path(dir.path()) / ("mesh" + extension)).string();
   RETURN_IF_ERROR(WriteFileAtomic(path, request.mesh()));
-  LoadOptions options = config.mesh_limits;
+  LoadOptions options = spec.mesh_limits;
   options.self_contained = true;
   absl::StatusOr<Mesh> mesh = LoadMesh(path, options);
   // Messages name the client's file, not this host's copy.
@@ -212,7 +212,8 @@ struct Edit {
 
 class RendererService final : public v1::Renderer::Service {
  public:
-  RendererService(int64_t budget, ServerState* state) : budget_(budget), state_(state) {}
+  RendererService(int64_t budget, ModelSpecDecoder decode, ServerState* state)
+      : budget_(budget), decode_(std::move(decode)), state_(state) {}
 
   int num_edits() const {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -319,23 +320,20 @@ class RendererService final : public v1::Renderer::Service {
 
   absl::Status DoOpen(const v1::OpenRequest& request, v1::OpenResponse* response) {
     if (request.edit_id().empty()) return absl::InvalidArgumentError("edit_id: empty");
-    EditConfig config;
-    RETURN_IF_ERROR(MergeEditConfig(request.model_config_json(), "model_config_json", config));
-    if (absl::Status valid = ValidateEditConfig(config); !valid.ok())
-      return absl::InvalidArgumentError(absl::StrCat("model_config_json: ", valid.message()));
+    ASSIGN_OR_RETURN(ModelSpec spec, decode_(request.model_config_json(), "model_config_json"));
     std::vector<int> resolutions(request.stage_resolutions().begin(),
                                  request.stage_resolutions().end());
     for (size_t i = 0; i < resolutions.size(); ++i)
-      if (resolutions[i] < config_range::kStageResolution.lo || resolutions[i] > config_range::kStageResolution.hi)
+      if (resolutions[i] < kMinStageResolution || resolutions[i] > kMaxStageResolution)
         return absl::InvalidArgumentError(absl::StrCat("stage_resolutions[", i, "]: must be in [",
-                                                       config_range::kStageResolution.lo, ", ",
-                                                       config_range::kStageResolution.hi, "], got ", resolutions[i]));
-    if (resolutions.empty()) resolutions = config.stage_resolutions;
-    if (resolutions.empty()) {
+                                                       kMinStageResolution, ", ",
+                                                       kMaxStageResolution, "], got ", resolutions[i]));
+    if (!resolutions.empty()) spec.model.stage_resolutions = std::move(resolutions);
+    if (spec.model.stage_resolutions.empty()) {
       return absl::InvalidArgumentError("stage_resolutions: at least one stage");
     }
-    const ModelConfig model = ModelConfigFor(config, std::move(resolutions));
-    const int64_t estimate = EstimateEditBytes(model, config.views);
+    const ModelConfig& model = spec.model;
+    const int64_t estimate = EstimateEditBytes(model, spec.views);
 
     // Reserve the id and the memory first, so concurrent Opens cannot both pass the checks;
     // the edit stays locked (and unusable) until its model exists. A replaced edit's memory
@@ -372,7 +370,7 @@ class RendererService final : public v1::Renderer::Service {
     }
     if (replaced != nullptr) FreeModel(*replaced);
     // Guarded here too, so a throw cannot leave the reservation above behind.
-    absl::Status created = GuardExceptions("Open", [&] { return CreateModel(request, config, model, *edit); });
+    absl::Status created = GuardExceptions("Open", [&] { return CreateModel(request, spec, *edit); });
     if (!created.ok()) {
       std::lock_guard<std::mutex> lock(mutex_);
       auto it = edits_.find(request.edit_id());
@@ -397,11 +395,11 @@ class RendererService final : public v1::Renderer::Service {
     return absl::OkStatus();
   }
 
-  static absl::Status CreateModel(const v1::OpenRequest& request, const EditConfig& config,
-                                  const ModelConfig& model_config, Edit& edit) {
-    ASSIGN_OR_RETURN(Mesh mesh, LoadRequestMesh(request, config));
+  static absl::Status CreateModel(const v1::OpenRequest& request, const ModelSpec& spec,
+                                  Edit& edit) {
+    ASSIGN_OR_RETURN(Mesh mesh, LoadRequestMesh(request, spec));
     ASSIGN_OR_RETURN(std::unique_ptr<EditModel> model,
-                     EditModel::Create(std::move(mesh), model_config));
+                     EditModel::Create(std::move(mesh), spec.model));
     if (!request.checkpoint().empty()) {
       absl::Status loaded = model->LoadCheckpoint(request.checkpoint());
       if (!loaded.ok()) {
@@ -487,6 +485,7 @@ class RendererService final : public v1::Renderer::Service {
   }
 
   const int64_t budget_;
+  const ModelSpecDecoder decode_;
   ServerState* const state_;
   mutable std::mutex mutex_;  // guards edits_ and used_
   std::map<std::string, std::shared_ptr<Edit>> edits_;
@@ -521,12 +520,16 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
     return absl::InvalidArgumentError(
         absl::StrCat("memory_budget_bytes: expected > 0, got ", options.memory_budget_bytes));
   }
+  if (!options.decode_model_spec) {
+    return absl::InvalidArgumentError("decode_model_spec: the config decoder is not set");
+  }
   ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials,
                    ServerCredentials(options.tls));
   impl_->options = options;
   impl_->state = std::make_unique<ServerState>(options.memory_budget_bytes, options.compute_slots);
   impl_->service =
-      std::make_unique<RendererService>(options.memory_budget_bytes, impl_->state.get());
+      std::make_unique<RendererService>(options.memory_budget_bytes, options.decode_model_spec,
+                                        impl_->state.get());
   if (!options.metrics_address.empty()) {
     ASSIGN_OR_RETURN(impl_->metrics_port, impl_->state->metrics.Expose(options.metrics_address));
   }

@@ -11,6 +11,7 @@
 #include "absl/time/time.h"
 #include "common/grpc_security.h"
 #include "common/status.h"
+#include "renderer/model_spec.h"
 #include "renderer/renderer_metrics.h"
 
 namespace pb {
@@ -31,6 +32,8 @@ struct RendererServerOptions {
   /// Certificate and key of the listener (empty: plaintext); with ca_file and
   /// require_client_cert, only clients with a certificate from that CA get in (mutual TLS).
   TlsOptions tls;
+  /// Reads OpenRequest.model_config_json (the edit config's schema: DecodeModelSpec); required.
+  ModelSpecDecoder decode_model_spec;
 };
 
 class RendererServer {

@@ -30,13 +30,13 @@ add_dependencies(pb_scorer_torch pb_sentencepiece_shim)
 
 # The scorer as a gRPC service and its client (no torch: backends come in through MakeStage).
 add_library(pb_scorer_service STATIC
-  tensor_codec.cc
+  score_request_codec.cc
   dynamic_batcher.cc
   scorer_service.cc
   scorer_metrics.cc
   scorer_client.cc
 )
-target_link_libraries(pb_scorer_service PUBLIC pb_scorer pb_proto pb_grpc_security gRPC::grpc++
+target_link_libraries(pb_scorer_service PUBLIC pb_scorer pb_proto pb_tensor_codec pb_grpc_security gRPC::grpc++
   pb_metrics prometheus-cpp::core absl::synchronization absl::time)
 
 # The project's own cascaded prior (type "tiny"): networks, backend, trainer, sampler. Its

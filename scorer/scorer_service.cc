@@ -11,8 +11,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
+#include "common/tensor_codec.h"
 #include "paintbrush/v1/scorer.grpc.pb.h"
-#include "scorer/tensor_codec.h"
+#include "scorer/score_request_codec.h"
 
 namespace pb {
 namespace {

@@ -43,8 +43,9 @@ pb_test_suite(torchscript_tests torchscript pb_scorer_torch pb_torch_placement t
 pb_test_suite(model_tests model pb_model torch)
 pb_test_suite(coordinator_tests coordinator pb_coordinator torch nlohmann_json::nlohmann_json)
 pb_test_suite(job_store_tests job_store pb_job_store)
-# The renderer service over loopback, against an in-process EditModel.
-pb_test_suite(renderer_service_tests renderer_service pb_renderer_service pb_thread_stack_fix
+# The renderer service over loopback, against an in-process EditModel (the config's schema
+# from pb_coordinator).
+pb_test_suite(renderer_service_tests renderer_service pb_renderer_service pb_coordinator pb_thread_stack_fix
   pb_test_support_grpc)
 if(TARGET renderer_service_tests)
   add_dependencies(renderer_service_tests paintbrush)

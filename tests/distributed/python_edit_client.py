@@ -29,7 +29,7 @@ def main():
 
     with tempfile.TemporaryDirectory() as generated:
         subprocess.run(["protoc", f"--python_out={generated}", f"-I{args.proto_root}",
-                        "paintbrush/v1/scorer.proto", "paintbrush/v1/renderer.proto",
+                        "paintbrush/v1/tensor.proto", "paintbrush/v1/scorer.proto", "paintbrush/v1/renderer.proto",
                         "paintbrush/v1/coordinator.proto"], check=True)
         sys.path.insert(0, generated)
         from paintbrush.v1 import coordinator_pb2 as pb  # pylint: disable=import-outside-toplevel

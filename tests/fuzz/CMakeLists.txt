@@ -14,7 +14,7 @@ target_include_directories(pb_fuzz_support PUBLIC ${PROJECT_SOURCE_DIR})
 
 # The messages alone (pb_proto also compiles the gRPC stubs). protobuf_generate would place
 # the outputs of protos outside this folder wrongly, hence protoc by hand.
-set(pb_fuzz_protos paintbrush/v1/scorer.proto paintbrush/v1/renderer.proto)
+set(pb_fuzz_protos paintbrush/v1/tensor.proto paintbrush/v1/scorer.proto paintbrush/v1/renderer.proto)
 set(pb_fuzz_proto_sources)
 set(pb_fuzz_proto_files)
 foreach(proto ${pb_fuzz_protos})
@@ -30,7 +30,8 @@ target_link_libraries(pb_fuzz_proto PUBLIC protobuf::libprotobuf)
 target_include_directories(pb_fuzz_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
 target_compile_options(pb_fuzz_proto PRIVATE -w)
 
-add_library(pb_fuzz_codec STATIC ${PROJECT_SOURCE_DIR}/scorer/tensor_codec.cc)
+add_library(pb_fuzz_codec STATIC ${PROJECT_SOURCE_DIR}/common/tensor_codec.cc
+  ${PROJECT_SOURCE_DIR}/scorer/score_request_codec.cc)
 target_link_libraries(pb_fuzz_codec PUBLIC pb_scorer pb_fuzz_proto)
 
 add_library(pb_fuzz_config STATIC

@@ -82,6 +82,7 @@ def proto_modules():
     out = tempfile.mkdtemp()
     proto = os.path.join(ROOT, "proto")
     subprocess.run(["protoc", "-I" + proto, "--python_out=" + out,
+                    os.path.join(proto, "paintbrush/v1/tensor.proto"),
                     os.path.join(proto, "paintbrush/v1/scorer.proto"),
                     os.path.join(proto, "paintbrush/v1/renderer.proto")], check=True)
     sys.path.insert(0, out)

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "scorer/cascade_stage.h"
-#include "scorer/tensor_codec.h"
+#include "scorer/score_request_codec.h"
 #include "tests/fuzz/fuzz_support.h"
 
 namespace {

@@ -29,6 +29,7 @@ class RendererDrainTest : public ::testing::Test {
  protected:
   void SetUp() override {
     RendererServerOptions options;
+    options.decode_model_spec = DecodeModelSpec;
     options.drain_grace = kLongGrace;
     absl::StatusOr<int> port = server_.Start("127.0.0.1:0", options);
     ASSERT_TRUE(port.ok()) << port.status();

@@ -44,6 +44,7 @@ class RendererMetricsTest : public ::testing::Test {
  protected:
   void SetUp() override {
     RendererServerOptions options;
+    options.decode_model_spec = DecodeModelSpec;
     options.memory_budget_bytes = kBudget;
     options.drain_grace = absl::Milliseconds(200);
     options.metrics_address = "127.0.0.1:0";
@@ -166,6 +167,7 @@ TEST(RendererMetricsNamesTest, MethodNamesRoundTripAndOtherServicesAreNotMethods
 TEST(RendererMetricsEndpointTest, NoneWithoutAnAddressButTheValuesAreKept) {
   RendererServer server;
   RendererServerOptions options;
+  options.decode_model_spec = DecodeModelSpec;
   options.memory_budget_bytes = kBudget;
   ASSERT_TRUE(server.Start("127.0.0.1:0", options).ok());
   EXPECT_EQ(server.metrics_port(), 0);

@@ -65,6 +65,7 @@ class RendererServiceTest : public ::testing::Test {
 
   std::string StartServer(RendererServer& server, int64_t budget = int64_t(1) << 32) {
     RendererServerOptions options;
+    options.decode_model_spec = DecodeModelSpec;
     options.memory_budget_bytes = budget;
     options.drain_grace = absl::Milliseconds(200);
     absl::StatusOr<int> port = server.Start("127.0.0.1:0", options);

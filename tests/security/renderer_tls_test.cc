@@ -43,6 +43,7 @@ class RendererTlsTest : public ::testing::Test {
  protected:
   void SetUp() override {
     RendererServerOptions options;
+    options.decode_model_spec = DecodeModelSpec;
     options.tls = Certificates().Server(/*mutual=*/true);
     options.drain_grace = absl::ZeroDuration();
     absl::StatusOr<int> port = server_.Start("127.0.0.1:0", options);

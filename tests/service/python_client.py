@@ -106,7 +106,7 @@ def main():
 
     with tempfile.TemporaryDirectory() as generated:
         subprocess.run(["protoc", f"--python_out={generated}", f"-I{args.proto_root}",
-                        "paintbrush/v1/scorer.proto"], check=True)
+                        "paintbrush/v1/tensor.proto", "paintbrush/v1/scorer.proto"], check=True)
         sys.path.insert(0, generated)
         from paintbrush.v1 import scorer_pb2  # pylint: disable=import-outside-toplevel
 

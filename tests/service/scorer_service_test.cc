@@ -15,7 +15,7 @@
 #include "gtest/gtest.h"
 #include "paintbrush/v1/scorer.grpc.pb.h"
 #include "scorer/scorer_client.h"
-#include "scorer/tensor_codec.h"
+#include "scorer/score_request_codec.h"
 #include "tests/service/service_test_util.h"
 #include "tests/support/health_check.h"
 #include "tests/support/prometheus_text.h"

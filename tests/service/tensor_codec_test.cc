@@ -1,4 +1,5 @@
-#include "scorer/tensor_codec.h"
+#include "common/tensor_codec.h"
+#include "scorer/score_request_codec.h"
 
 #include <cmath>
 #include <cstring>

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "coordinator/edit_config.h"
 #include "renderer/renderer_service.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
@@ -68,6 +69,7 @@ int RendererCommand(int argc, char** argv) {
     return 0;
   }
   RendererServerOptions options;
+  options.decode_model_spec = DecodeModelSpec;
   int port = 0, metrics_port = 0;
   if (absl::Status st = ReadFlags(args, options, port, metrics_port); !st.ok()) {
     return Fail(2, st);

@@ -1,7 +1,7 @@
 /** @file tensor_codec.h
- *  @brief Conversions between the in-process scorer types (ImageBatch, ScoreRequest) and the
- *  wire messages of proto/paintbrush/v1/scorer.proto: shape + dtype + raw little-endian bytes,
- *  float32 or float16 (IEEE binary16, round to nearest even). */
+ *  @brief ImageBatch to and from the wire Tensor of proto/paintbrush/v1/tensor.proto (every
+ *  service's images): shape + dtype + raw little-endian bytes, float32 or float16 (IEEE
+ *  binary16, round to nearest even). */
 #pragma once
 
 #include <cstdint>
@@ -9,8 +9,7 @@
 #include "absl/strings/string_view.h"
 #include "common/image.h"
 #include "common/status.h"
-#include "paintbrush/v1/scorer.pb.h"
-#include "scorer/cascade_stage.h"
+#include "paintbrush/v1/tensor.pb.h"
 
 namespace pb {
 
@@ -29,13 +28,5 @@ absl::Status EncodeTensor(const ImageBatch& images, paintbrush::v1::DType dtype,
 /// ranks, non-positive dimensions, unknown dtypes and a byte count that does not match the shape.
 absl::StatusOr<ImageBatch> DecodeTensor(const paintbrush::v1::Tensor& tensor,
                                         absl::string_view field);
-
-/// Wire form of `request`; the images travel as `image_dtype`.
-absl::Status EncodeScoreRequest(const ScoreRequest& request, paintbrush::v1::DType image_dtype,
-                                paintbrush::v1::ScoreRequest* message);
-
-/// In-process form of `message`. Only the encoding is checked here; shapes against a stage,
-/// pixel values and timesteps are ValidateScoreRequest's job.
-absl::StatusOr<ScoreRequest> DecodeScoreRequest(const paintbrush::v1::ScoreRequest& message);
 
 }  // namespace pb
