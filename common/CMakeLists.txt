@@ -35,6 +35,11 @@ endif()
 set_source_files_properties(metrics_endpoint.cc PROPERTIES COMPILE_DEFINITIONS
   "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_git_sha}\"")
 
+# The skeleton of every gRPC server: builder, health, reflection, drain's end, status mapping.
+add_library(pb_grpc_server STATIC grpc_server.cc)
+target_link_libraries(pb_grpc_server PUBLIC pb_common pb_grpc_security gRPC::grpc++
+  PRIVATE gRPC::grpc++_reflection absl::strings absl::time)
+
 # ImageBatch <-> the wire Tensor, for every service and client that sends images.
 add_library(pb_tensor_codec STATIC tensor_codec.cc)
 target_link_libraries(pb_tensor_codec PUBLIC pb_common pb_proto PRIVATE absl::strings)

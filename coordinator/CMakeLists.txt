@@ -21,10 +21,7 @@ add_library(pb_coordinator_service STATIC
   edit_scheduler.cc
   edit_service.cc
   coordinator_metrics.cc
+  coordinator_main.cc
 )
 target_link_libraries(pb_coordinator_service PUBLIC pb_coordinator pb_renderer_service pb_job_store pb_proto
-  gRPC::grpc++ gRPC::grpc++_reflection pb_metrics prometheus-cpp::core)
-
-# `paintbrush bench-edits`: held-out edit tasks, methods and their scores.
-add_library(pb_edit_benchmark STATIC edit_benchmark.cc bench_tasks.cc oracle_stage.cc prior_evaluation.cc)
-target_link_libraries(pb_edit_benchmark PUBLIC pb_coordinator PRIVATE nlohmann_json::nlohmann_json)
+  pb_grpc_server gRPC::grpc++ pb_metrics prometheus-cpp::core)

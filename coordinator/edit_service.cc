@@ -1,8 +1,6 @@
 #include "coordinator/edit_service.h"
 
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
-#include <grpcpp/health_check_service_interface.h>
 
 #include <atomic>
 #include <utility>
@@ -13,7 +11,7 @@
 #include "absl/synchronization/notification.h"
 #include "common/call_gate.h"
 #include "common/exception_guard.h"
-#include "common/undecodable_request.h"
+#include "common/grpc_server.h"
 #include "paintbrush/v1/coordinator.grpc.pb.h"
 
 namespace pb {
@@ -22,11 +20,6 @@ namespace {
 namespace v1 = paintbrush::v1;
 
 constexpr int kDefaultPageSize = 100, kMaxPageSize = 1000;
-
-grpc::Status ToGrpc(const absl::Status& s) {
-  if (s.ok()) return grpc::Status::OK;
-  return grpc::Status(grpc::StatusCode(int(s.code())), std::string(s.message()));
-}
 
 v1::EditState ToProto(EditState s) {
   switch (s) {
@@ -107,17 +100,17 @@ class EditServiceImpl final : public v1::EditService::Service {
       status = DoWatch(context, request, writer);
       return absl::OkStatus();
     });
-    return thrown.ok() ? status : ToGrpc(thrown);
+    return thrown.ok() ? status : ToGrpcStatus(thrown);
   }
 
   grpc::Status DoWatch(grpc::ServerContext* context, const v1::WatchRequest* request,
                        grpc::ServerWriter<v1::EditStatus>* writer) {
     if (absl::Status auth = CheckBearerToken(*context, tokens_, "Watch"); !auth.ok()) {
-      return ToGrpc(auth);
+      return ToGrpcStatus(auth);
     }
     // Not tracked as in flight: a stream lasts as long as its edit, and a drain ends it.
     absl::StatusOr<EditView> view = scheduler_->Get(request->edit_id());
-    if (!view.ok()) return ToGrpc(view.status());
+    if (!view.ok()) return ToGrpcStatus(view.status());
     while (true) {
       v1::EditStatus message;
       ToProto(*view, &message);
@@ -130,7 +123,7 @@ class EditServiceImpl final : public v1::EditService::Service {
           return grpc::Status(grpc::StatusCode::UNAVAILABLE,
                               "coordinator is shutting down; watch again");
         view = scheduler_->WaitForChange(request->edit_id(), seen, absl::Milliseconds(500));
-        if (!view.ok()) return ToGrpc(view.status());
+        if (!view.ok()) return ToGrpcStatus(view.status());
         // An ended edit's view may come from the store (version 0): send it and stop.
         if (view->version > seen || IsTerminal(view->record.state)) break;
       }
@@ -194,11 +187,12 @@ class EditServiceImpl final : public v1::EditService::Service {
   template <typename F>
   grpc::Status Guard(const grpc::ServerContext& context, const char* method, F&& body) {
     if (absl::Status auth = CheckBearerToken(context, tokens_, method); !auth.ok()) {
-      return ToGrpc(auth);
+      return ToGrpcStatus(auth);
     }
     CallGate::Visit visit(*calls_, &context);
-    return ToGrpc(calls_->Refused(&context) ? absl::UnavailableError("coordinator is shutting down")
-                                            : GuardExceptions(method, body));
+    return ToGrpcStatus(calls_->Refused(&context)
+                            ? absl::UnavailableError("coordinator is shutting down")
+                            : GuardExceptions(method, body));
   }
 
   EditScheduler* scheduler_;
@@ -213,7 +207,7 @@ struct CoordinatorServer::Impl {
   CoordinatorServerOptions options;
   CallGate calls;
   std::unique_ptr<EditServiceImpl> service;
-  std::unique_ptr<grpc::Server> server;
+  GrpcServer grpc;
   std::atomic<bool> shutdown_started{false};
   absl::Notification stopped;
 };
@@ -226,47 +220,25 @@ CoordinatorServer::~CoordinatorServer() { Shutdown(); }
 
 absl::StatusOr<int> CoordinatorServer::Start(const std::string& address,
                                              const CoordinatorServerOptions& options) {
-  if (impl_->server != nullptr)
+  if (impl_->grpc.started())
     return absl::FailedPreconditionError("coordinator: already started");
-  ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials,
-                   ServerCredentials(options.tls));
+  GrpcServerSpec spec;
+  spec.service_name = v1::EditService::service_full_name();
+  spec.max_message_bytes = options.max_message_bytes;
+  spec.tls = options.tls;
+  spec.address_name = "coordinator";
+  RETURN_IF_ERROR(impl_->grpc.Configure(std::move(spec)));
   impl_->options = options;
   impl_->service =
       std::make_unique<EditServiceImpl>(impl_->scheduler, &impl_->calls, options.bearer_tokens);
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
-  grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort(address, credentials, &port);
-  builder.RegisterService(impl_->service.get());
-  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
-  builder.SetMaxSendMessageSize(options.max_message_bytes);
-  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
-  interceptors.push_back(std::make_unique<UndecodableRequestInterceptorFactory>());
-  builder.experimental().SetInterceptorCreators(std::move(interceptors));
-  impl_->server = builder.BuildAndStart();
-  if (impl_->server == nullptr || port == 0)
-    return absl::UnavailableError(absl::StrCat("coordinator: cannot listen on ", address,
-                                               options.tls.enabled() ? kTlsListenHint : ""));
-  if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
-    health->SetServingStatus("", true);
-    health->SetServingStatus(paintbrush::v1::EditService::service_full_name(), true);
-  }
-  return port;
+  return impl_->grpc.Start(address, impl_->service.get());
 }
 
 // As in the renderer: Server::Shutdown(deadline) would also wait for idle client connections,
 // so the drain waits for the calls in flight itself and then closes at once.
 void CoordinatorServer::Shutdown() {
   if (impl_->shutdown_started.exchange(true)) return Wait();
-  if (impl_->server != nullptr) {
-    if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService())
-      health->Shutdown();
-    impl_->calls.BeginDrain();
-    impl_->calls.AwaitIdle(impl_->options.drain_grace);
-    impl_->server->Shutdown(absl::ToChronoTime(absl::Now()));
-    impl_->server->Wait();
-  }
+  impl_->grpc.Drain(impl_->calls, impl_->options.drain_grace);
   impl_->stopped.Notify();
 }
 

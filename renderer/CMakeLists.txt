@@ -15,7 +15,6 @@ add_library(pb_geometry STATIC
   preview.cc
   glb_writer.cc
   texture_export.cc
-  prior_dataset.cc
 )
 # Debian's libdraco also holds its own, different tinygltf and stb_image (its glTF I/O, which
 # the decoder does not use), and exports them: a link that takes them (an stb symbol is
@@ -56,5 +55,5 @@ add_library(pb_renderer_service STATIC
   renderer_metrics.cc
   renderer_client.cc
 )
-target_link_libraries(pb_renderer_service PUBLIC pb_model pb_proto pb_tensor_codec pb_grpc_security
+target_link_libraries(pb_renderer_service PUBLIC pb_model pb_proto pb_tensor_codec pb_grpc_server
   gRPC::grpc++ PRIVATE pb_metrics prometheus-cpp::core)

@@ -1,7 +1,6 @@
 #include "renderer/renderer_service.h"
 
 #include <grpcpp/grpcpp.h>
-#include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/support/server_interceptor.h>
 #include <stdlib.h>
 
@@ -24,8 +23,8 @@
 #include "common/atomic_file.h"
 #include "common/call_gate.h"
 #include "common/exception_guard.h"
+#include "common/grpc_server.h"
 #include "common/tensor_codec.h"
-#include "common/undecodable_request.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
 #include "renderer/edit_model.h"
 #include "renderer/model_spec.h"
@@ -40,12 +39,6 @@ namespace v1 = paintbrush::v1;
 constexpr char kDraining[] =
     "renderer is draining for shutdown; open the edit on another renderer (from its last "
     "checkpoint)";
-
-// absl and gRPC share the canonical status codes, number for number.
-grpc::Status ToGrpcStatus(const absl::Status& status) {
-  if (status.ok()) return grpc::Status::OK;
-  return grpc::Status(grpc::StatusCode(int(status.code())), std::string(status.message()));
-}
 
 absl::Status Prefixed(const std::string& edit_id, const absl::Status& status) {
   if (status.ok()) return status;
@@ -499,7 +492,7 @@ struct RendererServer::Impl {
   // Declared before the server: calls cancelled by its shutdown still record into them.
   std::unique_ptr<ServerState> state;
   std::unique_ptr<RendererService> service;
-  std::unique_ptr<grpc::Server> server;
+  GrpcServer grpc;
   int metrics_port = 0;
   std::atomic<bool> shutdown_started{false};
   absl::Notification stopped;
@@ -523,8 +516,15 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
   if (!options.decode_model_spec) {
     return absl::InvalidArgumentError("decode_model_spec: the config decoder is not set");
   }
-  ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials,
-                   ServerCredentials(options.tls));
+  GrpcServerSpec spec;
+  spec.service_name = v1::Renderer::service_full_name();
+  spec.max_message_bytes = options.max_message_bytes;
+  spec.tls = options.tls;
+  // Made at Start, when the state it records into exists.
+  spec.interceptors.push_back([impl = impl_.get()] {
+    return std::make_unique<CallObserverFactory>(impl->state.get());
+  });
+  RETURN_IF_ERROR(impl_->grpc.Configure(std::move(spec)));
   impl_->options = options;
   impl_->state = std::make_unique<ServerState>(options.memory_budget_bytes, options.compute_slots);
   impl_->service =
@@ -533,28 +533,8 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
   if (!options.metrics_address.empty()) {
     ASSIGN_OR_RETURN(impl_->metrics_port, impl_->state->metrics.Expose(options.metrics_address));
   }
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort(address, credentials, &port);
-  builder.RegisterService(impl_->service.get());
-  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
-  builder.SetMaxSendMessageSize(options.max_message_bytes);
-  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> observers;
-  observers.push_back(std::make_unique<UndecodableRequestInterceptorFactory>());  // first: the observer sees its code
-  observers.push_back(std::make_unique<CallObserverFactory>(impl_->state.get()));
-  builder.experimental().SetInterceptorCreators(std::move(observers));
-  impl_->server = builder.BuildAndStart();
-  if (impl_->server == nullptr || port == 0) {
-    impl_->server.reset();
-    impl_->state->metrics.StopExposer();
-    return absl::UnavailableError(absl::StrCat("address: cannot listen on ", address,
-                                               options.tls.enabled() ? kTlsListenHint : ""));
-  }
-  if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
-    health->SetServingStatus("", true);
-    health->SetServingStatus(paintbrush::v1::Renderer::service_full_name(), true);
-  }
+  absl::StatusOr<int> port = impl_->grpc.Start(address, impl_->service.get());
+  if (!port.ok()) impl_->state->metrics.StopExposer();
   return port;
 }
 
@@ -563,16 +543,7 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
 // calls and waits for the calls in flight itself, then closes the server at once.
 void RendererServer::Shutdown() {
   if (impl_->shutdown_started.exchange(true)) return Wait();
-  if (impl_->server != nullptr) {
-    if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
-      health->Shutdown();  // NOT_SERVING for every name, and no later changes
-    }
-    impl_->state->gate.BeginDrain();
-    impl_->state->gate.AwaitIdle(impl_->options.drain_grace);
-    // Cancels what is still running after the grace period; returns once its handlers have.
-    impl_->server->Shutdown(absl::ToChronoTime(absl::Now()));
-    impl_->server->Wait();
-  }
+  if (impl_->state != nullptr) impl_->grpc.Drain(impl_->state->gate, impl_->options.drain_grace);
   if (impl_->state != nullptr) impl_->state->metrics.StopExposer();
   impl_->stopped.Notify();
 }

@@ -36,11 +36,11 @@ add_library(pb_scorer_service STATIC
   scorer_metrics.cc
   scorer_client.cc
 )
-target_link_libraries(pb_scorer_service PUBLIC pb_scorer pb_proto pb_tensor_codec pb_grpc_security gRPC::grpc++
+target_link_libraries(pb_scorer_service PUBLIC pb_scorer pb_proto pb_tensor_codec pb_grpc_server gRPC::grpc++
   pb_metrics prometheus-cpp::core absl::synchronization absl::time)
 
-# The project's own cascaded prior (type "tiny"): networks, backend, trainer, sampler. Its
-# committed weights are the default folder.
-add_library(pb_scorer_tiny STATIC tiny_unet.cc tiny_prior.cc tiny_stage.cc prior_training.cc)
+# The project's own cascaded prior (type "tiny"): networks and backend (its trainer and sampler
+# are in prior/). Its committed weights are the default folder.
+add_library(pb_scorer_tiny STATIC tiny_unet.cc tiny_prior.cc tiny_stage.cc)
 target_link_libraries(pb_scorer_tiny PUBLIC pb_scorer PRIVATE pb_torch_placement torch nlohmann_json::nlohmann_json pb_structured_text)
 target_compile_definitions(pb_scorer_tiny PRIVATE PB_TINY_PRIOR_DIR="${PROJECT_SOURCE_DIR}/scorer/models/tiny")

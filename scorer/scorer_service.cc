@@ -1,7 +1,6 @@
 #include "scorer/scorer_service.h"
 
 #include <grpcpp/grpcpp.h>
-#include <grpcpp/health_check_service_interface.h>
 
 #include <atomic>
 #include <mutex>
@@ -11,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
+#include "common/grpc_server.h"
 #include "common/tensor_codec.h"
 #include "paintbrush/v1/scorer.grpc.pb.h"
 #include "scorer/score_request_codec.h"
@@ -26,12 +26,6 @@ constexpr int kMaxConnectionAgeMs = 5 * 60 * 1000;
 constexpr int kMinClientPingIntervalMs = 10 * 1000;
 // See ScoreReactor::OnCancel.
 constexpr absl::Duration kDeadlineSlack = absl::Milliseconds(50);
-
-// absl and gRPC share the canonical status codes, number for number.
-grpc::Status ToGrpcStatus(const absl::Status& status) {
-  if (status.ok()) return grpc::Status::OK;
-  return grpc::Status(grpc::StatusCode(int(status.code())), std::string(status.message()));
-}
 
 constexpr char kLoading[] = "scorer is loading its model; not serving yet";
 constexpr char kDraining[] = "scorer is draining for shutdown; use another replica";
@@ -235,7 +229,7 @@ struct ScorerServer::Impl {
   ServingState state;
   std::unique_ptr<ScorerMetrics> metrics;
   std::unique_ptr<ScorerService> service;
-  std::unique_ptr<grpc::Server> server;
+  GrpcServer grpc;
   int metrics_port = 0;
 
   std::thread load_thread;
@@ -252,15 +246,7 @@ struct ScorerServer::Impl {
 
   void Load();
   absl::Status LoadAndWarmUp();
-  void SetHealth(bool serving);
 };
-
-void ScorerServer::Impl::SetHealth(bool serving) {
-  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
-  if (health == nullptr) return;
-  health->SetServingStatus("", serving);
-  health->SetServingStatus(v1::Scorer::service_full_name(), serving);
-}
 
 absl::Status ScorerServer::Impl::LoadAndWarmUp() {
   ASSIGN_OR_RETURN(std::unique_ptr<CascadeStage> loaded_stage, loader());
@@ -294,7 +280,7 @@ absl::Status ScorerServer::Impl::LoadAndWarmUp() {
   state.info = std::move(info);
   state.ready.store(true, std::memory_order_release);
   // After a Shutdown has begun the health service ignores this (it stays NOT_SERVING).
-  SetHealth(true);
+  grpc.SetServing(true);
   return absl::OkStatus();
 }
 
@@ -327,8 +313,17 @@ absl::StatusOr<int> ScorerServer::Start(const std::string& address,
     return absl::InvalidArgumentError(
         absl::StrCat("max_message_bytes: expected > 0, got ", options.max_message_bytes));
   }
-  ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials,
-                   ServerCredentials(options.tls));
+  GrpcServerSpec spec;
+  spec.service_name = v1::Scorer::service_full_name();
+  spec.max_message_bytes = options.max_message_bytes;
+  spec.tls = options.tls;
+  spec.channel_args = {
+      {GRPC_ARG_MAX_CONNECTION_AGE_MS, kMaxConnectionAgeMs},
+      {GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS, int(absl::ToInt64Milliseconds(options.drain_grace))},
+      {GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, kMinClientPingIntervalMs}};
+  spec.rewrite_undecodable = false;  // Score decodes its own bytes
+  spec.serving_at_start = false;     // SERVING once loaded and warmed up
+  RETURN_IF_ERROR(impl_->grpc.Configure(std::move(spec)));
   impl_->options = options;
   impl_->metrics = std::make_unique<ScorerMetrics>(options.stage);
   impl_->state.metrics = impl_->metrics.get();
@@ -337,32 +332,14 @@ absl::StatusOr<int> ScorerServer::Start(const std::string& address,
     ASSIGN_OR_RETURN(impl_->metrics_port, impl_->metrics->Expose(options.metrics_address));
   }
 
-  grpc::EnableDefaultHealthCheckService(true);
   impl_->service = std::make_unique<ScorerService>(&impl_->state);
-  grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort(address, credentials, &port);
-  builder.RegisterService(impl_->service.get());
-  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
-  builder.SetMaxSendMessageSize(options.max_message_bytes);
-  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS, kMaxConnectionAgeMs);
-  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS,
-                             int(absl::ToInt64Milliseconds(options.drain_grace)));
-  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
-                             kMinClientPingIntervalMs);
-  impl_->server = builder.BuildAndStart();
-  if (impl_->server == nullptr || port == 0) {
-    impl_->server.reset();
-    return absl::UnavailableError(absl::StrCat("address: cannot listen on ", address,
-                                               options.tls.enabled() ? kTlsListenHint : ""));
-  }
-  impl_->SetHealth(false);
+  ASSIGN_OR_RETURN(const int port, impl_->grpc.Start(address, impl_->service.get()));
   impl_->load_thread = std::thread([impl = impl_.get()] { impl->Load(); });
   return port;
 }
 
 absl::Status ScorerServer::WaitUntilReady() {
-  if (impl_->server == nullptr) return absl::FailedPreconditionError("WaitUntilReady: not started");
+  if (!impl_->grpc.started()) return absl::FailedPreconditionError("WaitUntilReady: not started");
   impl_->loaded.WaitForNotification();
   return impl_->load_status;
 }
@@ -372,11 +349,9 @@ absl::Status ScorerServer::WaitUntilReady() {
 // flight itself, then closes the server at once.
 void ScorerServer::Shutdown() {
   if (impl_->shutdown_started.exchange(true)) return Wait();
-  if (impl_->server != nullptr) {
+  if (impl_->grpc.started()) {
     ServingState& state = impl_->state;
-    if (grpc::HealthCheckServiceInterface* health = impl_->server->GetHealthCheckService()) {
-      health->Shutdown();  // NOT_SERVING for every name, and no later changes
-    }
+    impl_->grpc.StopHealth();
     if (state.ready.load() && impl_->options.drain_notice > absl::ZeroDuration()) {
       absl::SleepFor(impl_->options.drain_notice);
     }
@@ -392,10 +367,10 @@ void ScorerServer::Shutdown() {
                                    impl_->options.drain_grace);
     }
     // Cancels what is still running after the grace period.
-    impl_->server->Shutdown(absl::ToChronoTime(absl::Now()));
+    impl_->grpc.Close();
     if (impl_->load_thread.joinable()) impl_->load_thread.join();
     if (impl_->batcher != nullptr) impl_->batcher->Shutdown();
-    impl_->server->Wait();
+    impl_->grpc.Wait();
   }
   if (impl_->metrics != nullptr) impl_->metrics->StopExposer();
   impl_->stopped.Notify();

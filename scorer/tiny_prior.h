@@ -1,11 +1,10 @@
 /** @file tiny_prior.h
  *  @brief The `tiny` cascaded text-to-image prior the project trains itself (16^2 base stage,
- *  4x super-resolution stage): its folder format (prior.json + stage1.pt + stage2.pt), the
- *  scorer backend, the trainer and the sampler. No torch in this header. */
+ *  4x super-resolution stage): its folder format (prior.json + stage1.pt + stage2.pt) and the
+ *  scorer backend; its trainer and sampler are in prior/. No torch in this header. */
 #pragma once
 
 #include <cstdint>
-#include <functional>
 #include <string>
 #include <vector>
 
@@ -73,49 +72,5 @@ std::string DefaultTinyPriorFolder();
 /// DefaultTinyPriorFolder()), `guidance_scale` (default prior.json's), `max_batch` (default 64),
 /// `num_threads`, `device` (cpu | cuda:N) and `dtype` (fp32 | fp16; fp16 only on a GPU). The config's resolution and lower_resolution must match the weights'.
 void RegisterTinyBackend();
-
-struct PriorTrainingOptions {
-  std::string out;                 // folder: prior.json, stage*.pt, checkpoint/, samples.png, log.csv
-  std::string architecture = "v1";  // DefaultTinyPriorConfig's; a resume keeps the checkpoint's
-  uint64_t seed = 0;
-  std::vector<int> steps{6000, 7000};  // per stage
-  std::vector<int> batch{64, 32};
-  double learning_rate = 1e-3;
-  int warmup = 200;
-  double cfg_dropout = 0.1;        // captions replaced by the empty prompt
-  int augment_max = 400;           // stage 2: s drawn in [0, augment_max)
-  double ema_decay = 0.999;
-  int checkpoint_every = 500;      // steps per stage (the defaults are the committed weights' run)
-  int threads_per_stage = 1;       // the stages train side by side, one thread pool each
-  bool quiet = false;
-  std::string command;             // recorded in prior.json
-};
-
-/// The training images, 8-bit RGB HWC at the top stage's resolution, and their captions; the
-/// base stage sees them area-downsampled.
-struct PriorTrainingData {
-  int resolution = 64;
-  const std::vector<uint8_t>* pixels = nullptr;
-  const std::vector<std::string>* captions = nullptr;
-  std::vector<std::string> held_out_captions;
-};
-
-/// Trains both stages from scratch (or resumes from out/checkpoint), writes the EMA weights and
-/// prior.json. Progress bars and a loss log; stops early (resumable) when `should_stop` says so.
-absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOptions& options,
-                            const std::function<bool()>& should_stop = {});
-
-struct PriorSampleOptions {
-  int steps = 50;            // DDIM steps per stage
-  double guidance_scale = -1;  // < 0: prior.json's
-  int augment_level = 100;   // s: the noise level the base image is given to stage 2 at
-  uint64_t seed = 0;
-  int threads = 0;
-};
-
-/// Samples `count` images of `prompt` through the cascade: [0] base-stage images, [1] stage-2
-/// images, each [count,3,R,R] in [0,1].
-absl::StatusOr<std::vector<ImageBatch>> SampleTinyPrior(const std::string& folder, const std::string& prompt,
-                                                        int count, const PriorSampleOptions& options);
 
 }  // namespace pb

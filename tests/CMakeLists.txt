@@ -64,7 +64,7 @@ if(TARGET cli_tests)
 endif()
 # The tiny cascaded prior (data, training, backend, committed weights) and bench-edits; some
 # tests run the real train-prior, sample-prior and bench-edits commands.
-pb_test_suite(prior_tests prior pb_edit_benchmark pb_scorer_tiny pb_torch_placement pb_scorer_service pb_thread_stack_fix torch)
+pb_test_suite(prior_tests prior pb_edit_benchmark pb_prior_training pb_prior_dataset pb_scorer_tiny pb_torch_placement pb_scorer_service pb_thread_stack_fix torch)
 if(TARGET prior_tests)
   add_dependencies(prior_tests paintbrush)
 endif()

@@ -48,7 +48,8 @@ add_library(pb_fuzz_renderer_requests STATIC ${PROJECT_SOURCE_DIR}/renderer/rend
 target_link_libraries(pb_fuzz_renderer_requests PUBLIC pb_fuzz_codec)
 pb_fuzzer(renderer_request pb_fuzz_support pb_fuzz_renderer_requests)
 pb_fuzzer(edit_config pb_fuzz_support pb_fuzz_config)
-add_library(pb_fuzz_bench_tasks STATIC ${PROJECT_SOURCE_DIR}/coordinator/bench_tasks.cc)
+add_library(pb_fuzz_bench_tasks STATIC ${PROJECT_SOURCE_DIR}/prior/bench_tasks.cc
+  ${PROJECT_SOURCE_DIR}/prior/prior_dataset.cc)
 target_link_libraries(pb_fuzz_bench_tasks PUBLIC pb_geometry PRIVATE pb_structured_text)
 pb_fuzzer(bench_tasks pb_fuzz_support pb_fuzz_bench_tasks)
 

@@ -3,7 +3,7 @@
 #include <cctype>
 #include <set>
 
-#include "coordinator/bench_tasks.h"
+#include "prior/bench_tasks.h"
 #include "tests/fuzz/fuzz_support.h"
 
 using pb::fuzz::Require;

@@ -4,8 +4,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "coordinator/edit_benchmark.h"
-#include "renderer/prior_dataset.h"
+#include "prior/edit_benchmark.h"
+#include "prior/prior_dataset.h"
+#include "prior/prior_sampler.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/scorer_client.h"
 #include "scorer/scorer_service.h"

@@ -1,6 +1,6 @@
 // bench-edits: the task format, the scores on fields whose answer is known, and the real
 // commands (train-prior, sample-prior, bench-edits) end to end.
-#include "coordinator/edit_benchmark.h"
+#include "prior/edit_benchmark.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -12,7 +12,7 @@
 #include "absl/strings/str_split.h"
 #include "common/image_io.h"
 #include "common/rng.h"
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
 #include "scorer/torch_placement.h"
 #include "tests/support/run_command.h"
 #include "tests/support/scratch_dir.h"

@@ -1,13 +1,13 @@
 // The oracle prior of bench-edits: its residual is the exact point-mass denoiser's, towards the
 // ground truth of the request's branch, from the request's camera.
-#include "coordinator/oracle_stage.h"
+#include "prior/oracle_stage.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
 
 namespace pb {
 namespace {

@@ -1,6 +1,6 @@
 // The prior's training renders and ground truth: captions are the edit's prompts, parts and
 // patterns are where they should be, held-out prompts never appear.
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

@@ -1,5 +1,5 @@
 // eval-prior: zero-shot caption classification of held-out renders by the committed prior.
-#include "coordinator/prior_evaluation.h"
+#include "prior/prior_evaluation.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

@@ -10,7 +10,9 @@
 #include <filesystem>
 
 #include "common/atomic_file.h"
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
+#include "prior/prior_sampler.h"
+#include "prior/prior_training.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/tiny_unet.h"
 #include "scorer/torch_placement.h"

@@ -6,7 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "common/atomic_file.h"
-#include "coordinator/edit_benchmark.h"
+#include "prior/edit_benchmark.h"
 #include "scorer/tiny_prior.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"

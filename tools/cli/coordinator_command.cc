@@ -1,22 +1,18 @@
-// `paintbrush coordinator`: the job service. Schedules edits over renderer processes and the
-// shared scorer pools, keeps their records and checkpoints in a data folder.
+// `paintbrush coordinator`: the job service's flags; coordinator/coordinator_main.h puts the
+// process together.
 #include <pthread.h>
 #include <signal.h>
 
-#include <atomic>
+#include <algorithm>
 #include <cstdio>
-#include <cstring>
 #include <string>
-#include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "common/grpc_security.h"
-#include "coordinator/coordinator_metrics.h"
-#include "coordinator/edit_scheduler.h"
-#include "coordinator/edit_service.h"
-#include "scorer/scorer_client.h"
+#include "coordinator/coordinator_main.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/edit_flags.h"
@@ -84,10 +80,12 @@ int CoordinatorCommand(int argc, char** argv) {
     std::printf("%s", args.Usage().c_str());
     return 0;
   }
-  SchedulerOptions options;
-  ClientOptions scorer_options;
-  CoordinatorServerOptions server_options;
-  int port = 0, metrics_port = 0;
+  CoordinatorProcessOptions process;
+  SchedulerOptions& options = process.scheduler;
+  ClientOptions& scorer_options = process.scorer;
+  CoordinatorServerOptions& server_options = process.server;
+  int& port = process.port;
+  int& metrics_port = process.metrics_port;
   absl::Status flags = [&]() -> absl::Status {
     ASSIGN_OR_RETURN(port, args.GetInt("port", 0, 65535));
     ASSIGN_OR_RETURN(metrics_port, args.GetInt("metrics-port", -1, 65535));
@@ -136,70 +134,9 @@ int CoordinatorCommand(int argc, char** argv) {
   options.data_dir = args.Get("data");
   options.renderers = absl::StrSplit(args.Get("renderers"), ',', absl::SkipEmpty());
 
-  const std::string host = args.Get("host");
-  CoordinatorMetrics metrics(2);
-  options.on_step = [&metrics](double s) { metrics.RecordStep(s); };
-  options.on_fanout = [&metrics](int stage, double s) { metrics.RecordFanout(stage, s); };
-  options.on_failover = [&metrics] { metrics.RecordFailover(); };
-  options.on_submit = [&metrics] { metrics.RecordSubmit(); };
-  for (int stage = 1; stage <= 2; ++stage) {
-    ClientOptions o = scorer_options;
-    o.on_retry = [&metrics, stage](const absl::Status&) { metrics.RecordRetry(stage); };
-    const std::string addresses = args.Get(absl::StrCat("stage", stage));
-    // Scorers may still be loading their models (minutes on a GPU node): keep trying, and
-    // still stop on SIGTERM meanwhile.
-    auto pool = ConnectScorer(ScorerTarget(addresses), o);
-    while (!pool.ok() && (absl::IsUnavailable(pool.status()) || absl::IsDeadlineExceeded(pool.status()))) {
-      std::fprintf(stderr, "paintbrush coordinator: stage %d: %s; trying again\n", stage,
-                   std::string(pool.status().message()).c_str());
-      const timespec poll_only{0, 0};
-      if (sigtimedwait(&signals, nullptr, &poll_only) > 0) return 0;
-      pool = ConnectScorer(ScorerTarget(addresses), o);
-    }
-    if (!pool.ok()) return Fail(1, pool.status());
-    if ((*pool)->info().stage != stage)
-      return Fail(
-          1, absl::InvalidArgumentError(absl::StrCat("--stage", stage, " ", addresses,
-                                                     " serves stage ", (*pool)->info().stage)));
-    std::fprintf(stderr, "stage %d: %s (%s, %d px)\n", stage, addresses.c_str(),
-                 (*pool)->info().model_id.c_str(), (*pool)->info().resolution);
-    options.stages.push_back(std::shared_ptr<CascadeStage>(std::move(pool).value()));
-  }
-
-  auto scheduler = EditScheduler::Create(options);
-  if (!scheduler.ok()) return Fail(1, scheduler.status());
-  int bound_metrics = -1;
-  if (metrics_port >= 0) {
-    auto m = metrics.Expose(absl::StrCat(host, ":", metrics_port));
-    if (!m.ok()) return Fail(1, m.status());
-    bound_metrics = *m;
-  }
-  CoordinatorServer server(scheduler->get());
-  absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), server_options);
-  if (!bound.ok()) return Fail(1, bound.status());
-  const std::string metrics_at =
-      bound_metrics >= 0 ? absl::StrCat(host, ":", bound_metrics) : "none";
-  std::printf("coordinator listening on %s:%d metrics %s\n", host.c_str(), *bound,
-              metrics_at.c_str());
-  std::fflush(stdout);
-
-  // Gauges of the job table, refreshed for scrapes.
-  std::atomic<bool> stop{false};
-  std::thread gauges([&] {
-    while (!stop.load()) {
-      metrics.SetEdits((*scheduler)->CountByState(), (*scheduler)->queue_length(),
-                       (*scheduler)->running());
-      for (int i = 0; i < 10 && !stop.load(); ++i) absl::SleepFor(absl::Milliseconds(100));
-    }
-  });
-  int signal = 0;
-  sigwait(&signals, &signal);
-  std::fprintf(stderr, "paintbrush coordinator: %s, draining\n", strsignal(signal));
-  server.Shutdown();
-  (*scheduler)->Shutdown();  // running edits checkpoint and stay unfinished
-  stop.store(true);
-  gauges.join();
-  metrics.StopExposer();
+  process.host = args.Get("host");
+  for (const char* stage : {"stage1", "stage2"}) process.stage_addresses.push_back(args.Get(stage));
+  if (absl::Status st = RunCoordinator(std::move(process), signals); !st.ok()) return Fail(1, st);
   return 0;
 }
 

@@ -9,7 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
 
 namespace pb::cli {
 namespace {

@@ -1,5 +1,4 @@
 // `paintbrush renderer`: a renderer process holding several edits' models for a coordinator.
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <pthread.h>
 #include <signal.h>
 
@@ -77,7 +76,6 @@ int RendererCommand(int argc, char** argv) {
   const std::string host = args.Get("host");
   if (metrics_port >= 0) options.metrics_address = absl::StrCat(host, ":", metrics_port);
 
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   RendererServer server;
   absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), options);
   if (!bound.ok()) return Fail(1, bound.status());

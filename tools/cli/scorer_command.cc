@@ -1,5 +1,4 @@
 // `paintbrush scorer`: one cascade stage as a gRPC service (one process per stage replica).
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <pthread.h>
 #include <signal.h>
 
@@ -147,7 +146,6 @@ int ScorerCommand(int argc, char** argv) {
 
   RegisterTorchScriptBackend();
   RegisterTinyBackend();
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   ScorerServer server([config] { return MakeStage(config); });
   absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), options);
   if (!bound.ok()) return Fail(1, bound.status());

@@ -1,11 +1,11 @@
-#include "coordinator/prior_evaluation.h"
+#include "prior/prior_evaluation.h"
 
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/rng.h"
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
 
 namespace pb {
 namespace {

@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "common/status.h"
-#include "coordinator/bench_tasks.h"
+#include "prior/bench_tasks.h"
 #include "coordinator/edit_config.h"
 
 namespace pb {
@@ -51,7 +51,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
 absl::StatusOr<EditScores> ScoreEdit(EditModel& model, const BenchTask& task, const CameraSampling& cameras);
 
 /// BenchOptions::prior values: the committed tiny prior, or the task's oracle (the pipeline's
-/// ceiling, coordinator/oracle_stage.h).
+/// ceiling, prior/oracle_stage.h).
 inline constexpr char kTinyPrior[] = "tiny";
 inline constexpr char kOraclePrior[] = "oracle";
 
@@ -60,7 +60,7 @@ EditConfig TaskEditConfig(const EditConfig& base, const BenchTask& task);
 
 class EditLoop;
 /// The edit of `config` (its mesh and prompt set for `task`) against `task`'s oracle: its
-/// stages see the cameras of each step's render (coordinator/oracle_stage.h).
+/// stages see the cameras of each step's render (prior/oracle_stage.h).
 absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, const BenchTask& task);
 
 struct BenchOptions {

@@ -19,6 +19,7 @@
 #include "common/atomic_file.h"
 #include "common/progress.h"
 #include "common/rng.h"
+#include "prior/prior_training.h"
 #include "scorer/colour_words.h"
 #include "scorer/tiny_prior.h"
 #include "scorer/tiny_unet.h"

@@ -1,9 +1,9 @@
-#include "coordinator/oracle_stage.h"
+#include "prior/oracle_stage.h"
 
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
 
 namespace pb {
 

@@ -1,4 +1,4 @@
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
 
 #include <algorithm>
 #include <atomic>

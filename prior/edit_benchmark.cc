@@ -1,4 +1,4 @@
-#include "coordinator/edit_benchmark.h"
+#include "prior/edit_benchmark.h"
 
 #include <algorithm>
 #include <chrono>
@@ -17,9 +17,9 @@
 #include "common/atomic_file.h"
 #include "common/progress.h"
 #include "coordinator/edit_loop.h"
-#include "coordinator/oracle_stage.h"
+#include "prior/oracle_stage.h"
 #include "nlohmann/json.hpp"
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
 #include "renderer/rasterizer.h"
 #include "scorer/colour_words.h"
 

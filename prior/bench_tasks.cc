@@ -1,4 +1,4 @@
-#include "coordinator/bench_tasks.h"
+#include "prior/bench_tasks.h"
 
 #include <algorithm>
 #include <cctype>
@@ -7,7 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/structured_text.h"
 #include "nlohmann/json.hpp"
-#include "renderer/prior_dataset.h"
+#include "prior/prior_dataset.h"
 
 namespace pb {
 namespace {

@@ -1,0 +1,90 @@
+#include "common/grpc_server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
+#include "common/undecodable_request.h"
+
+namespace pb {
+
+grpc::Status ToGrpcStatus(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(grpc::StatusCode(int(status.code())), std::string(status.message()));
+}
+
+absl::Status FromGrpcStatus(const grpc::Status& status) {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(absl::StatusCode(int(status.error_code())), status.error_message());
+}
+
+absl::Status GrpcServer::Configure(GrpcServerSpec spec) {
+  ASSIGN_OR_RETURN(credentials_, ServerCredentials(spec.tls));
+  spec_ = std::move(spec);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int> GrpcServer::Start(const std::string& address, grpc::Service* service) {
+  if (server_ != nullptr) return absl::FailedPreconditionError("Start: already started");
+  if (credentials_ == nullptr) return absl::FailedPreconditionError("Start: not configured");
+  const GrpcServerSpec& spec = spec_;
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(address, credentials_, &port);
+  builder.RegisterService(service);
+  builder.SetMaxReceiveMessageSize(spec.max_message_bytes);
+  builder.SetMaxSendMessageSize(spec.max_message_bytes);
+  for (const auto& [name, value] : spec.channel_args) builder.AddChannelArgument(name, value);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  if (spec.rewrite_undecodable) {
+    interceptors.push_back(std::make_unique<UndecodableRequestInterceptorFactory>());
+  }
+  for (const auto& make : spec.interceptors) interceptors.push_back(make());
+  if (!interceptors.empty()) builder.experimental().SetInterceptorCreators(std::move(interceptors));
+  server_ = builder.BuildAndStart();
+  if (server_ == nullptr || port == 0) {
+    server_.reset();
+    return absl::UnavailableError(absl::StrCat(spec.address_name, ": cannot listen on ", address,
+                                               spec.tls.enabled() ? kTlsListenHint : ""));
+  }
+  SetServing(spec.serving_at_start);
+  return port;
+}
+
+void GrpcServer::SetServing(bool serving) {
+  if (server_ == nullptr) return;
+  if (grpc::HealthCheckServiceInterface* health = server_->GetHealthCheckService()) {
+    health->SetServingStatus("", serving);
+    health->SetServingStatus(spec_.service_name, serving);
+  }
+}
+
+void GrpcServer::StopHealth() {
+  if (server_ == nullptr) return;
+  if (grpc::HealthCheckServiceInterface* health = server_->GetHealthCheckService()) {
+    health->Shutdown();
+  }
+}
+
+void GrpcServer::Close() {
+  if (server_ != nullptr) server_->Shutdown(absl::ToChronoTime(absl::Now()));
+}
+
+void GrpcServer::Wait() {
+  if (server_ != nullptr) server_->Wait();
+}
+
+void GrpcServer::Drain(CallGate& calls, absl::Duration grace) {
+  if (server_ == nullptr) return;
+  StopHealth();
+  calls.BeginDrain();
+  calls.AwaitIdle(grace);
+  Close();  // cancels what still runs after the grace period
+  Wait();
+}
+
+}  // namespace pb

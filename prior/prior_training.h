@@ -1,0 +1,46 @@
+/** @file prior_training.h
+ *  @brief The tiny prior's trainer (`paintbrush train-prior`): both stages side by side from
+ *  captioned renders. No torch in this header. */
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "common/status.h"
+
+namespace pb {
+
+struct PriorTrainingOptions {
+  std::string out;                 // folder: prior.json, stage*.pt, checkpoint/, samples.png, log.csv
+  std::string architecture = "v1";  // DefaultTinyPriorConfig's; a resume keeps the checkpoint's
+  uint64_t seed = 0;
+  std::vector<int> steps{6000, 7000};  // per stage
+  std::vector<int> batch{64, 32};
+  double learning_rate = 1e-3;
+  int warmup = 200;
+  double cfg_dropout = 0.1;        // captions replaced by the empty prompt
+  int augment_max = 400;           // stage 2: s drawn in [0, augment_max)
+  double ema_decay = 0.999;
+  int checkpoint_every = 500;      // steps per stage (the defaults are the committed weights' run)
+  int threads_per_stage = 1;       // the stages train side by side, one thread pool each
+  bool quiet = false;
+  std::string command;             // recorded in prior.json
+};
+
+/// The training images, 8-bit RGB HWC at the top stage's resolution, and their captions; the
+/// base stage sees them area-downsampled.
+struct PriorTrainingData {
+  int resolution = 64;
+  const std::vector<uint8_t>* pixels = nullptr;
+  const std::vector<std::string>* captions = nullptr;
+  std::vector<std::string> held_out_captions;
+};
+
+/// Trains both stages from scratch (or resumes from out/checkpoint), writes the EMA weights and
+/// prior.json. Progress bars and a loss log; stops early (resumable) when `should_stop` says so.
+absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOptions& options,
+                            const std::function<bool()>& should_stop = {});
+
+}  // namespace pb
