@@ -86,8 +86,8 @@ def proto_modules():
                     os.path.join(proto, "paintbrush/v1/scorer.proto"),
                     os.path.join(proto, "paintbrush/v1/renderer.proto")], check=True)
     sys.path.insert(0, out)
-    from paintbrush.v1 import renderer_pb2, scorer_pb2
-    return scorer_pb2, renderer_pb2
+    from paintbrush.v1 import renderer_pb2, scorer_pb2, tensor_pb2
+    return scorer_pb2, renderer_pb2, tensor_pb2
 
 
 def tensor(pb, shape, dtype, scale=1.0):
@@ -101,18 +101,18 @@ def tensor(pb, shape, dtype, scale=1.0):
 
 
 def request_seeds():
-    s, r = proto_modules()
+    s, r, tp = proto_modules()
     one = s.ScoreRequest(id="seed", stage=1, t=[500], prompt="a 3d render of a gray creature with red tail",
                          noise_seeds=[7])
-    one.images.CopyFrom(tensor(s, [1, 3, 4, 4], s.FLOAT32))
+    one.images.CopyFrom(tensor(tp, [1, 3, 4, 4], tp.FLOAT32))
     write("score_request/stage1_float32.pb", one.SerializeToString())
     two = s.ScoreRequest(stage=2, t=[10, 900], s=[100, 200], prompt="a blue striped creature", noise_seeds=[1, 2],
-                         response_dtype=s.FLOAT16)
-    two.images.CopyFrom(tensor(s, [2, 3, 8, 8], s.FLOAT16))
-    two.lower_images.CopyFrom(tensor(s, [2, 3, 4, 4], s.FLOAT16))
+                         response_dtype=tp.FLOAT16)
+    two.images.CopyFrom(tensor(tp, [2, 3, 8, 8], tp.FLOAT16))
+    two.lower_images.CopyFrom(tensor(tp, [2, 3, 4, 4], tp.FLOAT16))
     write("score_request/stage2_float16.pb", two.SerializeToString())
     bad = s.ScoreRequest(stage=1, t=[1000], prompt="x", noise_seeds=[1])
-    bad.images.CopyFrom(tensor(s, [1, 3, 4, 4], s.FLOAT32, scale=2.0))  # pixels over 1, t out of range
+    bad.images.CopyFrom(tensor(tp, [1, 3, 4, 4], tp.FLOAT32, scale=2.0))  # pixels over 1, t out of range
     bad.images.data = bad.images.data[:-4]  # and one float short
     write("score_request/near_valid.pb", bad.SerializeToString())
 
@@ -123,8 +123,8 @@ def request_seeds():
     apply = r.ApplyRequest(edit_id="e", step=3, update_localization=True, update_texture=True)
     branch = apply.gradients.add(branch=0)
     branch.stages.add()  # a stage that sent nothing
-    branch.stages.add().CopyFrom(tensor(s, [1, 3, 8, 8], s.FLOAT32))
-    apply.gradients.add(branch=1).stages.add().CopyFrom(tensor(s, [1, 3, 4, 4], s.FLOAT16))
+    branch.stages.add().CopyFrom(tensor(tp, [1, 3, 8, 8], tp.FLOAT32))
+    apply.gradients.add(branch=1).stages.add().CopyFrom(tensor(tp, [1, 3, 4, 4], tp.FLOAT16))
     write("renderer_request/apply_gradients.pb", apply.SerializeToString())
     twice = r.ApplyRequest(edit_id="e", step=0)
     twice.gradients.add(branch=2)

@@ -108,7 +108,7 @@ def main():
         subprocess.run(["protoc", f"--python_out={generated}", f"-I{args.proto_root}",
                         "paintbrush/v1/tensor.proto", "paintbrush/v1/scorer.proto"], check=True)
         sys.path.insert(0, generated)
-        from paintbrush.v1 import scorer_pb2  # pylint: disable=import-outside-toplevel
+        from paintbrush.v1 import scorer_pb2, tensor_pb2  # pylint: disable=import-outside-toplevel
 
     limit = 64 << 20
     channel = grpc.insecure_channel(args.target, options=[
@@ -144,25 +144,25 @@ def main():
     def request(pixels, response_dtype):
         return scorer_pb2.ScoreRequest(
             id="python-client", stage=info.stage,
-            images=scorer_pb2.Tensor(shape=list(pixels.shape), dtype=scorer_pb2.FLOAT32,
+            images=tensor_pb2.Tensor(shape=list(pixels.shape), dtype=tensor_pb2.FLOAT32,
                                      data=pixels.tobytes()),
             t=[400 + 13 * b for b in range(args.views)], prompt=args.prompt,
             noise_seeds=[1000 + b for b in range(args.views)], response_dtype=response_dtype)
 
-    full = score(request(images, scorer_pb2.FLOAT32), timeout=10)
+    full = score(request(images, tensor_pb2.FLOAT32), timeout=10)
     residuals = np.frombuffer(full.residuals.data, dtype="<f4").reshape(full.residuals.shape)
     out["score"] = {
         "shape": list(full.residuals.shape),
-        "dtype": scorer_pb2.DType.Name(full.residuals.dtype),
+        "dtype": tensor_pb2.DType.Name(full.residuals.dtype),
         "model_id": full.model_id, "batch_size": full.batch_size,
         "head": [float(v) for v in residuals.reshape(-1)[:16]],
         "sum": float(residuals.sum(dtype=np.float64)),
     }
 
-    half = score(request(images, scorer_pb2.FLOAT16), timeout=10)
+    half = score(request(images, tensor_pb2.FLOAT16), timeout=10)
     half_bits = np.frombuffer(half.residuals.data, dtype="<u2")
     out["score_float16"] = {
-        "dtype": scorer_pb2.DType.Name(half.residuals.dtype),
+        "dtype": tensor_pb2.DType.Name(half.residuals.dtype),
         "bytes": len(half.residuals.data),
         # numpy's float32 -> float16 cast rounds to nearest even, as the wire format promises.
         "matches_numpy_rounding": bool(np.array_equal(
@@ -172,11 +172,11 @@ def main():
     spoiled = images.copy()
     spoiled[0, 1, 2, 3] = np.nan
     try:
-        score(request(spoiled, scorer_pb2.FLOAT32), timeout=10)
+        score(request(spoiled, tensor_pb2.FLOAT32), timeout=10)
         out["nan_request"] = {"code": "OK", "details": ""}
     except grpc.RpcError as error:
         out["nan_request"] = {"code": error.code().name, "details": error.details()}
-    after = score(request(images, scorer_pb2.FLOAT32), timeout=10)
+    after = score(request(images, tensor_pb2.FLOAT32), timeout=10)
     out["after_bad_request_equal"] = after.residuals.data == full.residuals.data
 
     print(json.dumps(out))
