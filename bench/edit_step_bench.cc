@@ -33,7 +33,7 @@ EditConfig Config(const std::string& preset, SamplingMode sampling) {
 }
 
 void RunSteps(benchmark::State& state, const EditConfig& c) {
-  auto stages = MakeLocalStages(c);
+  auto stages = CreateLocalStages(c);
   auto loop = EditLoop::Create(c, std::move(stages).value());
   if (!loop.ok()) {
     state.SkipWithError(std::string(loop.status().message()).c_str());

@@ -6,7 +6,7 @@
 //   scorer_bench [--backend=TYPE] [--stage=N] [--resolution=R] [--lower-resolution=r]
 //                [--views=V] [--param=KEY=VALUE ...] [Google Benchmark flags]
 //
-// The backend is any MakeStage type (default `gaussian`), e.g. the TorchScript stand-in:
+// The backend is any CreateStage type (default `gaussian`), e.g. the TorchScript stand-in:
 //   scorer_bench --backend=torchscript --param=model=DIR/stage1   (tools/make_standin_models.py)
 // Mocks score requests one by one, so batching can only add queueing there; a backend with a
 // batched forward pass (torchscript) is what it is for.
@@ -28,7 +28,7 @@
 #include "common/rng.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/scorer_client.h"
-#include "scorer/scorer_service.h"
+#include "scorer/scorer_server.h"
 #include "scorer/torchscript_stage.h"
 
 namespace pb {
@@ -89,7 +89,7 @@ bool ParseFlags(int& argc, char** argv) {
 }
 
 std::unique_ptr<CascadeStage> MakeBenchStage() {
-  absl::StatusOr<std::unique_ptr<CascadeStage>> stage = MakeStage(Config().stage);
+  absl::StatusOr<std::unique_ptr<CascadeStage>> stage = CreateStage(Config().stage);
   if (!stage.ok()) {
     std::fprintf(stderr, "scorer_bench: %s\n", std::string(stage.status().message()).c_str());
     std::exit(2);

@@ -18,8 +18,9 @@ target_link_libraries(pb_job_store PUBLIC pb_common absl::status absl::statusor
 # The coordinator process: job engine over renderer and scorer pools, EditService, metrics.
 add_library(pb_coordinator_service STATIC
   renderer_pool.cc
+  remote_edit_renderer.cc
   edit_scheduler.cc
-  edit_service.cc
+  coordinator_server.cc
   coordinator_metrics.cc
   coordinator_main.cc
 )

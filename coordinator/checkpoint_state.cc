@@ -1,4 +1,4 @@
-#include "coordinator/checkpoint_state.h"
+#include "coordinator/internal/checkpoint_state.h"
 
 #include <cmath>
 #include <limits>

@@ -8,7 +8,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "coordinator/coordinator_metrics.h"
+#include "coordinator/internal/coordinator_metrics.h"
 
 namespace pb {
 namespace {

@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "common/status.h"
+#include "coordinator/coordinator_server.h"
 #include "coordinator/edit_scheduler.h"
-#include "coordinator/edit_service.h"
 #include "scorer/scorer_client.h"
 
 namespace pb {

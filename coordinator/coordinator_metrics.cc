@@ -1,4 +1,4 @@
-#include "coordinator/coordinator_metrics.h"
+#include "coordinator/internal/coordinator_metrics.h"
 
 #include <prometheus/counter.h>
 #include <prometheus/gauge.h>

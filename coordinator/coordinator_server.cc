@@ -1,4 +1,4 @@
-#include "coordinator/edit_service.h"
+#include "coordinator/coordinator_server.h"
 
 #include <grpcpp/grpcpp.h>
 

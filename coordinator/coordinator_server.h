@@ -1,4 +1,4 @@
-/** @file edit_service.h
+/** @file coordinator_server.h
  *  @brief The coordinator's gRPC front (paintbrush.v1.EditService: Submit, Get, Watch, Cancel,
  *  List) over an EditScheduler, with grpc.health.v1; optionally TLS and bearer tokens. */
 #pragma once

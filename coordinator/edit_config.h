@@ -90,7 +90,7 @@ struct EditConfig {
 };
 
 /// The authors' settings (the defaults above), the same with hash-grid fields, or a CPU-friendly
-/// set: "paper" | "paper-hashgrid" | "fast" | "tiny" | "tiny-fourier".
+/// set: "paper" | "paper-hashgrid" | "fast" | "tiny" | "tiny-hashgrid".
 absl::Status ApplyPreset(const std::string& name, EditConfig& config);
 
 /// Full config as JSON text (every key, every default).

@@ -7,6 +7,7 @@
 #include <thread>
 #include <nlohmann/json.hpp>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/atomic_file.h"
@@ -14,8 +15,7 @@
 #include "common/image_io.h"
 #include "common/progress.h"
 #include "common/rng.h"
-#include "coordinator/checkpoint_state.h"
-#include "absl/strings/match.h"
+#include "coordinator/internal/checkpoint_state.h"
 #include "renderer/preview.h"
 #include "scorer/scorer_client.h"
 
@@ -164,7 +164,7 @@ const EditTimings& EditLoop::timings() const { return s_->timings; }
 EditRenderer& EditLoop::renderer() { return *s_->model; }
 EditModel* EditLoop::local_model() { return s_->model->local_model(); }
 
-absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config,
+absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> CreateLocalStages(const EditConfig& config,
                                                                          const ClientOptions& remote_options) {
   std::vector<std::unique_ptr<CascadeStage>> stages;
   for (size_t i = 0; i < config.stage_resolutions.size(); ++i) {
@@ -192,7 +192,7 @@ absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const
     // The edit's thread count bounds its learned stages too (they run in threads of their own).
     if ((sc.type == "torchscript" || sc.type == "tiny") && config.model.threads > 0 && !sc.params.count("num_threads"))
       sc.params["num_threads"] = absl::StrCat(config.model.threads);
-    auto stage = MakeStage(sc);
+    auto stage = CreateStage(sc);
     if (!stage.ok())
       return absl::Status(stage.status().code(),
                           absl::StrCat("guidance stage ", i + 1, " (", sc.type, "): ", stage.status().message()));
@@ -244,7 +244,7 @@ absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& con
   ASSIGN_OR_RETURN(Mesh mesh, LoadMesh(config.mesh, config.mesh_limits));
   for (const std::string& w : mesh.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   ASSIGN_OR_RETURN(std::unique_ptr<EditModel> model, EditModel::Create(std::move(mesh), mc));
-  return Create(config, std::move(stages), MakeLocalRenderer(std::move(model)));
+  return Create(config, std::move(stages), CreateLocalRenderer(std::move(model)));
 }
 
 absl::StatusOr<std::unique_ptr<EditLoop>> EditLoop::Create(const EditConfig& config,
@@ -483,7 +483,7 @@ absl::StatusOr<EditResult> EditLoop::Run(const RunOptions& options) {
 absl::StatusOr<EditResult> RunLocalEdit(const EditConfig& config, const RunOptions& options,
                                         const std::string& resume_dir, const ClientOptions& remote) {
   return GuardExceptions("edit", [&]() -> absl::StatusOr<EditResult> {
-    ASSIGN_OR_RETURN(auto stages, MakeLocalStages(config, remote));
+    ASSIGN_OR_RETURN(auto stages, CreateLocalStages(config, remote));
     ASSIGN_OR_RETURN(auto loop, EditLoop::Create(config, std::move(stages)));
     if (!resume_dir.empty()) RETURN_IF_ERROR(loop->Resume(resume_dir));
     return loop->Run(options);

@@ -53,7 +53,7 @@ struct EditResult {
 
 /// Creates the in-process stages the config names (mock backends, ...), one per stage.
 /// Stages of type "grpc" connect to their pools with `remote` (deadlines, retries, TLS).
-absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> MakeLocalStages(const EditConfig& config,
+absl::StatusOr<std::vector<std::unique_ptr<CascadeStage>>> CreateLocalStages(const EditConfig& config,
                                                                          const ClientOptions& remote = {});
 
 /// Refuses prompts a stage's model cannot read (CheckPromptWords): a word outside a closed
@@ -93,7 +93,7 @@ class EditLoop {
   std::unique_ptr<State> s_;
 };
 
-/// Convenience: MakeLocalStages + Create (+ Resume) + Run.
+/// Convenience: CreateLocalStages + Create (+ Resume) + Run.
 absl::StatusOr<EditResult> RunLocalEdit(const EditConfig& config, const RunOptions& options,
                                         const std::string& resume_dir = "", const ClientOptions& remote = {});
 

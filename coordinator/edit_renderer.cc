@@ -39,7 +39,7 @@ class LocalRenderer final : public EditRenderer {
 
 }  // namespace
 
-std::unique_ptr<EditRenderer> MakeLocalRenderer(std::unique_ptr<EditModel> model) {
+std::unique_ptr<EditRenderer> CreateLocalRenderer(std::unique_ptr<EditModel> model) {
   return std::make_unique<LocalRenderer>(std::move(model));
 }
 

@@ -42,6 +42,6 @@ class EditRenderer {
 };
 
 /// Wraps an in-process model.
-std::unique_ptr<EditRenderer> MakeLocalRenderer(std::unique_ptr<EditModel> model);
+std::unique_ptr<EditRenderer> CreateLocalRenderer(std::unique_ptr<EditModel> model);
 
 }  // namespace pb

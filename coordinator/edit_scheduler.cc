@@ -20,6 +20,7 @@
 #include "coordinator/edit_config.h"
 #include "coordinator/edit_loop.h"
 #include "coordinator/prompts.h"
+#include "coordinator/remote_edit_renderer.h"
 #include "coordinator/renderer_pool.h"
 #include "renderer/mesh.h"
 
@@ -262,22 +263,7 @@ struct EditScheduler::Impl {
     std::string last_error;
 
     while (true) {
-      {
-        std::lock_guard<std::mutex> lock(mutex);
-        Live& l = live[id];
-        if (shutdown) return;  // stays unfinished in the store: the next start resumes it
-        if (l.cancel) {
-          l.record.state = EditState::kCancelled;
-          Commit(l);
-          return;
-        }
-        if (l.record.attempts >= options.max_attempts) {
-          l.record.state = EditState::kFailed;
-          l.record.error = absl::StrCat("gave up after ", l.record.attempts, " attempts; last: ", last_error);
-          Commit(l);
-          return;
-        }
-      }
+      if (EndedBeforeAttempt(id, last_error)) return;
       auto address = pool->Acquire();
       if (!address.ok()) {  // no renderer up: wait for one, this is not the edit's fault
         last_error = std::string(address.status().message());
@@ -294,60 +280,9 @@ struct EditScheduler::Impl {
         l.record.error.clear();
         Commit(l);
       }
-
-      RemoteEditSpec spec;
-      spec.edit_id = id;
-      spec.config_json = record.config_json;
-      spec.mesh_bytes = mesh_bytes;
-      spec.mesh_name = record.mesh_file.empty() ? "" : fs::path(record.mesh_file).filename().string();
-      for (const auto& stage : options.stages) spec.stage_resolutions.push_back(stage->info().resolution);
-      auto remote = std::make_unique<RemoteEditRenderer>(*address, spec, options.renderer_options);
-      RemoteEditRenderer* renderer = remote.get();
-      std::vector<std::unique_ptr<CascadeStage>> stages;
-      for (const auto& s : options.stages) stages.push_back(std::make_unique<PooledStage>(s, options.on_fanout));
-
-      absl::StatusOr<EditResult> result = absl::UnknownError("not started");
-      auto loop = EditLoop::Create(*config, std::move(stages), std::move(remote));
-      if (!loop.ok()) {
-        result = loop.status();
-      } else {
-        absl::Status resumed = absl::OkStatus();
-        if (fs::exists(fs::path(out_dir) / "checkpoint" / "state.json")) resumed = (*loop)->Resume(out_dir);
-        if (!resumed.ok()) {
-          result = resumed;
-        } else {
-          const int start_step = (*loop)->step();
-          const auto t0 = Clock::now();
-          auto last = Clock::now();
-          RunOptions run;
-          run.out_dir = out_dir;
-          run.progress_bar = false;
-          run.should_stop = [this, &id] {
-            std::lock_guard<std::mutex> lock(mutex);
-            return shutdown || live[id].cancel;
-          };
-          run.on_step = [&, this](const StepReport& r) {
-            const auto now = Clock::now();
-            if (options.on_step) options.on_step(std::chrono::duration<double>(now - last).count());
-            last = now;
-            const double elapsed = std::chrono::duration<double>(now - t0).count();
-            (void)store->UpdateProgress(id, r.step);
-            std::lock_guard<std::mutex> lock(mutex);
-            Live& l = live[id];
-            l.record.step = r.step;
-            l.losses.clear();
-            for (const auto& stage : r.losses) l.losses.push_back(stage[0] + stage[1] + stage[2]);
-            l.rate = elapsed > 0 ? (r.step - start_step) / elapsed : 0;
-            l.eta = l.rate > 0 ? (r.total - r.step) / l.rate : -1;
-            ++l.version;
-            changed.notify_all();
-          };
-          result = (*loop)->Run(run);
-        }
-      }
-      const bool renderer_failed = renderer->failed_on_renderer();
-      if (!renderer_failed) renderer->Close();
+      const Attempt attempt = RunOnRenderer(id, record, *config, mesh_bytes, out_dir, *address);
       pool->Release(*address);
+      const absl::StatusOr<EditResult>& result = attempt.result;
 
       if (result.ok() && result->finished) {
         absl::Status copied = CopyOutputs(out_dir, output_name);
@@ -356,12 +291,12 @@ struct EditScheduler::Impl {
       }
       if (result.ok()) continue;  // stopped: the loop head sees cancel or shutdown
       last_error = std::string(result.status().message());
-      const bool transient = renderer_failed || absl::IsUnavailable(result.status()) ||
+      const bool transient = attempt.renderer_failed || absl::IsUnavailable(result.status()) ||
                              absl::IsDeadlineExceeded(result.status());
       if (!transient) return Finish(id, EditState::kFailed, last_error);
       std::fprintf(stderr, "coordinator: edit %s: %s; resuming from its checkpoint%s\n", id.c_str(),
-                   last_error.c_str(), renderer_failed ? " on another renderer" : "");
-      if (renderer_failed) {
+                   last_error.c_str(), attempt.renderer_failed ? " on another renderer" : "");
+      if (attempt.renderer_failed) {
         pool->MarkDown(*address);
         if (options.on_failover) options.on_failover();
       }
@@ -369,6 +304,92 @@ struct EditScheduler::Impl {
       changed.wait_for(lock, absl::ToChronoMilliseconds(backoff), [&] { return shutdown || live[id].cancel; });
       backoff = std::min(backoff * 2, absl::Seconds(5));
     }
+  }
+
+  // Whether edit `id` is over before its next attempt (mutex not held): shut down (it stays
+  // unfinished in the store, the next start resumes it), cancelled, or out of attempts.
+  bool EndedBeforeAttempt(const std::string& id, const std::string& last_error) {
+    std::lock_guard<std::mutex> lock(mutex);
+    Live& l = live[id];
+    if (shutdown) return true;
+    if (l.cancel) {
+      l.record.state = EditState::kCancelled;
+      Commit(l);
+      return true;
+    }
+    if (l.record.attempts >= options.max_attempts) {
+      l.record.state = EditState::kFailed;
+      l.record.error = absl::StrCat("gave up after ", l.record.attempts, " attempts; last: ", last_error);
+      Commit(l);
+      return true;
+    }
+    return false;
+  }
+
+  // What one attempt on a renderer came to.
+  struct Attempt {
+    absl::StatusOr<EditResult> result = absl::UnknownError("not started");
+    bool renderer_failed = false;
+  };
+
+  // Edit `id` on the renderer at `address`, from out_dir's checkpoint if there is one, until it
+  // ends or stops; the edit is closed there unless that renderer failed.
+  Attempt RunOnRenderer(const std::string& id, const JobRecord& record, const EditConfig& config,
+                        const std::string& mesh_bytes, const std::string& out_dir,
+                        const std::string& address) {
+    RemoteEditSpec spec;
+    spec.edit_id = id;
+    spec.config_json = record.config_json;
+    spec.mesh_bytes = mesh_bytes;
+    spec.mesh_name = record.mesh_file.empty() ? "" : fs::path(record.mesh_file).filename().string();
+    for (const auto& stage : options.stages) spec.stage_resolutions.push_back(stage->info().resolution);
+    auto remote = std::make_unique<RemoteEditRenderer>(address, spec, options.renderer_options);
+    RemoteEditRenderer* renderer = remote.get();
+    std::vector<std::unique_ptr<CascadeStage>> stages;
+    for (const auto& s : options.stages) stages.push_back(std::make_unique<PooledStage>(s, options.on_fanout));
+
+    Attempt attempt;
+    auto loop = EditLoop::Create(config, std::move(stages), std::move(remote));
+    if (!loop.ok()) {
+      attempt.result = loop.status();
+    } else {
+      absl::Status resumed = absl::OkStatus();
+      if (fs::exists(fs::path(out_dir) / "checkpoint" / "state.json")) resumed = (*loop)->Resume(out_dir);
+      if (!resumed.ok()) {
+        attempt.result = resumed;
+      } else {
+        const int start_step = (*loop)->step();
+        const auto t0 = Clock::now();
+        auto last = Clock::now();
+        RunOptions run;
+        run.out_dir = out_dir;
+        run.progress_bar = false;
+        run.should_stop = [this, &id] {
+          std::lock_guard<std::mutex> lock(mutex);
+          return shutdown || live[id].cancel;
+        };
+        run.on_step = [&, this](const StepReport& r) {
+          const auto now = Clock::now();
+          if (options.on_step) options.on_step(std::chrono::duration<double>(now - last).count());
+          last = now;
+          const double elapsed = std::chrono::duration<double>(now - t0).count();
+          (void)store->UpdateProgress(id, r.step);
+          std::lock_guard<std::mutex> lock(mutex);
+          Live& l = live[id];
+          l.record.step = r.step;
+          l.losses.clear();
+          for (const auto& stage : r.losses) l.losses.push_back(stage[0] + stage[1] + stage[2]);
+          l.rate = elapsed > 0 ? (r.step - start_step) / elapsed : 0;
+          l.eta = l.rate > 0 ? (r.total - r.step) / l.rate : -1;
+          ++l.version;
+          changed.notify_all();
+        };
+        attempt.result = (*loop)->Run(run);
+      }
+    }
+    attempt.renderer_failed = renderer->failed_on_renderer();
+    if (!attempt.renderer_failed) renderer->Close();
+    return attempt;
   }
 
   absl::Status CopyOutputs(const std::string& out_dir, const std::string& output_name) const {

@@ -16,7 +16,7 @@
 #include "absl/time/time.h"
 #include "common/status.h"
 #include "coordinator/job_store.h"
-#include "renderer/renderer_client.h"
+#include "renderer/remote_renderer.h"
 #include "scorer/cascade_stage.h"
 
 namespace pb {

@@ -171,7 +171,7 @@ std::vector<BenchMethod> DefaultBenchMethods() {
 namespace {
 
 absl::StatusOr<std::unique_ptr<EditLoop>> ConfiguredEditLoop(const EditConfig& config) {
-  ASSIGN_OR_RETURN(auto stages, MakeLocalStages(config));
+  ASSIGN_OR_RETURN(auto stages, CreateLocalStages(config));
   return EditLoop::Create(config, std::move(stages));
 }
 
@@ -210,10 +210,10 @@ absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, cons
     sc.resolution = config.stage_resolutions[i];
     sc.lower_resolution = i > 0 ? config.stage_resolutions[i - 1] : 0;
     sc.schedule = config.schedule;
-    ASSIGN_OR_RETURN(auto stage, MakeOracleStage(sc, truth, cameras));
+    ASSIGN_OR_RETURN(auto stage, CreateOracleStage(sc, truth, cameras));
     stages.push_back(std::move(stage));
   }
-  return EditLoop::Create(config, std::move(stages), RecordCameras(MakeLocalRenderer(std::move(model)), cameras));
+  return EditLoop::Create(config, std::move(stages), RecordCameras(CreateLocalRenderer(std::move(model)), cameras));
 }
 
 namespace {

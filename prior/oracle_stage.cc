@@ -100,7 +100,7 @@ std::unique_ptr<EditRenderer> RecordCameras(std::unique_ptr<EditRenderer> render
   return std::make_unique<CameraRecorder>(std::move(renderer), std::move(log));
 }
 
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeOracleStage(const StageConfig& config,
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateOracleStage(const StageConfig& config,
                                                               std::shared_ptr<const OracleTask> task,
                                                               std::shared_ptr<const CameraLog> cameras) {
   if (!config.params.empty())

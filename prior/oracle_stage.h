@@ -52,7 +52,7 @@ struct OracleTask {
 /// camera and area-downsampled to the stage's resolution, as the edit renders), z_t from the
 /// request's seed, eps_pred = (z_t - sqrt(abar_t) x0*) / sqrt(1 - abar_t), residual eps_pred - eps.
 /// The lower-resolution image is ignored: it tells nothing about a point mass.
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeOracleStage(const StageConfig& config,
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateOracleStage(const StageConfig& config,
                                                               std::shared_ptr<const OracleTask> task,
                                                               std::shared_ptr<const CameraLog> cameras);
 

@@ -50,10 +50,10 @@ target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR
 # the model comes in through edit_model.h). Only common/ and proto/ below it: the config's
 # schema comes in as a ModelSpecDecoder.
 add_library(pb_renderer_service STATIC
-  renderer_service.cc
+  renderer_server.cc
   renderer_requests.cc
   renderer_metrics.cc
-  renderer_client.cc
+  remote_renderer.cc
 )
 target_link_libraries(pb_renderer_service PUBLIC pb_model pb_proto pb_tensor_codec pb_grpc_server
   gRPC::grpc++ PRIVATE pb_metrics prometheus-cpp::core)

@@ -1,4 +1,4 @@
-#include "renderer/atlas_packing.h"
+#include "renderer/internal/atlas_packing.h"
 
 #include <algorithm>
 #include <array>

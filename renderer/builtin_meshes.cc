@@ -17,8 +17,8 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "common/rng.h"
+#include "renderer/internal/mesh_loaders.h"
 #include "renderer/mesh.h"
-#include "renderer/mesh_loaders.h"
 
 namespace pb {
 namespace {

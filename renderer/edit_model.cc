@@ -144,6 +144,21 @@ ImageBatch ToImageBatch(const torch::Tensor& t) {
   return out;
 }
 
+// The pixels of a Render that show the object, and where the fields are sampled for them.
+struct VisiblePixels {
+  std::vector<int64_t> pixel;   // b*R*R + row*R + col
+  std::vector<float> points;    // surface mode: 3 per pixel
+  std::vector<float> light;     // 1 per pixel, SH lighting from the camera-space normal
+  std::vector<int64_t> corner;  // texel mode: 4 mapped-texel indices per pixel
+  std::vector<float> weight;    // texel mode: 4 bilinear weights per pixel
+};
+
+// A tensor with its own copy of `v`'s elements.
+template <typename T>
+torch::Tensor FromVector(std::vector<T>& v, std::vector<int64_t> shape, c10::ScalarType type) {
+  return torch::from_blob(v.data(), shape, type).clone();
+}
+
 }  // namespace
 
 const char* BranchName(int branch) {
@@ -174,6 +189,14 @@ struct EditModel::Impl {
   torch::Tensor texel_points;           // [M,3]
 
   absl::Status Backprop(const BranchImages& gradients);
+
+  // Render's three parts: the visible pixels of every view (and `coverage`), their branch
+  // colours from the fields, and the branch images at every stage resolution (kept pending).
+  absl::StatusOr<VisiblePixels> RasterizeViews(const std::vector<Camera>& cameras, int R);
+  absl::Status AddTexelCorners(Vec2 uv, VisiblePixels& v) const;
+  std::array<torch::Tensor, kNumBranches> PixelColours(VisiblePixels& v);
+  BranchImages CompositeImages(const std::array<torch::Tensor, kNumBranches>& colours,
+                               const torch::Tensor& pix, int B, int R);
 
   // The branch colours at `points`, chunk_points at a time. One chunk keeps its graph; more are
   // evaluated without one and recomputed chunk by chunk in Backprop, so no more than one
@@ -333,112 +356,122 @@ absl::StatusOr<BranchImages> EditModel::Render(const std::vector<Camera>& camera
     Impl& m = *impl_;
     if (cameras.empty()) return absl::InvalidArgumentError("Render: no cameras");
     const int B = int(cameras.size());
-    const int top = m.config.stage_resolutions.back();
-    const int R = top * m.config.supersample;
-    const bool texel = m.config.sampling == SamplingMode::kTexel;
-    const int RT = texel ? m.texel_map->resolution : 0;
-
-    // Rasterize every view and gather the visible pixels.
-    std::vector<int64_t> pixel;     // b*R*R + row*R + col
-    std::vector<float> points;      // surface mode: 3 per pixel
-    std::vector<float> light;       // 1 per pixel, SH lighting from the camera-space normal
-    std::vector<int64_t> corner;    // texel mode: 4 mapped-texel indices per pixel
-    std::vector<float> weight;      // texel mode: 4 bilinear weights per pixel
-    m.coverage.assign(B, 0);
+    const int R = m.config.stage_resolutions.back() * m.config.supersample;
     const auto t_raster = std::chrono::steady_clock::now();
-    RasterOptions ro;
-    ro.threads = m.config.threads;
-    for (int b = 0; b < B; ++b) {
-      const RasterBuffers rb = Rasterize(m.mesh, cameras[b], R, R, ro);
-      for (int i = 0; i < R * R; ++i) {
-        const int f = rb.face[i];
-        if (f < 0) continue;
-        ++m.coverage[b];
-        pixel.push_back(int64_t(b) * R * R + i);
-        const Vec3 n = rb.normal[i];
-        light.push_back(ShLight(n));
-        if (!texel) {
-          points.insert(points.end(), {rb.point[i].x, rb.point[i].y, rb.point[i].z});
-          continue;
-        }
-        const float* bc = &rb.bary[size_t(i) * 3];
-        Vec2 uv{0, 0};
-        for (int k = 0; k < 3; ++k) uv = uv + m.mesh.uvs[m.mesh.face_uvs[f][k]] * bc[k];
-        const float x = uv.x * RT - 0.5f, y = (1.f - uv.y) * RT - 0.5f;
-        const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
-        const float fx = x - x0, fy = y - y0;
-        const int xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
-        float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
-        int64_t idx[4];
-        float total = 0;
-        for (int k = 0; k < 4; ++k) {
-          const int cx = std::clamp(xs[k], 0, RT - 1), cy = std::clamp(ys[k], 0, RT - 1);
-          idx[k] = m.texel_map->lookup[size_t(cy) * RT + cx];
-          if (idx[k] < 0) w[k] = 0;
-          total += w[k];
-        }
-        // The texel map's gutter makes every neighbour mapped; guard anyway.
-        int64_t fallback = -1;
-        for (int k = 0; k < 4; ++k)
-          if (idx[k] >= 0) fallback = idx[k];
-        if (fallback < 0) return absl::InternalError("texel map: pixel samples an unmapped texel block");
-        for (int k = 0; k < 4; ++k) {
-          corner.push_back(idx[k] >= 0 ? idx[k] : fallback);
-          weight.push_back(total > 0 ? w[k] / total : 0.25f);
-        }
-      }
-    }
+    ASSIGN_OR_RETURN(VisiblePixels visible, m.RasterizeViews(cameras, R));
     m.timings.rasterize += SecondsSince(t_raster);
     const auto t_forward = std::chrono::steady_clock::now();
-    const int64_t N = int64_t(pixel.size());
+    const int64_t N = int64_t(visible.pixel.size());
     if (N == 0) return absl::FailedPreconditionError("Render: the object is not visible from any camera");
-
-    auto from = [](auto& v, std::vector<int64_t> shape, c10::ScalarType type) {
-      return torch::from_blob(v.data(), shape, type).clone();
-    };
-    const torch::Tensor pix = from(pixel, {N}, torch::kInt64);
-    const torch::Tensor lit = from(light, {N, 1}, torch::kFloat32);
-
-    std::array<torch::Tensor, kNumBranches> colours;
-    if (!texel) {
-      colours = m.EvaluateColours(from(points, {N, 3}, torch::kFloat32));
-    } else {
-      // Evaluate only the texels this step's pixels read: the same maps, a fraction of the work.
-      const torch::Tensor corners = from(corner, {N * 4}, torch::kInt64);
-      auto [unique, inverse] = torch::_unique(corners, /*sorted=*/true, /*return_inverse=*/true);
-      const auto texel_colours = m.EvaluateColours(m.texel_points.index_select(0, unique));
-      const torch::Tensor w = from(weight, {N, 4, 1}, torch::kFloat32);
-      for (int br = 0; br < kNumBranches; ++br) {
-        if (!texel_colours[br].defined()) continue;
-        colours[br] = (texel_colours[br].index_select(0, inverse).view({N, 4, 3}) * w).sum(1);
-      }
-    }
-    if (m.config.shade_localization)
-      colours[kLocalizationBranch] = (colours[kLocalizationBranch].clamp(0, 1) * lit).clamp(0, 1);
-
-    BranchImages out;
-    for (auto& p : m.pending) p.clear();
-    m.has_pending = false;
-    const int stages = int(m.config.stage_resolutions.size());
-    for (int br = 0; br < kNumBranches; ++br) {
-      if (!colours[br].defined()) continue;
-      // White background, object pixels scattered in; index_copy keeps the graph to `colours`.
-      torch::Tensor img = torch::ones({int64_t(B) * R * R, 3}).index_copy(0, pix, colours[br]);
-      img = img.view({B, R, R, 3}).permute({0, 3, 1, 2});
-      if (m.config.supersample > 1) img = torch::avg_pool2d(img, m.config.supersample);
-      img = img.contiguous();
-      m.pending[br].resize(stages);
-      out.images[br].resize(stages);
-      for (int s = stages - 1; s >= 0; --s) {
-        const int factor = top / m.config.stage_resolutions[s];
-        m.pending[br][s] = factor == 1 ? img : torch::avg_pool2d(img, factor);
-        out.images[br][s] = ToImageBatch(m.pending[br][s]);
-      }
-    }
-    m.has_pending = true;
+    const torch::Tensor pix = FromVector(visible.pixel, {N}, torch::kInt64);
+    BranchImages out = m.CompositeImages(m.PixelColours(visible), pix, B, R);
     m.timings.forward += SecondsSince(t_forward);
     return out;
   });
+}
+
+absl::StatusOr<VisiblePixels> EditModel::Impl::RasterizeViews(const std::vector<Camera>& cameras, int R) {
+  const int B = int(cameras.size());
+  const bool texel = config.sampling == SamplingMode::kTexel;
+  VisiblePixels v;
+  coverage.assign(B, 0);
+  RasterOptions ro;
+  ro.threads = config.threads;
+  for (int b = 0; b < B; ++b) {
+    const RasterBuffers rb = Rasterize(mesh, cameras[b], R, R, ro);
+    for (int i = 0; i < R * R; ++i) {
+      const int f = rb.face[i];
+      if (f < 0) continue;
+      ++coverage[b];
+      v.pixel.push_back(int64_t(b) * R * R + i);
+      const Vec3 n = rb.normal[i];
+      v.light.push_back(ShLight(n));
+      if (!texel) {
+        v.points.insert(v.points.end(), {rb.point[i].x, rb.point[i].y, rb.point[i].z});
+        continue;
+      }
+      const float* bc = &rb.bary[size_t(i) * 3];
+      Vec2 uv{0, 0};
+      for (int k = 0; k < 3; ++k) uv = uv + mesh.uvs[mesh.face_uvs[f][k]] * bc[k];
+      RETURN_IF_ERROR(AddTexelCorners(uv, v));
+    }
+  }
+  return v;
+}
+
+absl::Status EditModel::Impl::AddTexelCorners(Vec2 uv, VisiblePixels& v) const {
+  const int RT = texel_map->resolution;
+  const float x = uv.x * RT - 0.5f, y = (1.f - uv.y) * RT - 0.5f;
+  const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
+  const float fx = x - x0, fy = y - y0;
+  const int xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
+  float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+  int64_t idx[4];
+  float total = 0;
+  for (int k = 0; k < 4; ++k) {
+    const int cx = std::clamp(xs[k], 0, RT - 1), cy = std::clamp(ys[k], 0, RT - 1);
+    idx[k] = texel_map->lookup[size_t(cy) * RT + cx];
+    if (idx[k] < 0) w[k] = 0;
+    total += w[k];
+  }
+  // The texel map's gutter makes every neighbour mapped; guard anyway.
+  int64_t fallback = -1;
+  for (int k = 0; k < 4; ++k)
+    if (idx[k] >= 0) fallback = idx[k];
+  if (fallback < 0) return absl::InternalError("texel map: pixel samples an unmapped texel block");
+  for (int k = 0; k < 4; ++k) {
+    v.corner.push_back(idx[k] >= 0 ? idx[k] : fallback);
+    v.weight.push_back(total > 0 ? w[k] / total : 0.25f);
+  }
+  return absl::OkStatus();
+}
+
+std::array<torch::Tensor, kNumBranches> EditModel::Impl::PixelColours(VisiblePixels& v) {
+  const int64_t N = int64_t(v.pixel.size());
+  const torch::Tensor lit = FromVector(v.light, {N, 1}, torch::kFloat32);
+  std::array<torch::Tensor, kNumBranches> colours;
+  if (config.sampling != SamplingMode::kTexel) {
+    colours = EvaluateColours(FromVector(v.points, {N, 3}, torch::kFloat32));
+  } else {
+    // Evaluate only the texels this step's pixels read: the same maps, a fraction of the work.
+    const torch::Tensor corners = FromVector(v.corner, {N * 4}, torch::kInt64);
+    auto [unique, inverse] = torch::_unique(corners, /*sorted=*/true, /*return_inverse=*/true);
+    const auto texel_colours = EvaluateColours(texel_points.index_select(0, unique));
+    const torch::Tensor w = FromVector(v.weight, {N, 4, 1}, torch::kFloat32);
+    for (int br = 0; br < kNumBranches; ++br) {
+      if (!texel_colours[br].defined()) continue;
+      colours[br] = (texel_colours[br].index_select(0, inverse).view({N, 4, 3}) * w).sum(1);
+    }
+  }
+  if (config.shade_localization)
+    colours[kLocalizationBranch] = (colours[kLocalizationBranch].clamp(0, 1) * lit).clamp(0, 1);
+  return colours;
+}
+
+BranchImages EditModel::Impl::CompositeImages(const std::array<torch::Tensor, kNumBranches>& colours,
+                                              const torch::Tensor& pix, int B, int R) {
+  const int top = config.stage_resolutions.back();
+  BranchImages out;
+  for (auto& p : pending) p.clear();
+  has_pending = false;
+  const int stages = int(config.stage_resolutions.size());
+  for (int br = 0; br < kNumBranches; ++br) {
+    if (!colours[br].defined()) continue;
+    // White background, object pixels scattered in; index_copy keeps the graph to `colours`.
+    torch::Tensor img = torch::ones({int64_t(B) * R * R, 3}).index_copy(0, pix, colours[br]);
+    img = img.view({B, R, R, 3}).permute({0, 3, 1, 2});
+    if (config.supersample > 1) img = torch::avg_pool2d(img, config.supersample);
+    img = img.contiguous();
+    pending[br].resize(stages);
+    out.images[br].resize(stages);
+    for (int s = stages - 1; s >= 0; --s) {
+      const int factor = top / config.stage_resolutions[s];
+      pending[br][s] = factor == 1 ? img : torch::avg_pool2d(img, factor);
+      out.images[br][s] = ToImageBatch(pending[br][s]);
+    }
+  }
+  has_pending = true;
+  return out;
 }
 
 // Runs backward for `gradients` against the pending render; parameter .grad() holds the result.

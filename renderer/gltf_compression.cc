@@ -1,7 +1,7 @@
 // KHR_draco_mesh_compression and EXT_meshopt_compression decoding with Debian's libdraco and
 // libmeshoptimizer.
 
-#include "renderer/gltf_compression.h"
+#include "renderer/internal/gltf_compression.h"
 
 #include <draco/compression/decode.h>
 #include <meshoptimizer.h>

@@ -1,4 +1,4 @@
-#include "renderer/gltf_document.h"
+#include "renderer/internal/gltf_document.h"
 
 #include <nlohmann/json.hpp>
 
@@ -14,7 +14,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "renderer/mesh_loaders.h"
+#include "renderer/internal/mesh_loaders.h"
 
 namespace pb {
 namespace {

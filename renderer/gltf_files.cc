@@ -1,4 +1,4 @@
-#include "renderer/gltf_files.h"
+#include "renderer/internal/gltf_files.h"
 
 #include <system_error>
 #include <utility>
@@ -10,7 +10,7 @@
 #include "absl/strings/str_replace.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
-#include "renderer/mesh_loaders.h"
+#include "renderer/internal/mesh_loaders.h"
 
 namespace pb {
 namespace {

@@ -19,11 +19,11 @@
 #include "absl/types/span.h"
 #include "common/image_io.h"
 #include "common/rng.h"
-#include "renderer/gltf_compression.h"
-#include "renderer/gltf_document.h"
-#include "renderer/gltf_files.h"
+#include "renderer/internal/gltf_compression.h"
+#include "renderer/internal/gltf_document.h"
+#include "renderer/internal/gltf_files.h"
+#include "renderer/internal/mesh_loaders.h"
 #include "renderer/mesh.h"
-#include "renderer/mesh_loaders.h"
 
 namespace pb {
 namespace {

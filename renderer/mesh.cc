@@ -10,7 +10,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "renderer/mesh_loaders.h"
+#include "renderer/internal/mesh_loaders.h"
 
 namespace pb {
 namespace {

@@ -14,8 +14,8 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/string_view.h"
 #include "common/image_io.h"
+#include "renderer/internal/mesh_loaders.h"
 #include "renderer/mesh.h"
-#include "renderer/mesh_loaders.h"
 
 namespace pb {
 namespace {

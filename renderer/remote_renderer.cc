@@ -1,4 +1,4 @@
-#include "renderer/renderer_client.h"
+#include "renderer/remote_renderer.h"
 
 #include <grpcpp/grpcpp.h>
 
@@ -87,7 +87,7 @@ struct RemoteRenderer::Impl {
 RemoteRenderer::RemoteRenderer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 RemoteRenderer::~RemoteRenderer() = default;
 
-absl::StatusOr<std::unique_ptr<RemoteRenderer>> RemoteRenderer::Open(
+absl::StatusOr<std::unique_ptr<RemoteRenderer>> RemoteRenderer::Connect(
     const std::string& target, const RemoteEditSpec& spec, const RendererClientOptions& options) {
   if (options.max_message_bytes < 1) {
     return CallError(

@@ -1,4 +1,4 @@
-/** @file renderer_client.h
+/** @file remote_renderer.h
  *  @brief One edit on a remote renderer process (paintbrush.v1.Renderer), with the calls of an
  *  in-process EditModel; the client keeps the step so every Render and Apply names it. */
 #pragma once
@@ -64,9 +64,9 @@ class RemoteRenderer {
  public:
   /// Opens `spec.edit_id` on the renderer at `target` ("host:port", ...). Errors of every call
   /// carry the server's status code, and a message naming the target, the call and the edit.
-  static absl::StatusOr<std::unique_ptr<RemoteRenderer>> Open(const std::string& target,
-                                                              const RemoteEditSpec& spec,
-                                                              const RendererClientOptions& options);
+  static absl::StatusOr<std::unique_ptr<RemoteRenderer>> Connect(const std::string& target,
+                                                                 const RemoteEditSpec& spec,
+                                                                 const RendererClientOptions& options);
   ~RemoteRenderer();
 
   absl::StatusOr<BranchImages> Render(const std::vector<Camera>& cameras);

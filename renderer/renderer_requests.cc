@@ -1,4 +1,4 @@
-#include "renderer/renderer_requests.h"
+#include "renderer/internal/renderer_requests.h"
 
 #include <array>
 #include <cmath>

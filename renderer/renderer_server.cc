@@ -1,4 +1,4 @@
-#include "renderer/renderer_service.h"
+#include "renderer/renderer_server.h"
 
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/support/server_interceptor.h>
@@ -27,8 +27,8 @@
 #include "common/tensor_codec.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
 #include "renderer/edit_model.h"
+#include "renderer/internal/renderer_requests.h"
 #include "renderer/model_spec.h"
-#include "renderer/renderer_requests.h"
 
 namespace pb {
 namespace {

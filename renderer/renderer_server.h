@@ -1,4 +1,4 @@
-/** @file renderer_service.h
+/** @file renderer_server.h
  *  @brief The gRPC renderer (paintbrush.v1.Renderer): one process holds several edits'
  *  EditModels, keyed by edit id, within a memory budget; Render and Apply are tied to the
  *  model's step so a retried call is never applied twice. Prometheus metrics, graceful drain. */

@@ -12,8 +12,8 @@
 #include <utility>
 #include <vector>
 
-#include "renderer/atlas_geometry.h"
-#include "renderer/atlas_packing.h"
+#include "renderer/internal/atlas_geometry.h"
+#include "renderer/internal/atlas_packing.h"
 
 namespace pb {
 namespace {

@@ -28,11 +28,11 @@ target_compile_definitions(pb_scorer_torch PRIVATE
   PB_SENTENCEPIECE_SHIM="$<TARGET_FILE:pb_sentencepiece_shim>")
 add_dependencies(pb_scorer_torch pb_sentencepiece_shim)
 
-# The scorer as a gRPC service and its client (no torch: backends come in through MakeStage).
+# The scorer as a gRPC service and its client (no torch: backends come in through CreateStage).
 add_library(pb_scorer_service STATIC
   score_request_codec.cc
   dynamic_batcher.cc
-  scorer_service.cc
+  scorer_server.cc
   scorer_metrics.cc
   scorer_client.cc
 )

@@ -10,7 +10,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "scorer/colour_words.h"
-#include "scorer/mock_stages.h"
+#include "scorer/internal/mock_stages.h"
 
 namespace pb {
 namespace {
@@ -172,18 +172,18 @@ void NoiseView(const NoiseSchedule& schedule, const float* image, int step, uint
   AddNoise(schedule, step, x, eps, z, n);
 }
 
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeStage(const StageConfig& config) {
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateStage(const StageConfig& config) {
   RETURN_IF_ERROR(CheckConfig(config));
   StageInfo info;
   info.stage = config.stage;
   info.resolution = config.resolution;
   info.lower_resolution = config.lower_resolution;
   ASSIGN_OR_RETURN(info.schedule, MakeSchedule(config.schedule));
-  if (config.type == "zero") return MakeZeroStage(std::move(info), config.params);
-  if (config.type == "gaussian") return MakeGaussianStage(std::move(info), config.params);
+  if (config.type == "zero") return CreateZeroStage(std::move(info), config.params);
+  if (config.type == "gaussian") return CreateGaussianStage(std::move(info), config.params);
   // "mock" is the default analytic stage: the one with a localized optimum.
   if (config.type == "region" || config.type == "mock") {
-    return MakeRegionStage(std::move(info), config.params);
+    return CreateRegionStage(std::move(info), config.params);
   }
   if (const auto it = Registry().find(config.type); it != Registry().end()) return it->second(config);
   std::string valid = "zero, gaussian, region, mock";

@@ -69,10 +69,10 @@ struct StageConfig {
   std::string schedule = "cosine";
   std::map<std::string, std::string> params;
 };
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeStage(const StageConfig& config);
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateStage(const StageConfig& config);
 
 /// Backends outside pb_scorer (e.g. the LibTorch `torchscript` one) register a factory for
-/// their type string; MakeStage consults the registry after the built-in mocks.
+/// their type string; CreateStage consults the registry after the built-in mocks.
 using StageFactory = std::function<absl::StatusOr<std::unique_ptr<CascadeStage>>(const StageConfig&)>;
 void RegisterStageBackend(const std::string& type, StageFactory factory);
 

@@ -1,4 +1,4 @@
-#include "scorer/mock_stages.h"
+#include "scorer/internal/mock_stages.h"
 
 #include <algorithm>
 #include <cmath>
@@ -243,7 +243,7 @@ class RegionStage : public GaussianPriorStage {
 
 }  // namespace
 
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeZeroStage(StageInfo info,
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateZeroStage(StageInfo info,
                                                             const StageParams& params) {
   ASSIGN_OR_RETURN(const ParamReader reader, ParamReader::Make("zero", params, {}));
   ASSIGN_OR_RETURN(info.max_batch, reader.MaxBatch());
@@ -251,7 +251,7 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeZeroStage(StageInfo info,
   return std::make_unique<ZeroStage>(std::move(info));
 }
 
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeGaussianStage(StageInfo info,
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateGaussianStage(StageInfo info,
                                                                 const StageParams& params) {
   ASSIGN_OR_RETURN(const ParamReader reader,
                    ParamReader::Make("gaussian", params, {"colour", "fallback_colour", "sigma"}));
@@ -268,7 +268,7 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeGaussianStage(StageInfo info,
   return std::make_unique<GaussianStage>(std::move(info), sigma, colour, fallback);
 }
 
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeRegionStage(StageInfo info,
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateRegionStage(StageInfo info,
                                                               const StageParams& params) {
   ASSIGN_OR_RETURN(
       const ParamReader reader,

@@ -1,4 +1,4 @@
-#include "scorer/scorer_service.h"
+#include "scorer/scorer_server.h"
 
 #include <grpcpp/grpcpp.h>
 

@@ -1,4 +1,4 @@
-/** @file scorer_service.h
+/** @file scorer_server.h
  *  @brief The gRPC scorer (paintbrush.v1.Scorer) around one CascadeStage: dynamic batching,
  *  deadlines and cancellation, deliberate message limits, grpc.health.v1 health that reports
  *  SERVING only after the backend is loaded and warmed up, Prometheus metrics, graceful drain. */

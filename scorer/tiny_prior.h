@@ -1,7 +1,7 @@
 /** @file tiny_prior.h
  *  @brief The `tiny` cascaded text-to-image prior the project trains itself (16^2 base stage,
- *  4x super-resolution stage): its folder format (prior.json + stage1.pt + stage2.pt) and the
- *  scorer backend; its trainer and sampler are in prior/. No torch in this header. */
+ *  4x super-resolution stage): its folder format (prior.json + stage1.pt + stage2.pt); the
+ *  backend is tiny_stage.h, the trainer and sampler are in prior/. No torch in this header. */
 #pragma once
 
 #include <cstdint>
@@ -67,10 +67,5 @@ absl::Status WriteTinyPriorConfig(const TinyPriorConfig& config, const std::stri
 
 /// Where the committed weights live (the source tree's scorer/models/tiny, or $PB_TINY_PRIOR).
 std::string DefaultTinyPriorFolder();
-
-/// Makes MakeStage() accept type "tiny". params: `weights` (folder, default
-/// DefaultTinyPriorFolder()), `guidance_scale` (default prior.json's), `max_batch` (default 64),
-/// `num_threads`, `device` (cpu | cuda:N) and `dtype` (fp32 | fp16; fp16 only on a GPU). The config's resolution and lower_resolution must match the weights'.
-void RegisterTinyBackend();
 
 }  // namespace pb

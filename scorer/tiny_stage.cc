@@ -12,6 +12,7 @@
 #include "common/rng.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/tiny_prior.h"
+#include "scorer/tiny_stage.h"
 #include "scorer/tiny_unet.h"
 #include "scorer/torch_placement.h"
 
@@ -121,7 +122,7 @@ class TinyStage : public CascadeStage {
   const TorchPlacement placement_;
 };
 
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTinyStage(const StageConfig& config) {
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateTinyStage(const StageConfig& config) {
   static const std::vector<std::string> kKeys = {"device", "dtype", "guidance_scale", "max_batch", "num_threads",
                                                  "weights"};
   for (const auto& [key, value] : config.params)
@@ -171,6 +172,6 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTinyStage(const StageConfig& c
 
 }  // namespace
 
-void RegisterTinyBackend() { RegisterStageBackend("tiny", MakeTinyStage); }
+void RegisterTinyBackend() { RegisterStageBackend("tiny", CreateTinyStage); }
 
 }  // namespace pb

@@ -20,7 +20,7 @@
 #include "common/rng.h"
 #include "common/structured_text.h"
 #include "nlohmann/json.hpp"
-#include "scorer/text_encoder.h"
+#include "scorer/internal/text_encoder.h"
 #include "scorer/torch_placement.h"
 
 namespace pb {
@@ -370,7 +370,7 @@ absl::StatusOr<TorchScriptManifest> ReadTorchScriptManifest(const std::string& f
   return m;
 }
 
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTorchScriptStage(const StageConfig& config) {
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateTorchScriptStage(const StageConfig& config) {
   ASSIGN_OR_RETURN(const ParamReader params, ParamReader::Make(config.params));
   const std::string* folder = params.Find("model");
   if (folder == nullptr) {
@@ -443,6 +443,6 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTorchScriptStage(const StageCo
                                             std::move(uncond));
 }
 
-void RegisterTorchScriptBackend() { RegisterStageBackend("torchscript", MakeTorchScriptStage); }
+void RegisterTorchScriptBackend() { RegisterStageBackend("torchscript", CreateTorchScriptStage); }
 
 }  // namespace pb

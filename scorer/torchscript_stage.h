@@ -44,9 +44,9 @@ absl::StatusOr<TorchScriptManifest> ReadTorchScriptManifest(const std::string& f
 /// (FAILED_PRECONDITION). The T5 encoder runs on the CPU in fp32 either way (embeddings are
 /// cached per prompt). The manifest's stage, resolution, lower_resolution and schedule must
 /// match the config's.
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeTorchScriptStage(const StageConfig& config);
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateTorchScriptStage(const StageConfig& config);
 
-/// Makes MakeStage() accept type "torchscript". Safe to call more than once.
+/// Makes CreateStage() accept type "torchscript". Safe to call more than once.
 void RegisterTorchScriptBackend();
 
 }  // namespace pb

@@ -4,7 +4,7 @@
 
 #include <vector>
 
-#include "renderer/atlas_geometry.h"
+#include "renderer/internal/atlas_geometry.h"
 #include "renderer/mesh.h"
 
 namespace pb {

@@ -19,7 +19,7 @@
 #include "absl/strings/string_view.h"
 #include "common/status.h"
 #include "common/vec.h"
-#include "renderer/gltf_compression.h"
+#include "renderer/internal/gltf_compression.h"
 
 namespace pb {
 

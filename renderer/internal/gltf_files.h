@@ -17,7 +17,7 @@
 
 #include "absl/strings/string_view.h"
 #include "common/status.h"
-#include "renderer/gltf_document.h"
+#include "renderer/internal/gltf_document.h"
 #include "renderer/mesh.h"
 
 namespace pb {

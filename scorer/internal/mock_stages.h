@@ -1,6 +1,6 @@
 /** @file mock_stages.h
  *  @brief Analytic cascade stages with known optima, for tests and offline runs (internal to
- *  pb_scorer; select them with MakeStage). */
+ *  pb_scorer; select them with CreateStage). */
 #pragma once
 
 #include <map>
@@ -19,7 +19,7 @@ using StageParams = std::map<std::string, std::string>;
 
 /// `zero`: eps_pred = eps, so the residual is 0 for every input.
 /// Optimum: every image (there is no gradient).
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeZeroStage(StageInfo info,
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateZeroStage(StageInfo info,
                                                             const StageParams& params);
 
 /// `gaussian`: the exact MMSE noise prediction for data drawn per pixel i.i.d.
@@ -36,7 +36,7 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeZeroStage(StageInfo info,
 /// of the lower-resolution image, so p(x0 | z_s) is the same Gaussian and the conditional MMSE
 /// prediction equals the unconditional one (true for i.i.d. data whose lower stage carries no
 /// information about it; not for a real downsampled pair).
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeGaussianStage(StageInfo info,
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateGaussianStage(StageInfo info,
                                                                 const StageParams& params);
 
 /// `region` (also `mock`): `gaussian` with a per-pixel mean 2 T - 1, where the target image T
@@ -56,7 +56,7 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> MakeGaussianStage(StageInfo info,
 /// background texture `base_colour` outside. The optimum is a fixed point only when the region
 /// and outside colours are not white (a white region would leave the silhouette). z_s is
 /// ignored, under the same assumption as `gaussian`.
-absl::StatusOr<std::unique_ptr<CascadeStage>> MakeRegionStage(StageInfo info,
+absl::StatusOr<std::unique_ptr<CascadeStage>> CreateRegionStage(StageInfo info,
                                                               const StageParams& params);
 
 }  // namespace pb

@@ -1,6 +1,6 @@
 // state.json is checked field by field before a resume uses any of it: every corruption is
 // DataLoss naming the file and key, and a refused resume leaves the edit resumable from a good one.
-#include "coordinator/checkpoint_state.h"
+#include "coordinator/internal/checkpoint_state.h"
 
 #include <gtest/gtest.h>
 

@@ -81,7 +81,7 @@ Regions Measure(EditLoop& loop) {
 }
 
 std::unique_ptr<EditLoop> MakeLoop(const EditConfig& c) {
-  auto stages = MakeLocalStages(c);
+  auto stages = CreateLocalStages(c);
   EXPECT_TRUE(stages.ok()) << stages.status();
   auto loop = EditLoop::Create(c, std::move(stages).value());
   EXPECT_TRUE(loop.ok()) << loop.status();

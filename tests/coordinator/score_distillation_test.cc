@@ -23,7 +23,7 @@ std::unique_ptr<CascadeStage> Gaussian(int stage) {
   c.resolution = stage == 1 ? 8 : 16;
   c.lower_resolution = stage == 1 ? 0 : 8;
   c.params = {{"colour", "0.2,0.4,0.9"}, {"sigma", "0.1"}};
-  auto s = MakeStage(c);
+  auto s = CreateStage(c);
   EXPECT_TRUE(s.ok()) << s.status();
   return std::move(s).value();
 }

@@ -1,7 +1,7 @@
 // checkpoint/state.json: ParseCheckpointState, then CheckCheckpointFitsEdit. Checks: errors are
 // DataLoss and name the source; an accepted state prints (CheckpointStateToJson) to text that
 // parses back to the same state, with a step >= 0 and at most kMaxSnapshotRows rows.
-#include "coordinator/checkpoint_state.h"
+#include "coordinator/internal/checkpoint_state.h"
 #include "tests/fuzz/fuzz_support.h"
 
 using pb::fuzz::Require;

@@ -2,7 +2,7 @@
 // paintbrush.v1.RenderRequest (DecodeCameras) and as an ApplyRequest (DecodeGradients).
 // Checks: errors are InvalidArgument; what decodes matches the message (one camera per camera,
 // every field of view in (0, 180); every stage of every sent branch, in its shape).
-#include "renderer/renderer_requests.h"
+#include "renderer/internal/renderer_requests.h"
 #include "tests/fuzz/fuzz_support.h"
 
 namespace {

@@ -26,7 +26,7 @@ std::vector<std::unique_ptr<pb::CascadeStage>> MakeStages() {
       config.resolution = 4 * stage;
       config.lower_resolution = stage == 1 ? 0 : 4;
       config.params["max_batch"] = "8";
-      stages.push_back(std::move(pb::MakeStage(config)).value());
+      stages.push_back(std::move(pb::CreateStage(config)).value());
     }
   }
   return stages;

@@ -15,7 +15,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
 #include "common/image_io.h"
-#include "renderer/gltf_compression.h"
+#include "renderer/internal/gltf_compression.h"
 #include "renderer/mesh.h"
 #include "tests/geometry/gltf_compression_test_util.h"
 #include "tests/geometry/mesh_test_util.h"

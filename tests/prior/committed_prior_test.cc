@@ -9,8 +9,9 @@
 #include "prior/prior_sampler.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/scorer_client.h"
-#include "scorer/scorer_service.h"
+#include "scorer/scorer_server.h"
 #include "scorer/tiny_prior.h"
+#include "scorer/tiny_stage.h"
 #include "tests/prior/committed_prior_util.h"
 
 namespace pb {
@@ -92,7 +93,7 @@ TEST(CommittedPrior, RecordsHowItWasMadeAndHoldsOutTheBenchmarkPrompts) {
 TEST(CommittedPrior, DenoisesHeldOutRendersAndListensToTheCaption) {
   RegisterTinyBackend();
   // guidance 0: the residual is the conditional prediction's error.
-  auto s1 = MakeStage(Committed(1, 0)).value();
+  auto s1 = CreateStage(Committed(1, 0)).value();
   const Views tail = HeldOutViews({Look::kLocalization, "tail", "", Pattern::kSolid});
   const Views body = HeldOutViews({Look::kTexture, "body", "blue", Pattern::kSolid});
   for (int t : {200, 500, 800}) {
@@ -108,7 +109,7 @@ TEST(CommittedPrior, DenoisesHeldOutRendersAndListensToTheCaption) {
 
 TEST(CommittedPrior, SuperResolutionStageUsesTheLowResolutionImage) {
   RegisterTinyBackend();
-  auto s2 = MakeStage(Committed(2, 0)).value();
+  auto s2 = CreateStage(Committed(2, 0)).value();
   const Views v = HeldOutViews({Look::kTexture, "body", "blue", Pattern::kStriped});
   // The same views' low-resolution images shifted by one: each high image gets another's.
   ImageBatch shifted = v.low;
@@ -150,7 +151,7 @@ TEST(CommittedPrior, SamplesShowWhatTheCaptionSays) {
 
 TEST(CommittedPrior, ScoresTheSameOverGrpc) {
   RegisterTinyBackend();
-  ScorerServer server([] { return MakeStage(Committed(2, 7.5)); });
+  ScorerServer server([] { return CreateStage(Committed(2, 7.5)); });
   ScorerServerOptions options;
   options.stage = 2;
   const int port = server.Start("127.0.0.1:0", options).value();
@@ -159,7 +160,7 @@ TEST(CommittedPrior, ScoresTheSameOverGrpc) {
   auto remote = ConnectScorer("127.0.0.1:" + std::to_string(port), ClientOptions{}).value();
   EXPECT_EQ(remote->info().resolution, 64);
   EXPECT_THAT(remote->info().model_id, HasSubstr("tiny:"));
-  auto local = MakeStage(Committed(2, 7.5)).value();
+  auto local = CreateStage(Committed(2, 7.5)).value();
   const Views v = HeldOutViews({Look::kBackground, "head", "", Pattern::kSolid});
   const ScoreRequest r = At(2, v, 400, v.prompt);
   EXPECT_EQ(remote->Score(r).value().data, local->Score(r).value().data);

@@ -39,7 +39,7 @@ struct Fixture {
     sc.stage = stage;
     sc.resolution = resolution;
     sc.lower_resolution = stage > 1 ? 8 : 0;
-    return MakeOracleStage(sc, task, cameras).value();
+    return CreateOracleStage(sc, task, cameras).value();
   }
 
   // The look of `spec` from every view, box-averaged from render_resolution to `resolution`.
@@ -134,11 +134,11 @@ TEST(OracleStage, RefusesWhatItCannotKnow) {
               HasSubstr("prompt \"a cow with a hat\" is none of the task's"));
   StageConfig sc;
   sc.resolution = 12;
-  EXPECT_THAT(std::string(MakeOracleStage(sc, fx.task, fx.cameras).status().message()),
+  EXPECT_THAT(std::string(CreateOracleStage(sc, fx.task, fx.cameras).status().message()),
               HasSubstr("does not divide the render resolution 32"));
   sc.resolution = 16;
   sc.params["guidance_scale"] = "7";
-  EXPECT_FALSE(MakeOracleStage(sc, fx.task, fx.cameras).ok());
+  EXPECT_FALSE(CreateOracleStage(sc, fx.task, fx.cameras).ok());
 }
 
 }  // namespace

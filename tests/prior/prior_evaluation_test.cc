@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "scorer/tiny_prior.h"
+#include "scorer/tiny_stage.h"
 #include "tests/prior/committed_prior_util.h"
 
 namespace pb {
@@ -14,7 +15,7 @@ using ::testing::HasSubstr;
 
 std::unique_ptr<CascadeStage> Committed(int stage) {
   RegisterTinyBackend();
-  return MakeStage(CommittedStage(stage, 0)).value();  // guidance 0: the conditional prediction
+  return CreateStage(CommittedStage(stage, 0)).value();  // guidance 0: the conditional prediction
 }
 
 TEST(EvalPrior, TheCommittedPriorNamesWhatItSees) {

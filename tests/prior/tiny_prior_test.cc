@@ -14,6 +14,7 @@
 #include "prior/prior_sampler.h"
 #include "prior/prior_training.h"
 #include "scorer/cascade_stage.h"
+#include "scorer/tiny_stage.h"
 #include "scorer/tiny_unet.h"
 #include "scorer/torch_placement.h"
 #include "tests/support/scratch_dir.h"
@@ -222,26 +223,26 @@ StageConfig TinyConfig(int stage, const std::string& folder) {
 
 TEST(TinyBackend, ChecksItsConfigAgainstTheWeights) {
   RegisterTinyBackend();
-  EXPECT_TRUE(MakeStage(TinyConfig(1, MicroPrior())).ok());
+  EXPECT_TRUE(CreateStage(TinyConfig(1, MicroPrior())).ok());
   StageConfig wrong = TinyConfig(1, MicroPrior());
   wrong.resolution = 64;
-  EXPECT_THAT(std::string(MakeStage(wrong).status().message()), HasSubstr("use stage resolutions 16,64"));
+  EXPECT_THAT(std::string(CreateStage(wrong).status().message()), HasSubstr("use stage resolutions 16,64"));
   StageConfig param = TinyConfig(2, MicroPrior());
   param.params["temperature"] = "1";
-  EXPECT_THAT(std::string(MakeStage(param).status().message()), HasSubstr("unknown key 'temperature'"));
+  EXPECT_THAT(std::string(CreateStage(param).status().message()), HasSubstr("unknown key 'temperature'"));
   StageConfig g = TinyConfig(2, MicroPrior());
   g.params["guidance_scale"] = "-3";
-  EXPECT_THAT(std::string(MakeStage(g).status().message()), HasSubstr("params.guidance_scale"));
+  EXPECT_THAT(std::string(CreateStage(g).status().message()), HasSubstr("params.guidance_scale"));
   StageConfig missing = TinyConfig(1, "/nonexistent/prior");
-  EXPECT_THAT(std::string(MakeStage(missing).status().message()), HasSubstr("/nonexistent/prior/prior.json"));
+  EXPECT_THAT(std::string(CreateStage(missing).status().message()), HasSubstr("/nonexistent/prior/prior.json"));
   StageConfig three = TinyConfig(1, MicroPrior());
   three.stage = 3;
-  EXPECT_FALSE(MakeStage(three).ok());
+  EXPECT_FALSE(CreateStage(three).ok());
   // Weights that do not match prior.json are refused with the file named.
   test_support::ScratchDir dir;
   fs::copy(fs::path(MicroPrior()) / "prior.json", dir / "prior.json");
   fs::copy(fs::path(MicroPrior()) / "stage1.pt", dir / "stage2.pt");
-  EXPECT_THAT(std::string(MakeStage(TinyConfig(2, dir.path())).status().message()), HasSubstr("stage2.pt"));
+  EXPECT_THAT(std::string(CreateStage(TinyConfig(2, dir.path())).status().message()), HasSubstr("stage2.pt"));
 }
 
 ScoreRequest Request(int stage, int batch) {
@@ -263,7 +264,7 @@ ScoreRequest Request(int stage, int batch) {
 TEST(TinyBackend, ScoresDeterministicallyAndBatchesExactly) {
   RegisterTinyBackend();
   for (int stage : {1, 2}) {
-    auto s = MakeStage(TinyConfig(stage, MicroPrior())).value();
+    auto s = CreateStage(TinyConfig(stage, MicroPrior())).value();
     EXPECT_EQ(s->info().resolution, stage == 1 ? 16 : 64);
     EXPECT_THAT(s->info().model_id, HasSubstr("tiny:"));
     const ScoreRequest a = Request(stage, 2), b = Request(stage, 3);
@@ -293,7 +294,7 @@ TEST(TinyBackend, GuidanceIsTheAuthorsForm) {
     auto at = [&](double g) {
       StageConfig c = TinyConfig(stage, MicroPrior());
       c.params["guidance_scale"] = std::to_string(g);
-      return MakeStage(c).value();
+      return CreateStage(c).value();
     };
     const ScoreRequest cond = Request(stage, 2);
     ScoreRequest uncond = cond;
@@ -329,7 +330,7 @@ TEST(TinyBackend, ZsOrderComesFromPriorJson) {
   EXPECT_EQ(ReadTinyPriorConfig(MicroPrior()).value().z_s_order, "noise_then_upsample");
   const ScoreRequest request = Request(2, 2);
   auto score = [&](const std::string& folder) {
-    auto stage = MakeStage(TinyConfig(2, folder));
+    auto stage = CreateStage(TinyConfig(2, folder));
     EXPECT_TRUE(stage.ok()) << stage.status();
     return stage.ok() ? (*stage)->Score(request).value().data : std::vector<float>();
   };
@@ -339,9 +340,9 @@ TEST(TinyBackend, ZsOrderComesFromPriorJson) {
   const std::vector<float> upsampled = score(PriorWithOrder(if_order, "\"z_s_order\": \"upsample_then_noise\""));
   ASSERT_EQ(upsampled.size(), trained.size());
   EXPECT_NE(upsampled, trained);
-  EXPECT_THAT(MakeStage(TinyConfig(2, if_order.path())).value()->info().model_id,
+  EXPECT_THAT(CreateStage(TinyConfig(2, if_order.path())).value()->info().model_id,
               HasSubstr("z_s_order=upsample_then_noise"));
-  EXPECT_THAT(std::string(MakeStage(TinyConfig(2, PriorWithOrder(bad, "\"z_s_order\": \"sideways\""))).status().message()),
+  EXPECT_THAT(std::string(CreateStage(TinyConfig(2, PriorWithOrder(bad, "\"z_s_order\": \"sideways\""))).status().message()),
               HasSubstr("prior.json: z_s_order must be"));
   // The sampler follows it too.
   PriorSampleOptions o;
@@ -353,23 +354,23 @@ TEST(TinyBackend, DeviceAndDtypeParams) {
   RegisterTinyBackend();
   StageConfig cpu = TinyConfig(1, MicroPrior());
   cpu.params = {{"weights", MicroPrior()}, {"device", "cpu"}, {"dtype", "fp32"}};
-  auto stage = MakeStage(cpu);
+  auto stage = CreateStage(cpu);
   ASSERT_TRUE(stage.ok()) << stage.status();
   EXPECT_THAT((*stage)->info().model_id, HasSubstr("device=cpu dtype=fp32"));
   if (!LibTorchHasCuda()) {  // Debian's LibTorch
     StageConfig gpu = TinyConfig(2, MicroPrior());
     gpu.params["device"] = "cuda:0";
-    const absl::Status refused = MakeStage(gpu).status();
+    const absl::Status refused = CreateStage(gpu).status();
     EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
     EXPECT_THAT(std::string(refused.message()), HasSubstr("LibTorch built without CUDA"));
     EXPECT_THAT(std::string(refused.message()), HasSubstr("docker build --target runtime-cuda"));
   }
   StageConfig half = TinyConfig(1, MicroPrior());
   half.params["dtype"] = "fp16";
-  EXPECT_THAT(std::string(MakeStage(half).status().message()), HasSubstr("params.dtype=fp16 needs device=cuda:N"));
+  EXPECT_THAT(std::string(CreateStage(half).status().message()), HasSubstr("params.dtype=fp16 needs device=cuda:N"));
   StageConfig odd = TinyConfig(1, MicroPrior());
   odd.params["device"] = "tpu";
-  EXPECT_THAT(std::string(MakeStage(odd).status().message()), HasSubstr("expected cpu or cuda:N"));
+  EXPECT_THAT(std::string(CreateStage(odd).status().message()), HasSubstr("expected cpu or cuda:N"));
 }
 
 TEST(TinySampler, GivesBothStagesInRangeAndRepeatsWithTheSeed) {

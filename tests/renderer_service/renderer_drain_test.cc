@@ -11,8 +11,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "renderer/camera.h"
-#include "renderer/renderer_client.h"
-#include "renderer/renderer_service.h"
+#include "renderer/remote_renderer.h"
+#include "renderer/renderer_server.h"
 #include "tests/renderer_service/renderer_test_util.h"
 #include "tests/support/health_check.h"
 #include "tests/support/prometheus_text.h"
@@ -39,7 +39,7 @@ class RendererDrainTest : public ::testing::Test {
 
   std::unique_ptr<RemoteRenderer> Open(const std::string& id, const EditConfig& config) {
     absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote =
-        RemoteRenderer::Open(target_, test::SpecFor(id, config), RendererClientOptions());
+        RemoteRenderer::Connect(target_, test::SpecFor(id, config), RendererClientOptions());
     EXPECT_TRUE(remote.ok()) << remote.status();
     return remote.ok() ? *std::move(remote) : nullptr;
   }

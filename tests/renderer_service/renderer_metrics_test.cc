@@ -12,8 +12,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "renderer/camera.h"
-#include "renderer/renderer_client.h"
-#include "renderer/renderer_service.h"
+#include "renderer/remote_renderer.h"
+#include "renderer/renderer_server.h"
 #include "tests/renderer_service/renderer_test_util.h"
 #include "tests/support/loopback.h"
 #include "tests/support/prometheus_text.h"
@@ -56,7 +56,7 @@ class RendererMetricsTest : public ::testing::Test {
   }
 
   absl::StatusOr<std::unique_ptr<RemoteRenderer>> Open(const std::string& id) {
-    return RemoteRenderer::Open(target_, test::SpecFor(id, test::TinyConfig()),
+    return RemoteRenderer::Connect(target_, test::SpecFor(id, test::TinyConfig()),
                                 RendererClientOptions());
   }
 

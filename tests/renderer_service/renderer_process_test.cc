@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "renderer/renderer_client.h"
+#include "renderer/remote_renderer.h"
 #include "tests/renderer_service/renderer_test_util.h"
 #include "tests/support/child_process.h"
 #include "tests/support/health_check.h"
@@ -45,7 +45,7 @@ TEST_F(RendererProcessTest, PrintsBothAddressesAndServesMetricsThatPromtoolAccep
             "renderer listening on 127.0.0.1:" + std::to_string(renderer->port()) +
                 " metrics 127.0.0.1:" + std::to_string(renderer->metrics_port()));
 
-  absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote = RemoteRenderer::Open(
+  absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote = RemoteRenderer::Connect(
       renderer->address(), test::SpecFor("a", test::TinyConfig()), RendererClientOptions());
   ASSERT_TRUE(remote.ok()) << remote.status();
   std::string text = test_support::HttpGet(renderer->metrics_port(), "/metrics");
@@ -80,7 +80,7 @@ TEST_F(RendererProcessTest, MetricsPortMinusOneServesNone) {
 TEST_F(RendererProcessTest, SigtermExitsPromptlyWithIdleClientsConnected) {
   // A grace far longer than the test may take: only calls in flight may use it.
   auto renderer = Start({"--metrics-port", "-1", "--grace-seconds", "600"});
-  absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote = RemoteRenderer::Open(
+  absl::StatusOr<std::unique_ptr<RemoteRenderer>> remote = RemoteRenderer::Connect(
       renderer->address(), test::SpecFor("a", test::TinyConfig()), RendererClientOptions());
   ASSERT_TRUE(remote.ok()) << remote.status();
   test::IdleHttp2Peer peer(renderer->port());

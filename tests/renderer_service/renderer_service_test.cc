@@ -1,7 +1,7 @@
 // The renderer service over loopback: bitwise agreement with an in-process EditModel, the
 // mesh facts Open reports, step discipline, the memory budget, replace, checkpoints, export,
 // Close and error messages.
-#include "renderer/renderer_service.h"
+#include "renderer/renderer_server.h"
 
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
@@ -18,7 +18,7 @@
 #include "renderer/camera.h"
 #include "renderer/edit_model.h"
 #include "renderer/mesh.h"
-#include "renderer/renderer_client.h"
+#include "renderer/remote_renderer.h"
 #include "tests/renderer_service/renderer_test_util.h"
 #include "tests/support/health_check.h"
 #include "tests/support/open_watch.h"
@@ -81,7 +81,7 @@ class RendererServiceTest : public ::testing::Test {
     RemoteEditSpec spec = test::SpecFor(id, config);
     spec.checkpoint = checkpoint;
     spec.replace = replace;
-    return RemoteRenderer::Open(target, spec, RendererClientOptions());
+    return RemoteRenderer::Connect(target, spec, RendererClientOptions());
   }
 
   std::unique_ptr<v1::Renderer::Stub> Stub() {
@@ -305,7 +305,7 @@ TEST_F(RendererServiceTest, ClientErrorsNameTheTargetTheCallAndTheEdit) {
   RendererClientOptions options;
   options.open_timeout = absl::Seconds(5);
   auto unreachable =
-      RemoteRenderer::Open(stopped_target, test::SpecFor("b", test::TinyConfig()), options);
+      RemoteRenderer::Connect(stopped_target, test::SpecFor("b", test::TinyConfig()), options);
   ASSERT_FALSE(unreachable.ok());
   EXPECT_EQ(unreachable.status().code(), absl::StatusCode::kUnavailable) << unreachable.status();
   EXPECT_EQ(unreachable.status().message().rfind(
@@ -355,7 +355,7 @@ TEST_F(RendererServiceTest, OpenWithMeshBytesReportsTheirNameAndTheSkippedFaces)
   RemoteEditSpec spec = test::SpecFor("bytes", test::TinyConfig());
   spec.mesh_bytes = obj;
   spec.mesh_name = "tetrahedron.obj";
-  auto remote = RemoteRenderer::Open(target_, spec, RendererClientOptions());
+  auto remote = RemoteRenderer::Connect(target_, spec, RendererClientOptions());
   ASSERT_TRUE(remote.ok()) << remote.status();
   const RemoteEditInfo& info = (*remote)->info();
   EXPECT_EQ(info.mesh_source, "tetrahedron.obj");
@@ -376,7 +376,7 @@ TEST_F(RendererServiceTest, OpenWithMeshBytesReadsNothingElse) {
   spec.mesh_bytes = absl::StrCat(R"({"asset":{"version":"2.0"},"buffers":[{"byteLength":10,"uri":")",
                                  host_file, R"("}]})");
   spec.mesh_name = "evil.gltf";
-  auto refused = RemoteRenderer::Open(target_, spec, RendererClientOptions());
+  auto refused = RemoteRenderer::Connect(target_, spec, RendererClientOptions());
   ASSERT_FALSE(refused.ok());
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
   const std::string message(refused.status().message());
@@ -394,7 +394,7 @@ TEST_F(RendererServiceTest, OpenWithMeshBytesReadsNothingElse) {
                                  "f 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
   spec.mesh_name = "tetrahedron.obj";
   spec.edit_id = "obj";
-  auto obj = RemoteRenderer::Open(target_, spec, RendererClientOptions());
+  auto obj = RemoteRenderer::Connect(target_, spec, RendererClientOptions());
   ASSERT_TRUE(obj.ok()) << obj.status();
   EXPECT_EQ((*obj)->info().faces, 4);
   EXPECT_EQ(watch.Opens(), 0);

@@ -8,7 +8,7 @@
 
 #include "coordinator/edit_config.h"
 #include "renderer/edit_model.h"
-#include "renderer/renderer_client.h"
+#include "renderer/remote_renderer.h"
 
 namespace pb::test {
 

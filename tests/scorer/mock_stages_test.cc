@@ -38,13 +38,13 @@ StageConfig Config(const std::string& type, int stage, int resolution, int lower
 }
 
 std::unique_ptr<CascadeStage> Make(const StageConfig& config) {
-  absl::StatusOr<std::unique_ptr<CascadeStage>> stage = MakeStage(config);
+  absl::StatusOr<std::unique_ptr<CascadeStage>> stage = CreateStage(config);
   EXPECT_TRUE(stage.ok()) << stage.status();
   return stage.ok() ? std::move(*stage) : nullptr;
 }
 
 void ExpectConfigError(const StageConfig& config, const std::string& message_part) {
-  absl::StatusOr<std::unique_ptr<CascadeStage>> stage = MakeStage(config);
+  absl::StatusOr<std::unique_ptr<CascadeStage>> stage = CreateStage(config);
   EXPECT_EQ(stage.status().code(), absl::StatusCode::kInvalidArgument) << stage.status();
   EXPECT_THAT(stage.status().message(), HasSubstr(message_part));
 }

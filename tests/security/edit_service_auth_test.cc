@@ -9,8 +9,8 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "coordinator/coordinator_server.h"
 #include "coordinator/edit_scheduler.h"
-#include "coordinator/edit_service.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "paintbrush/v1/coordinator.grpc.pb.h"
 #include "scorer/cascade_stage.h"
@@ -37,7 +37,7 @@ std::shared_ptr<CascadeStage> Stage(int stage, int resolution, int lower_resolut
   config.stage = stage;
   config.resolution = resolution;
   config.lower_resolution = lower_resolution;
-  return MakeStage(config).value();
+  return CreateStage(config).value();
 }
 
 // A scheduler and its EditService on loopback; `tls` empty serves plaintext.

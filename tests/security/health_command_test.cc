@@ -23,7 +23,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/scorer_client.h"
-#include "scorer/scorer_service.h"
+#include "scorer/scorer_server.h"
 #include "tests/security/certificates_util.h"
 #include "tests/security/grpc_log_util.h"
 #include "tests/support/run_command.h"
@@ -75,7 +75,7 @@ std::unique_ptr<CascadeStage> Gaussian() {
   StageConfig config;
   config.type = "gaussian";
   config.resolution = 16;
-  return MakeStage(config).value();
+  return CreateStage(config).value();
 }
 
 // One view for Gaussian().

@@ -11,8 +11,8 @@
 #include "renderer/camera.h"
 #include "renderer/edit_model.h"
 #include "renderer/mesh.h"
-#include "renderer/renderer_client.h"
-#include "renderer/renderer_service.h"
+#include "renderer/remote_renderer.h"
+#include "renderer/renderer_server.h"
 #include "tests/security/certificates_util.h"
 #include "tests/security/grpc_log_util.h"
 
@@ -59,7 +59,7 @@ class RendererTlsTest : public ::testing::Test {
     RendererClientOptions options;
     options.tls = tls;
     options.open_timeout = absl::Seconds(30);
-    return RemoteRenderer::Open(target_, spec, options);
+    return RemoteRenderer::Connect(target_, spec, options);
   }
 
   const EditConfig config_ = TinyConfig();

@@ -8,7 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "scorer/scorer_client.h"
-#include "scorer/scorer_service.h"
+#include "scorer/scorer_server.h"
 #include "tests/security/certificates_util.h"
 #include "tests/security/grpc_log_util.h"
 
@@ -43,7 +43,7 @@ class ScorerTlsTest : public ::testing::Test {
  protected:
   // Starts a gaussian stage-1 scorer on loopback with `tls` and waits until it serves.
   void Start(const TlsOptions& tls) {
-    server_ = std::make_unique<ScorerServer>(MakeStage(Gaussian()).value());
+    server_ = std::make_unique<ScorerServer>(CreateStage(Gaussian()).value());
     ScorerServerOptions options;
     options.tls = tls;
     options.drain_grace = absl::ZeroDuration();
@@ -93,7 +93,7 @@ TEST_F(ScorerTlsTest, MutualTlsScoresExactlyAsInProcess) {
   EXPECT_EQ((*remote)->info().resolution, kResolution);
 
   absl::StatusOr<ImageBatch> over_tls = (*remote)->Score(Request());
-  absl::StatusOr<ImageBatch> local = MakeStage(Gaussian()).value()->Score(Request());
+  absl::StatusOr<ImageBatch> local = CreateStage(Gaussian()).value()->Score(Request());
   ASSERT_TRUE(over_tls.ok() && local.ok()) << over_tls.status() << " " << local.status();
   EXPECT_TRUE(over_tls->SameShape(*local));
   EXPECT_EQ(over_tls->data, local->data);
@@ -160,7 +160,7 @@ TEST_F(ScorerTlsTest, AddressListNeedsTheServersName) {
 }
 
 TEST_F(ScorerTlsTest, StartRefusesKeyOfAnotherCertificate) {
-  ScorerServer server(MakeStage(Gaussian()).value());
+  ScorerServer server(CreateStage(Gaussian()).value());
   ScorerServerOptions options;
   options.tls = Certificates().Server(/*mutual=*/false);
   options.tls.key_file = Certificates().client_key;
@@ -170,7 +170,7 @@ TEST_F(ScorerTlsTest, StartRefusesKeyOfAnotherCertificate) {
 }
 
 TEST_F(ScorerTlsTest, StartRefusesUnreadableCertificate) {
-  ScorerServer server(MakeStage(Gaussian()).value());
+  ScorerServer server(CreateStage(Gaussian()).value());
   ScorerServerOptions options;
   options.tls = Certificates().Server(/*mutual=*/false);
   options.tls.key_file = Certificates().dir + "/absent.key";

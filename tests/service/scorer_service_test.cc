@@ -1,6 +1,6 @@
 // The scorer service in this process, over real loopback sockets: results against the
 // in-process stage, batching, deadlines, cancellation, health and bad requests.
-#include "scorer/scorer_service.h"
+#include "scorer/scorer_server.h"
 
 #include <grpcpp/grpcpp.h>
 
@@ -14,8 +14,8 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "paintbrush/v1/scorer.grpc.pb.h"
-#include "scorer/scorer_client.h"
 #include "scorer/score_request_codec.h"
+#include "scorer/scorer_client.h"
 #include "tests/service/service_test_util.h"
 #include "tests/support/health_check.h"
 #include "tests/support/prometheus_text.h"

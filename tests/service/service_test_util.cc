@@ -44,7 +44,7 @@ std::unique_ptr<CascadeStage> MakeMockStage(const std::string& type, int stage, 
   config.resolution = resolution;
   config.lower_resolution = lower_resolution;
   config.params["max_batch"] = std::to_string(max_batch);
-  absl::StatusOr<std::unique_ptr<CascadeStage>> made = MakeStage(config);
+  absl::StatusOr<std::unique_ptr<CascadeStage>> made = CreateStage(config);
   EXPECT_TRUE(made.ok()) << made.status();
   return made.ok() ? std::move(*made) : nullptr;
 }

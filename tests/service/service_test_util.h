@@ -21,7 +21,7 @@ namespace pb::test {
 ScoreRequest MakeRequest(int stage, int batch, int resolution, int lower_resolution,
                          const std::string& prompt, uint64_t seed_base = 1000);
 
-/// A mock stage from MakeStage (fails the test on error).
+/// A mock stage from CreateStage (fails the test on error).
 std::unique_ptr<CascadeStage> MakeMockStage(const std::string& type, int stage, int resolution,
                                             int lower_resolution, int max_batch = 64);
 

@@ -1,4 +1,4 @@
-#include "scorer/text_encoder.h"
+#include "scorer/internal/text_encoder.h"
 
 #include <filesystem>
 #include <fstream>

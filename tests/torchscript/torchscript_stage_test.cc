@@ -116,7 +116,7 @@ class TorchScriptStageTest : public ::testing::Test {
   }
 
   std::unique_ptr<CascadeStage> Make(const StageConfig& config) {
-    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = MakeStage(config);
+    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = CreateStage(config);
     EXPECT_TRUE(stage.ok()) << stage.status();
     return stage.ok() ? std::move(*stage) : nullptr;
   }
@@ -129,7 +129,7 @@ class TorchScriptStageTest : public ::testing::Test {
   }
 
   void ExpectError(const StageConfig& config, absl::StatusCode code, const std::string& part) {
-    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = MakeStage(config);
+    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = CreateStage(config);
     EXPECT_EQ(stage.status().code(), code) << stage.status();
     EXPECT_THAT(std::string(stage.status().message()), HasSubstr(part));
   }

@@ -8,6 +8,7 @@
 #include "common/atomic_file.h"
 #include "prior/edit_benchmark.h"
 #include "scorer/tiny_prior.h"
+#include "scorer/tiny_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 

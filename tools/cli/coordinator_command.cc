@@ -25,6 +25,54 @@ int Fail(int code, const absl::Status& status) {
   return code;
 }
 
+absl::Status ReadFlags(const Args& args, CoordinatorProcessOptions& process) {
+  SchedulerOptions& options = process.scheduler;
+  ClientOptions& scorer_options = process.scorer;
+  CoordinatorServerOptions& server_options = process.server;
+  ASSIGN_OR_RETURN(process.port, args.GetInt("port", 0, 65535));
+  ASSIGN_OR_RETURN(process.metrics_port, args.GetInt("metrics-port", -1, 65535));
+  ASSIGN_OR_RETURN(options.max_running, args.GetInt("max-running", 1, 1024));
+  ASSIGN_OR_RETURN(options.max_attempts, args.GetInt("max-attempts", 1, 1000));
+  ASSIGN_OR_RETURN(options.keep_ended_views, args.GetInt("keep-ended-views", 0, 1 << 24));
+  ASSIGN_OR_RETURN(const int score_ms, args.GetInt("score-timeout-ms", 1, 3600 * 1000));
+  scorer_options.timeout = absl::Milliseconds(score_ms);
+  ASSIGN_OR_RETURN(scorer_options.attempts, args.GetInt("score-attempts", 1, 100));
+  ASSIGN_OR_RETURN(const int keepalive, args.GetInt("keepalive-seconds", 1, 3600));
+  scorer_options.keepalive_time = absl::Seconds(keepalive);
+  ASSIGN_OR_RETURN(const int connect, args.GetInt("connect-timeout-seconds", 1, 3600));
+  scorer_options.connect_timeout = absl::Seconds(connect);
+  ASSIGN_OR_RETURN(const int renderer_s, args.GetInt("renderer-timeout-seconds", 1, 3600));
+  options.renderer_options.timeout = absl::Seconds(renderer_s);
+  ASSIGN_OR_RETURN(options.limits.max_steps, args.GetInt("max-steps", 1, 1 << 30));
+  ASSIGN_OR_RETURN(options.limits.max_views, args.GetInt("max-views", 1, 1024));
+  ASSIGN_OR_RETURN(const int max_res, args.GetInt("max-resolution", 16, 1 << 15));
+  options.limits.max_texture_resolution = options.limits.max_export_resolution = max_res;
+  ASSIGN_OR_RETURN(const int mesh_mb, args.GetInt("max-mesh-mb", 1, 1 << 20));
+  options.limits.max_mesh_bytes = int64_t(mesh_mb) << 20;
+  server_options.max_message_bytes =
+      int(std::min<int64_t>(int64_t(mesh_mb + 64) << 20, 2047 << 20));
+  ASSIGN_OR_RETURN(const int grace, args.GetInt("grace-seconds", 0, 3600));
+  server_options.drain_grace = absl::Seconds(grace);
+  ASSIGN_OR_RETURN(server_options.tls, ServerTlsFromFlags(args));
+  ASSIGN_OR_RETURN(scorer_options.tls, ClientTlsFromFlags(args));
+  options.renderer_options.tls = scorer_options.tls;
+  if (args.Has("token-file")) {
+    absl::StatusOr<std::vector<std::string>> tokens = ReadTokenFile(args.Get("token-file"));
+    if (!tokens.ok())
+      return absl::InvalidArgumentError(
+          absl::StrCat("--token-file: ", tokens.status().message()));
+    server_options.bearer_tokens = *std::move(tokens);
+  }
+  for (const char* f : {"data", "renderers", "stage1", "stage2"})
+    if (args.Get(f).empty())
+      return absl::InvalidArgumentError(absl::StrCat("--", f, " is required"));
+  options.data_dir = args.Get("data");
+  options.renderers = absl::StrSplit(args.Get("renderers"), ',', absl::SkipEmpty());
+  process.host = args.Get("host");
+  for (const char* stage : {"stage1", "stage2"}) process.stage_addresses.push_back(args.Get(stage));
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 int CoordinatorCommand(int argc, char** argv) {
@@ -81,61 +129,11 @@ int CoordinatorCommand(int argc, char** argv) {
     return 0;
   }
   CoordinatorProcessOptions process;
-  SchedulerOptions& options = process.scheduler;
-  ClientOptions& scorer_options = process.scorer;
-  CoordinatorServerOptions& server_options = process.server;
-  int& port = process.port;
-  int& metrics_port = process.metrics_port;
-  absl::Status flags = [&]() -> absl::Status {
-    ASSIGN_OR_RETURN(port, args.GetInt("port", 0, 65535));
-    ASSIGN_OR_RETURN(metrics_port, args.GetInt("metrics-port", -1, 65535));
-    ASSIGN_OR_RETURN(options.max_running, args.GetInt("max-running", 1, 1024));
-    ASSIGN_OR_RETURN(options.max_attempts, args.GetInt("max-attempts", 1, 1000));
-    ASSIGN_OR_RETURN(options.keep_ended_views, args.GetInt("keep-ended-views", 0, 1 << 24));
-    ASSIGN_OR_RETURN(const int score_ms, args.GetInt("score-timeout-ms", 1, 3600 * 1000));
-    scorer_options.timeout = absl::Milliseconds(score_ms);
-    ASSIGN_OR_RETURN(scorer_options.attempts, args.GetInt("score-attempts", 1, 100));
-    ASSIGN_OR_RETURN(const int keepalive, args.GetInt("keepalive-seconds", 1, 3600));
-    scorer_options.keepalive_time = absl::Seconds(keepalive);
-    ASSIGN_OR_RETURN(const int connect, args.GetInt("connect-timeout-seconds", 1, 3600));
-    scorer_options.connect_timeout = absl::Seconds(connect);
-    ASSIGN_OR_RETURN(const int renderer_s, args.GetInt("renderer-timeout-seconds", 1, 3600));
-    options.renderer_options.timeout = absl::Seconds(renderer_s);
-    ASSIGN_OR_RETURN(options.limits.max_steps, args.GetInt("max-steps", 1, 1 << 30));
-    ASSIGN_OR_RETURN(options.limits.max_views, args.GetInt("max-views", 1, 1024));
-    ASSIGN_OR_RETURN(const int max_res, args.GetInt("max-resolution", 16, 1 << 15));
-    options.limits.max_texture_resolution = options.limits.max_export_resolution = max_res;
-    ASSIGN_OR_RETURN(const int mesh_mb, args.GetInt("max-mesh-mb", 1, 1 << 20));
-    options.limits.max_mesh_bytes = int64_t(mesh_mb) << 20;
-    server_options.max_message_bytes =
-        int(std::min<int64_t>(int64_t(mesh_mb + 64) << 20, 2047 << 20));
-    ASSIGN_OR_RETURN(const int grace, args.GetInt("grace-seconds", 0, 3600));
-    server_options.drain_grace = absl::Seconds(grace);
-    ASSIGN_OR_RETURN(server_options.tls, ServerTlsFromFlags(args));
-    ASSIGN_OR_RETURN(scorer_options.tls, ClientTlsFromFlags(args));
-    options.renderer_options.tls = scorer_options.tls;
-    if (args.Has("token-file")) {
-      absl::StatusOr<std::vector<std::string>> tokens = ReadTokenFile(args.Get("token-file"));
-      if (!tokens.ok())
-        return absl::InvalidArgumentError(
-            absl::StrCat("--token-file: ", tokens.status().message()));
-      server_options.bearer_tokens = *std::move(tokens);
-    }
-    for (const char* f : {"data", "renderers", "stage1", "stage2"})
-      if (args.Get(f).empty())
-        return absl::InvalidArgumentError(absl::StrCat("--", f, " is required"));
-    return absl::OkStatus();
-  }();
-  if (!flags.ok()) return Fail(2, flags);
-  if (!server_options.bearer_tokens.empty() && !server_options.tls.enabled())
+  if (absl::Status st = ReadFlags(args, process); !st.ok()) return Fail(2, st);
+  if (!process.server.bearer_tokens.empty() && !process.server.tls.enabled())
     std::fprintf(stderr,
                  "WARNING: --token-file without --tls-cert: clients send their bearer tokens in "
                  "plaintext\n");
-  options.data_dir = args.Get("data");
-  options.renderers = absl::StrSplit(args.Get("renderers"), ',', absl::SkipEmpty());
-
-  process.host = args.Get("host");
-  for (const char* stage : {"stage1", "stage2"}) process.stage_addresses.push_back(args.Get(stage));
   if (absl::Status st = RunCoordinator(std::move(process), signals); !st.ok()) return Fail(1, st);
   return 0;
 }

@@ -12,8 +12,9 @@
 #include "coordinator/edit_config.h"
 #include "coordinator/edit_loop.h"
 #include "scorer/scorer_client.h"
-#include "scorer/torchscript_stage.h"
 #include "scorer/tiny_prior.h"
+#include "scorer/tiny_stage.h"
+#include "scorer/torchscript_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/edit_flags.h"
@@ -32,7 +33,7 @@ bool EveryStageRemote(const EditConfig& config) {
                      [](const std::string& type) { return type == "grpc"; });
 }
 
-// Some stage is scored by one of the analytic mocks of scorer/mock_stages.h.
+// Some stage is scored by one of the analytic mocks of scorer/internal/mock_stages.h.
 bool ScoresWithMock(const EditConfig& config) {
   auto mock = [](const std::string& type) {
     return type == "mock" || type == "region" || type == "gaussian" || type == "zero";

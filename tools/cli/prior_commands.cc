@@ -17,6 +17,7 @@
 #include "prior/prior_training.h"
 #include "renderer/preview.h"
 #include "scorer/tiny_prior.h"
+#include "scorer/tiny_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 
@@ -252,7 +253,7 @@ int EvalPriorCommand(int argc, char** argv) {
     c.schedule = prior->schedule;
     // Guidance 0: the residual is the conditional prediction's error, what a classifier compares.
     c.params = {{"weights", args.Get("weights")}, {"guidance_scale", "0"}, {"num_threads", args.Get("threads")}};
-    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = MakeStage(c);
+    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = CreateStage(c);
     if (!stage.ok()) return Fail(1, stage.status(), "eval-prior");
     stages.push_back(std::move(stage).value());
   }

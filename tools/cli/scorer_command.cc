@@ -12,9 +12,10 @@
 
 #include "absl/strings/str_cat.h"
 #include "scorer/cascade_stage.h"
-#include "scorer/scorer_service.h"
-#include "scorer/torchscript_stage.h"
+#include "scorer/scorer_server.h"
 #include "scorer/tiny_prior.h"
+#include "scorer/tiny_stage.h"
+#include "scorer/torchscript_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/edit_flags.h"
@@ -146,7 +147,7 @@ int ScorerCommand(int argc, char** argv) {
 
   RegisterTorchScriptBackend();
   RegisterTinyBackend();
-  ScorerServer server([config] { return MakeStage(config); });
+  ScorerServer server([config] { return CreateStage(config); });
   absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), options);
   if (!bound.ok()) return Fail(1, bound.status());
   const std::string metrics =
