@@ -3,7 +3,6 @@ add_library(pb_coordinator STATIC
   checkpoint_state.cc
   edit_config.cc
   edit_loop.cc
-  edit_renderer.cc
   prompts.cc
   score_distillation.cc
 )
@@ -18,7 +17,7 @@ target_link_libraries(pb_job_store PUBLIC pb_common absl::status absl::statusor
 # The coordinator process: job engine over renderer and scorer pools, EditService, metrics.
 add_library(pb_coordinator_service STATIC
   renderer_pool.cc
-  remote_edit_renderer.cc
+  pooled_renderer.cc
   edit_scheduler.cc
   coordinator_server.cc
   coordinator_metrics.cc

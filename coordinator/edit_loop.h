@@ -11,8 +11,8 @@
 
 #include "common/status.h"
 #include "coordinator/edit_config.h"
-#include "coordinator/edit_renderer.h"
 #include "renderer/edit_model.h"
+#include "renderer/edit_renderer.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/scorer_client.h"
 

@@ -19,8 +19,8 @@
 #include "common/exception_guard.h"
 #include "coordinator/edit_config.h"
 #include "coordinator/edit_loop.h"
+#include "coordinator/pooled_renderer.h"
 #include "coordinator/prompts.h"
-#include "coordinator/remote_edit_renderer.h"
 #include "coordinator/renderer_pool.h"
 #include "renderer/mesh.h"
 
@@ -343,8 +343,8 @@ struct EditScheduler::Impl {
     spec.mesh_bytes = mesh_bytes;
     spec.mesh_name = record.mesh_file.empty() ? "" : fs::path(record.mesh_file).filename().string();
     for (const auto& stage : options.stages) spec.stage_resolutions.push_back(stage->info().resolution);
-    auto remote = std::make_unique<RemoteEditRenderer>(address, spec, options.renderer_options);
-    RemoteEditRenderer* renderer = remote.get();
+    auto remote = std::make_unique<PooledRenderer>(address, spec, options.renderer_options);
+    PooledRenderer* renderer = remote.get();
     std::vector<std::unique_ptr<CascadeStage>> stages;
     for (const auto& s : options.stages) stages.push_back(std::make_unique<PooledStage>(s, options.on_fanout));
 

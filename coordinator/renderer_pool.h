@@ -1,6 +1,6 @@
 /** @file renderer_pool.h
  *  @brief The renderer processes a coordinator spreads its edits over. An edit is pinned to
- *  its renderer (the model lives there, remote_edit_renderer.h); when that renderer fails, the
+ *  its renderer (the model lives there, pooled_renderer.h); when that renderer fails, the
  *  edit reopens on another one from its checkpoint. */
 #pragma once
 

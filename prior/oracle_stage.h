@@ -16,9 +16,9 @@
 #include <vector>
 
 #include "common/status.h"
-#include "coordinator/edit_renderer.h"
 #include "coordinator/prompts.h"
 #include "renderer/camera.h"
+#include "renderer/edit_renderer.h"
 #include "renderer/mesh.h"
 #include "scorer/cascade_stage.h"
 

@@ -43,6 +43,7 @@ add_library(pb_model STATIC
   hash_grid_layout.cc
   edit_model.cc
   edit_memory.cc
+  edit_renderer.cc
 )
 target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR)
 

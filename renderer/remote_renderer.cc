@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "absl/strings/strip.h"
+#include "common/atomic_file.h"
 #include "common/tensor_codec.h"
 #include "paintbrush/v1/renderer.grpc.pb.h"
 
@@ -61,6 +62,7 @@ absl::Status EncodeBranches(const BranchImages& images, const char* what,
 struct RemoteRenderer::Impl {
   std::string target;
   std::string edit_id;
+  RemoteEditSpec spec;  // what LoadCheckpoint opens again (without a checkpoint)
   RendererClientOptions options;
   std::unique_ptr<v1::Renderer::Stub> stub;
   RemoteEditInfo info;
@@ -106,6 +108,8 @@ absl::StatusOr<std::unique_ptr<RemoteRenderer>> RemoteRenderer::Connect(
   auto impl = std::make_unique<Impl>();
   impl->target = target;
   impl->edit_id = spec.edit_id;
+  impl->spec = spec;
+  impl->spec.checkpoint.clear();
   impl->options = options;
   impl->stub = v1::Renderer::NewStub(*std::move(channel));
 
@@ -230,6 +234,38 @@ absl::Status RemoteRenderer::Close() {
   impl_->SetDeadline(context, impl_->options.timeout);
   v1::CloseResponse response;
   return impl_->Check(impl_->stub->Close(&context, request, &response), "Close");
+}
+
+absl::Status RemoteRenderer::LoadCheckpoint(const std::string& bytes) {
+  RemoteEditSpec spec = impl_->spec;
+  spec.checkpoint = bytes;
+  spec.replace = true;
+  ASSIGN_OR_RETURN(std::unique_ptr<RemoteRenderer> reopened, Connect(impl_->target, spec, impl_->options));
+  impl_ = std::move(reopened->impl_);
+  return absl::OkStatus();
+}
+
+absl::Status RemoteRenderer::Export(const std::string& out_dir, int resolution,
+                                    const ExportOptions& options) {
+  RemoteExportOptions o;
+  o.resolution = resolution;
+  o.files = options;
+  ASSIGN_OR_RETURN(const auto files, Export(o));
+  return WriteExportedFiles(out_dir, files);
+}
+
+RendererFacts RemoteRenderer::facts() const {
+  const RemoteEditInfo& i = impl_->info;  // what Open answered, in RendererFacts' order
+  return RendererFacts{i.mesh_source,  i.vertices,          i.faces,          i.degenerate_skipped,
+                       i.atlas_charts, i.atlas_utilization, i.num_parameters, impl_->target};
+}
+
+absl::Status WriteExportedFiles(const std::string& out_dir,
+                                const std::map<std::string, std::string>& files) {
+  RETURN_IF_ERROR(EnsureWritableDir(out_dir));
+  // RemoteRenderer::Export has refused any name that is not a plain file name.
+  for (const auto& [name, data] : files) RETURN_IF_ERROR(WriteFileAtomic(out_dir + "/" + name, data));
+  return absl::OkStatus();
 }
 
 const RemoteEditInfo& RemoteRenderer::info() const { return impl_->info; }

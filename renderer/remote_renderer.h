@@ -1,6 +1,6 @@
 /** @file remote_renderer.h
- *  @brief One edit on a remote renderer process (paintbrush.v1.Renderer), with the calls of an
- *  in-process EditModel; the client keeps the step so every Render and Apply names it. */
+ *  @brief One edit on a remote renderer process (paintbrush.v1.Renderer), as an EditRenderer;
+ *  the client keeps the step so every Render and Apply names it. */
 #pragma once
 
 #include <cstdint>
@@ -14,6 +14,7 @@
 #include "common/status.h"
 #include "renderer/camera.h"
 #include "renderer/edit_model.h"
+#include "renderer/edit_renderer.h"
 
 namespace pb {
 
@@ -60,25 +61,36 @@ struct RemoteExportOptions {
   ExportOptions files;
 };
 
-class RemoteRenderer {
+/// Writes Export's files into `out_dir`, each atomically (the names are plain file names).
+absl::Status WriteExportedFiles(const std::string& out_dir,
+                                const std::map<std::string, std::string>& files);
+
+class RemoteRenderer final : public EditRenderer {
  public:
   /// Opens `spec.edit_id` on the renderer at `target` ("host:port", ...). Errors of every call
   /// carry the server's status code, and a message naming the target, the call and the edit.
   static absl::StatusOr<std::unique_ptr<RemoteRenderer>> Connect(const std::string& target,
                                                                  const RemoteEditSpec& spec,
                                                                  const RendererClientOptions& options);
-  ~RemoteRenderer();
+  ~RemoteRenderer() override;
 
-  absl::StatusOr<BranchImages> Render(const std::vector<Camera>& cameras);
-  absl::StatusOr<ApplyStats> Apply(const BranchImages& gradients, const ApplyOptions& options = {});
-  absl::StatusOr<std::string> SaveCheckpoint();
+  absl::StatusOr<BranchImages> Render(const std::vector<Camera>& cameras) override;
+  absl::StatusOr<ApplyStats> Apply(const BranchImages& gradients,
+                                   const ApplyOptions& options = {}) override;
+  absl::StatusOr<std::string> SaveCheckpoint() override;
+  /// Opens the edit again from `bytes` (Open with replace), then goes on with it.
+  absl::Status LoadCheckpoint(const std::string& bytes) override;
   /// File name -> bytes (localization.exr, texture.png, ..., result.glb).
   absl::StatusOr<std::map<std::string, std::string>> Export(const RemoteExportOptions& options);
+  /// Export's files written into `out_dir`.
+  absl::Status Export(const std::string& out_dir, int resolution,
+                      const ExportOptions& options) override;
   /// Frees the edit on the server; later calls answer NOT_FOUND.
   absl::Status Close();
 
   const RemoteEditInfo& info() const;
-  int step() const;
+  int step() const override;
+  RendererFacts facts() const override;
   int64_t num_parameters() const;
   int atlas_charts() const;
 

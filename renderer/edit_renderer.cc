@@ -1,4 +1,4 @@
-#include "coordinator/edit_renderer.h"
+#include "renderer/edit_renderer.h"
 
 namespace pb {
 namespace {

@@ -1,8 +1,6 @@
-#include "coordinator/remote_edit_renderer.h"
+#include "coordinator/pooled_renderer.h"
 
 #include <utility>
-
-#include "common/atomic_file.h"
 
 namespace pb {
 namespace {
@@ -17,85 +15,74 @@ bool RendererFault(const absl::Status& s) {
 
 }  // namespace
 
-RemoteEditRenderer::RemoteEditRenderer(std::string address, RemoteEditSpec spec, RendererClientOptions options)
+PooledRenderer::PooledRenderer(std::string address, RemoteEditSpec spec, RendererClientOptions options)
     : address_(std::move(address)), spec_(std::move(spec)), options_(options) {
   spec_.replace = true;  // a restarted coordinator finds its edits still open there
 }
 
-RemoteEditRenderer::~RemoteEditRenderer() = default;
+PooledRenderer::~PooledRenderer() = default;
 
-absl::Status RemoteEditRenderer::Note(absl::Status status) {
+absl::Status PooledRenderer::Note(absl::Status status) {
   if (!status.ok() && RendererFault(status)) failed_ = true;
   return status;
 }
 
-absl::Status RemoteEditRenderer::EnsureOpen() {
+absl::Status PooledRenderer::EnsureOpen() {
   if (remote_ != nullptr) return absl::OkStatus();
   auto remote = RemoteRenderer::Connect(address_, spec_, options_);
   if (!remote.ok()) return Note(remote.status());
   remote_ = std::move(remote).value();
-  spec_.checkpoint.clear();  // sent once; the renderer holds the state now
+  spec_ = RemoteEditSpec();  // the RemoteRenderer keeps what it needs to open the edit again
   return absl::OkStatus();
 }
 
-absl::StatusOr<BranchImages> RemoteEditRenderer::Render(const std::vector<Camera>& cameras) {
+absl::StatusOr<BranchImages> PooledRenderer::Render(const std::vector<Camera>& cameras) {
   RETURN_IF_ERROR(EnsureOpen());
   auto r = remote_->Render(cameras);
   if (!r.ok()) return Note(r.status());
   return r;
 }
 
-absl::StatusOr<ApplyStats> RemoteEditRenderer::Apply(const BranchImages& gradients, const ApplyOptions& options) {
+absl::StatusOr<ApplyStats> PooledRenderer::Apply(const BranchImages& gradients, const ApplyOptions& options) {
   RETURN_IF_ERROR(EnsureOpen());
   auto r = remote_->Apply(gradients, options);
   if (!r.ok()) return Note(r.status());
   return r;
 }
 
-absl::StatusOr<std::string> RemoteEditRenderer::SaveCheckpoint() {
+absl::StatusOr<std::string> PooledRenderer::SaveCheckpoint() {
   RETURN_IF_ERROR(EnsureOpen());
   auto r = remote_->SaveCheckpoint();
   if (!r.ok()) return Note(r.status());
   return r;
 }
 
-absl::Status RemoteEditRenderer::LoadCheckpoint(const std::string& bytes) {
-  remote_.reset();  // the next call reopens the edit from these bytes
-  spec_.checkpoint = bytes;
+absl::Status PooledRenderer::LoadCheckpoint(const std::string& bytes) {
+  if (remote_ != nullptr) return Note(remote_->LoadCheckpoint(bytes));
+  spec_.checkpoint = bytes;  // opened with these bytes: a resume costs one Open
   return EnsureOpen();
 }
 
-absl::Status RemoteEditRenderer::Export(const std::string& out_dir, int resolution, const ExportOptions& options) {
+absl::Status PooledRenderer::Export(const std::string& out_dir, int resolution, const ExportOptions& options) {
   RETURN_IF_ERROR(EnsureOpen());
   RemoteExportOptions o;
   o.resolution = resolution;
   o.files = options;
   auto files = remote_->Export(o);
   if (!files.ok()) return Note(files.status());
-  RETURN_IF_ERROR(EnsureWritableDir(out_dir));
-  // RemoteRenderer::Export has refused any name that is not a plain file name.
-  for (const auto& [name, data] : *files) RETURN_IF_ERROR(WriteFileAtomic(out_dir + "/" + name, data));
-  return absl::OkStatus();
+  return WriteExportedFiles(out_dir, *files);  // a local failure, not the renderer's
 }
 
-int RemoteEditRenderer::step() const { return remote_ ? remote_->step() : 0; }
+int PooledRenderer::step() const { return remote_ ? remote_->step() : 0; }
 
-RendererFacts RemoteEditRenderer::facts() const {
+RendererFacts PooledRenderer::facts() const {
+  if (remote_ != nullptr) return remote_->facts();
   RendererFacts f;
   f.location = address_;
-  if (remote_ == nullptr) return f;
-  const RemoteEditInfo& info = remote_->info();
-  f.mesh_source = info.mesh_source;
-  f.vertices = info.vertices;
-  f.faces = info.faces;
-  f.degenerate_skipped = info.degenerate_skipped;
-  f.atlas_charts = info.atlas_charts;
-  f.atlas_utilization = info.atlas_utilization;
-  f.num_parameters = info.num_parameters;
   return f;
 }
 
-void RemoteEditRenderer::Close() {
+void PooledRenderer::Close() {
   if (remote_ != nullptr) (void)remote_->Close();
   remote_.reset();
 }

@@ -1,13 +1,13 @@
-/** @file remote_edit_renderer.h
- *  @brief The EditRenderer that drives one edit on one renderer process, and tells the
- *  scheduler when a failure was the renderer's (so the edit moves to another one). */
+/** @file pooled_renderer.h
+ *  @brief One edit on a renderer picked from the pool: the RemoteRenderer, opened on first use,
+ *  plus the failover bookkeeping (was a failure the renderer's, so that the edit moves on). */
 #pragma once
 
 #include <memory>
 #include <string>
 
 #include "common/status.h"
-#include "coordinator/edit_renderer.h"
+#include "renderer/edit_renderer.h"
 #include "renderer/remote_renderer.h"
 
 namespace pb {
@@ -15,10 +15,10 @@ namespace pb {
 /// One edit on a renderer process. Opens lazily on first use, with the checkpoint given to
 /// LoadCheckpoint if that came first (so a resume costs one Open); a later LoadCheckpoint
 /// reopens. `failed_on_renderer()` tells whether the last error came from the renderer.
-class RemoteEditRenderer final : public EditRenderer {
+class PooledRenderer final : public EditRenderer {
  public:
-  RemoteEditRenderer(std::string address, RemoteEditSpec spec, RendererClientOptions options);
-  ~RemoteEditRenderer() override;
+  PooledRenderer(std::string address, RemoteEditSpec spec, RendererClientOptions options);
+  ~PooledRenderer() override;
 
   absl::StatusOr<BranchImages> Render(const std::vector<Camera>& cameras) override;
   absl::StatusOr<ApplyStats> Apply(const BranchImages& gradients, const ApplyOptions& options) override;

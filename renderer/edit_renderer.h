@@ -1,6 +1,7 @@
 /** @file edit_renderer.h
  *  @brief What the edit loop needs of an edit's model: render branches, apply image gradients,
- *  checkpoint, export. In process (an EditModel) or on a renderer service (RemoteRenderer). */
+ *  checkpoint, export; the renderer side's CascadeStage. In process (CreateLocalRenderer over an
+ *  EditModel) or one edit on a renderer service (RemoteRenderer::Connect). */
 #pragma once
 
 #include <cstdint>
