@@ -19,7 +19,7 @@ namespace {
 namespace v1 = paintbrush::v1;
 
 // Pings keep long forward passes' connections alive through NATs and proxies, and find dead
-// ones; the server allows one every 10 s (scorer_service.cc).
+// ones; the server allows one every 10 s (scorer_server.cc).
 constexpr int kKeepaliveTimeoutMs = 10 * 1000;
 constexpr absl::Duration kMaxConnectBackoff = absl::Seconds(1);
 
