@@ -3,7 +3,6 @@ add_library(pb_coordinator STATIC
   checkpoint_state.cc
   edit_config.cc
   edit_loop.cc
-  edit_renderer.cc
   prompts.cc
   score_distillation.cc
 )
@@ -18,13 +17,11 @@ target_link_libraries(pb_job_store PUBLIC pb_common absl::status absl::statusor
 # The coordinator process: job engine over renderer and scorer pools, EditService, metrics.
 add_library(pb_coordinator_service STATIC
   renderer_pool.cc
+  pooled_renderer.cc
   edit_scheduler.cc
-  edit_service.cc
+  coordinator_server.cc
   coordinator_metrics.cc
+  coordinator_main.cc
 )
 target_link_libraries(pb_coordinator_service PUBLIC pb_coordinator pb_renderer_service pb_job_store pb_proto
-  gRPC::grpc++ gRPC::grpc++_reflection pb_metrics prometheus-cpp::core)
-
-# `paintbrush bench-edits`: held-out edit tasks, methods and their scores.
-add_library(pb_edit_benchmark STATIC edit_benchmark.cc bench_tasks.cc oracle_stage.cc prior_evaluation.cc)
-target_link_libraries(pb_edit_benchmark PUBLIC pb_coordinator PRIVATE nlohmann_json::nlohmann_json)
+  pb_grpc_server gRPC::grpc++ pb_metrics prometheus-cpp::core)

@@ -15,7 +15,6 @@ add_library(pb_geometry STATIC
   preview.cc
   glb_writer.cc
   texture_export.cc
-  prior_dataset.cc
 )
 # Debian's libdraco also holds its own, different tinygltf and stb_image (its glTF I/O, which
 # the decoder does not use), and exports them: a link that takes them (an stb symbol is
@@ -44,16 +43,18 @@ add_library(pb_model STATIC
   hash_grid_layout.cc
   edit_model.cc
   edit_memory.cc
+  edit_renderer.cc
 )
 target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR)
 
 # The renderer as a gRPC service holding several edits, and its client (no torch in either:
-# the model comes in through edit_model.h).
+# the model comes in through edit_model.h). Only common/ and proto/ below it: the config's
+# schema comes in as a ModelSpecDecoder.
 add_library(pb_renderer_service STATIC
-  renderer_service.cc
+  renderer_server.cc
   renderer_requests.cc
   renderer_metrics.cc
-  renderer_client.cc
+  remote_renderer.cc
 )
-target_link_libraries(pb_renderer_service PUBLIC pb_model pb_coordinator pb_scorer_service pb_proto
+target_link_libraries(pb_renderer_service PUBLIC pb_model pb_proto pb_tensor_codec pb_grpc_server
   gRPC::grpc++ PRIVATE pb_metrics prometheus-cpp::core)

@@ -1,10 +1,10 @@
-#include "renderer/renderer_requests.h"
+#include "renderer/internal/renderer_requests.h"
 
 #include <array>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "scorer/tensor_codec.h"
+#include "common/tensor_codec.h"
 
 namespace pb {
 namespace {

@@ -9,8 +9,9 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/blocking_counter.h"
+#include "common/tensor_codec.h"
 #include "paintbrush/v1/scorer.grpc.pb.h"
-#include "scorer/tensor_codec.h"
+#include "scorer/score_request_codec.h"
 
 namespace pb {
 namespace {
@@ -18,7 +19,7 @@ namespace {
 namespace v1 = paintbrush::v1;
 
 // Pings keep long forward passes' connections alive through NATs and proxies, and find dead
-// ones; the server allows one every 10 s (scorer_service.cc).
+// ones; the server allows one every 10 s (scorer_server.cc).
 constexpr int kKeepaliveTimeoutMs = 10 * 1000;
 constexpr absl::Duration kMaxConnectBackoff = absl::Seconds(1);
 

@@ -12,8 +12,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "renderer/camera.h"
-#include "renderer/renderer_client.h"
-#include "renderer/renderer_service.h"
+#include "renderer/remote_renderer.h"
+#include "renderer/renderer_server.h"
 #include "tests/renderer_service/renderer_test_util.h"
 #include "tests/support/loopback.h"
 #include "tests/support/prometheus_text.h"
@@ -44,6 +44,7 @@ class RendererMetricsTest : public ::testing::Test {
  protected:
   void SetUp() override {
     RendererServerOptions options;
+    options.decode_model_spec = DecodeModelSpec;
     options.memory_budget_bytes = kBudget;
     options.drain_grace = absl::Milliseconds(200);
     options.metrics_address = "127.0.0.1:0";
@@ -55,7 +56,7 @@ class RendererMetricsTest : public ::testing::Test {
   }
 
   absl::StatusOr<std::unique_ptr<RemoteRenderer>> Open(const std::string& id) {
-    return RemoteRenderer::Open(target_, test::SpecFor(id, test::TinyConfig()),
+    return RemoteRenderer::Connect(target_, test::SpecFor(id, test::TinyConfig()),
                                 RendererClientOptions());
   }
 
@@ -166,6 +167,7 @@ TEST(RendererMetricsNamesTest, MethodNamesRoundTripAndOtherServicesAreNotMethods
 TEST(RendererMetricsEndpointTest, NoneWithoutAnAddressButTheValuesAreKept) {
   RendererServer server;
   RendererServerOptions options;
+  options.decode_model_spec = DecodeModelSpec;
   options.memory_budget_bytes = kBudget;
   ASSERT_TRUE(server.Start("127.0.0.1:0", options).ok());
   EXPECT_EQ(server.metrics_port(), 0);

@@ -6,8 +6,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "common/atomic_file.h"
-#include "coordinator/edit_benchmark.h"
+#include "prior/edit_benchmark.h"
 #include "scorer/tiny_prior.h"
+#include "scorer/tiny_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 

@@ -10,11 +10,14 @@
 #include "absl/strings/str_split.h"
 #include "common/atomic_file.h"
 #include "common/image_io.h"
-#include "coordinator/edit_benchmark.h"
-#include "coordinator/prior_evaluation.h"
+#include "prior/edit_benchmark.h"
+#include "prior/prior_dataset.h"
+#include "prior/prior_evaluation.h"
+#include "prior/prior_sampler.h"
+#include "prior/prior_training.h"
 #include "renderer/preview.h"
-#include "renderer/prior_dataset.h"
 #include "scorer/tiny_prior.h"
+#include "scorer/tiny_stage.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 
@@ -250,7 +253,7 @@ int EvalPriorCommand(int argc, char** argv) {
     c.schedule = prior->schedule;
     // Guidance 0: the residual is the conditional prediction's error, what a classifier compares.
     c.params = {{"weights", args.Get("weights")}, {"guidance_scale", "0"}, {"num_threads", args.Get("threads")}};
-    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = MakeStage(c);
+    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = CreateStage(c);
     if (!stage.ok()) return Fail(1, stage.status(), "eval-prior");
     stages.push_back(std::move(stage).value());
   }

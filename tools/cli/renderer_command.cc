@@ -1,5 +1,4 @@
 // `paintbrush renderer`: a renderer process holding several edits' models for a coordinator.
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <pthread.h>
 #include <signal.h>
 
@@ -9,7 +8,8 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
-#include "renderer/renderer_service.h"
+#include "coordinator/edit_config.h"
+#include "renderer/renderer_server.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/edit_flags.h"
@@ -68,6 +68,7 @@ int RendererCommand(int argc, char** argv) {
     return 0;
   }
   RendererServerOptions options;
+  options.decode_model_spec = DecodeModelSpec;
   int port = 0, metrics_port = 0;
   if (absl::Status st = ReadFlags(args, options, port, metrics_port); !st.ok()) {
     return Fail(2, st);
@@ -75,7 +76,6 @@ int RendererCommand(int argc, char** argv) {
   const std::string host = args.Get("host");
   if (metrics_port >= 0) options.metrics_address = absl::StrCat(host, ":", metrics_port);
 
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   RendererServer server;
   absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), options);
   if (!bound.ok()) return Fail(1, bound.status());
