@@ -7,6 +7,7 @@
 #include <memory>
 #include <vector>
 
+#include "common/tensor_codec.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/score_request_codec.h"
 #include "tests/fuzz/fuzz_support.h"
