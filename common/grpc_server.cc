@@ -21,6 +21,10 @@ absl::Status FromGrpcStatus(const grpc::Status& status) {
 }
 
 absl::Status GrpcServer::Configure(GrpcServerSpec spec) {
+  // Checked here for every server: gRPC would take 0 as "no message fits".
+  if (spec.max_message_bytes < 1)
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_message_bytes: expected > 0, got ", spec.max_message_bytes));
   ASSIGN_OR_RETURN(credentials_, ServerCredentials(spec.tls));
   spec_ = std::move(spec);
   return absl::OkStatus();

@@ -505,10 +505,6 @@ RendererServer::~RendererServer() { Shutdown(); }
 absl::StatusOr<int> RendererServer::Start(const std::string& address,
                                           const RendererServerOptions& options) {
   if (impl_->service != nullptr) return absl::FailedPreconditionError("Start: already started");
-  if (options.max_message_bytes < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("max_message_bytes: expected > 0, got ", options.max_message_bytes));
-  }
   if (options.memory_budget_bytes < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("memory_budget_bytes: expected > 0, got ", options.memory_budget_bytes));

@@ -309,10 +309,6 @@ ScorerServer::~ScorerServer() { Shutdown(); }
 absl::StatusOr<int> ScorerServer::Start(const std::string& address,
                                         const ScorerServerOptions& options) {
   if (impl_->metrics != nullptr) return absl::FailedPreconditionError("Start: already started");
-  if (options.max_message_bytes < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("max_message_bytes: expected > 0, got ", options.max_message_bytes));
-  }
   GrpcServerSpec spec;
   spec.service_name = v1::Scorer::service_full_name();
   spec.max_message_bytes = options.max_message_bytes;
