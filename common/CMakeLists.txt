@@ -4,6 +4,7 @@ add_library(pb_common STATIC
   machine_memory.cc
   atomic_file.cc
   progress.cc
+  process_signals.cc
 )
 target_include_directories(pb_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(pb_common PUBLIC absl::status absl::statusor absl::strings absl::str_format
@@ -23,8 +24,9 @@ target_link_libraries(pb_grpc_security PUBLIC pb_common gRPC::grpc++ PRIVATE abs
 
 # The /metrics endpoint of every process (scorer, renderer, coordinator): Exposer, process_*
 # metrics and paintbrush_build_info{version,git_sha}, the sha being the one at configure time.
-add_library(pb_metrics STATIC metrics_endpoint.cc)
-target_link_libraries(pb_metrics PUBLIC pb_common PRIVATE prometheus-cpp::pull prometheus-cpp::core
+# CodeCounters: a counter per gRPC status code, the shape every server's request metrics share.
+add_library(pb_metrics STATIC metrics_endpoint.cc code_counters.cc)
+target_link_libraries(pb_metrics PUBLIC pb_common prometheus-cpp::core PRIVATE prometheus-cpp::pull
   absl::strings)
 execute_process(COMMAND git rev-parse --short=12 HEAD
   WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
@@ -35,9 +37,10 @@ endif()
 set_source_files_properties(metrics_endpoint.cc PROPERTIES COMPILE_DEFINITIONS
   "PB_VERSION=\"${PROJECT_VERSION}\";PB_GIT_SHA=\"${pb_git_sha}\"")
 
-# The skeleton of every gRPC server: builder, health, reflection, drain's end, status mapping.
+# The skeleton of every gRPC server: builder, health, reflection, /metrics, drain's end, status
+# mapping.
 add_library(pb_grpc_server STATIC grpc_server.cc)
-target_link_libraries(pb_grpc_server PUBLIC pb_common pb_grpc_security gRPC::grpc++
+target_link_libraries(pb_grpc_server PUBLIC pb_common pb_grpc_security pb_metrics gRPC::grpc++
   PRIVATE gRPC::grpc++_reflection absl::strings absl::time)
 
 # ImageBatch <-> the wire Tensor, for every service and client that sends images.

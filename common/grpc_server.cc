@@ -20,11 +20,22 @@ absl::Status FromGrpcStatus(const grpc::Status& status) {
   return absl::Status(absl::StatusCode(int(status.error_code())), status.error_message());
 }
 
+std::string ListenAddress::Grpc() const { return absl::StrCat(host, ":", port); }
+
+std::string ListenAddress::Metrics() const { return metrics_port < 0 ? "" : absl::StrCat(host, ":", metrics_port); }
+
+std::string ListenAddress::Listening(int bound_port, int bound_metrics_port) const {
+  return absl::StrCat(host, ":", bound_port, " metrics ",
+                      metrics_port < 0 ? std::string("none") : absl::StrCat(host, ":", bound_metrics_port));
+}
+
 absl::Status GrpcServer::Configure(GrpcServerSpec spec) {
   // Checked here for every server: gRPC would take 0 as "no message fits".
   if (spec.max_message_bytes < 1)
     return absl::InvalidArgumentError(
         absl::StrCat("max_message_bytes: expected > 0, got ", spec.max_message_bytes));
+  if (!spec.metrics_address.empty() && spec.metrics == nullptr)
+    return absl::InvalidArgumentError("metrics_address without a metrics registry");
   ASSIGN_OR_RETURN(credentials_, ServerCredentials(spec.tls));
   spec_ = std::move(spec);
   return absl::OkStatus();
@@ -34,6 +45,9 @@ absl::StatusOr<int> GrpcServer::Start(const std::string& address, grpc::Service*
   if (server_ != nullptr) return absl::FailedPreconditionError("Start: already started");
   if (credentials_ == nullptr) return absl::FailedPreconditionError("Start: not configured");
   const GrpcServerSpec& spec = spec_;
+  if (!spec.metrics_address.empty() && metrics_port_ == 0) {
+    ASSIGN_OR_RETURN(metrics_port_, metrics_endpoint_.Expose(spec.metrics_address, spec.metrics));
+  }
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
@@ -52,6 +66,8 @@ absl::StatusOr<int> GrpcServer::Start(const std::string& address, grpc::Service*
   server_ = builder.BuildAndStart();
   if (server_ == nullptr || port == 0) {
     server_.reset();
+    metrics_endpoint_.Stop();
+    metrics_port_ = 0;
     return absl::UnavailableError(absl::StrCat(spec.address_name, ": cannot listen on ", address,
                                                spec.tls.enabled() ? kTlsListenHint : ""));
   }
@@ -80,6 +96,7 @@ void GrpcServer::Close() {
 
 void GrpcServer::Wait() {
   if (server_ != nullptr) server_->Wait();
+  metrics_endpoint_.Stop();
 }
 
 void GrpcServer::Drain(CallGate& calls, absl::Duration grace) {

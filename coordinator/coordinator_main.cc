@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "common/process_signals.h"
 #include "coordinator/internal/coordinator_metrics.h"
 
 namespace pb {
@@ -40,7 +41,6 @@ absl::StatusOr<std::unique_ptr<CascadeStage>> ConnectStage(int stage, const std:
 }  // namespace
 
 absl::Status RunCoordinator(CoordinatorProcessOptions options, const sigset_t& signals) {
-  const std::string& host = options.host;
   CoordinatorMetrics metrics(int(options.stage_addresses.size()));
   SchedulerOptions& scheduler_options = options.scheduler;
   scheduler_options.on_step = [&metrics](double s) { metrics.RecordStep(s); };
@@ -55,14 +55,11 @@ absl::Status RunCoordinator(CoordinatorProcessOptions options, const sigset_t& s
   }
 
   ASSIGN_OR_RETURN(std::unique_ptr<EditScheduler> scheduler, EditScheduler::Create(scheduler_options));
-  int bound_metrics = -1;
-  if (options.metrics_port >= 0) {
-    ASSIGN_OR_RETURN(bound_metrics, metrics.Expose(absl::StrCat(host, ":", options.metrics_port)));
-  }
+  options.server.metrics_address = options.listen.Metrics();
+  options.server.metrics = metrics.registry();
   CoordinatorServer server(scheduler.get());
-  ASSIGN_OR_RETURN(const int bound, server.Start(absl::StrCat(host, ":", options.port), options.server));
-  const std::string metrics_at = bound_metrics >= 0 ? absl::StrCat(host, ":", bound_metrics) : "none";
-  std::printf("coordinator listening on %s:%d metrics %s\n", host.c_str(), bound, metrics_at.c_str());
+  ASSIGN_OR_RETURN(const int bound, server.Start(options.listen.Grpc(), options.server));
+  std::printf("coordinator listening on %s\n", options.listen.Listening(bound, server.metrics_port()).c_str());
   std::fflush(stdout);
 
   // Gauges of the job table, refreshed for scrapes.
@@ -73,14 +70,12 @@ absl::Status RunCoordinator(CoordinatorProcessOptions options, const sigset_t& s
       for (int i = 0; i < 10 && !stop.load(); ++i) absl::SleepFor(absl::Milliseconds(100));
     }
   });
-  int signal = 0;
-  sigwait(&signals, &signal);
+  const int signal = WaitForSignal(signals);
   std::fprintf(stderr, "paintbrush coordinator: %s, draining\n", strsignal(signal));
   server.Shutdown();
   scheduler->Shutdown();  // running edits checkpoint and stay unfinished
   stop.store(true);
   gauges.join();
-  metrics.StopExposer();
   return absl::OkStatus();
 }
 

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "common/grpc_server.h"
 #include "common/status.h"
 #include "coordinator/coordinator_server.h"
 #include "coordinator/edit_scheduler.h"
@@ -17,9 +18,7 @@
 namespace pb {
 
 struct CoordinatorProcessOptions {
-  std::string host = "0.0.0.0";
-  int port = 0;
-  int metrics_port = 0;  // -1 serves none
+  ListenAddress listen;
   /// One scorer address list (or dns:/// name) per cascade stage, stage 1 first.
   std::vector<std::string> stage_addresses;
   ClientOptions scorer;

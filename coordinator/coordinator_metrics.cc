@@ -34,7 +34,6 @@ struct CoordinatorMetrics::Impl {
   std::map<EditState, prometheus::Gauge*> edits;
   prometheus::Gauge* queue = nullptr;
   prometheus::Gauge* running = nullptr;
-  MetricsEndpoint endpoint;  // last: stops serving before the metrics go
 };
 
 CoordinatorMetrics::CoordinatorMetrics(int stages) : impl_(std::make_unique<Impl>()) {
@@ -96,11 +95,7 @@ CoordinatorMetrics::CoordinatorMetrics(int stages) : impl_(std::make_unique<Impl
 
 CoordinatorMetrics::~CoordinatorMetrics() = default;
 
-absl::StatusOr<int> CoordinatorMetrics::Expose(const std::string& address) {
-  return impl_->endpoint.Expose(address, impl_->registry);
-}
-
-void CoordinatorMetrics::StopExposer() { impl_->endpoint.Stop(); }
+std::shared_ptr<prometheus::Registry> CoordinatorMetrics::registry() const { return impl_->registry; }
 
 void CoordinatorMetrics::RecordStep(double seconds) {
   impl_->steps->Increment();

@@ -227,6 +227,8 @@ absl::StatusOr<int> CoordinatorServer::Start(const std::string& address,
   spec.max_message_bytes = options.max_message_bytes;
   spec.tls = options.tls;
   spec.address_name = "coordinator";
+  spec.metrics_address = options.metrics_address;
+  spec.metrics = options.metrics;
   RETURN_IF_ERROR(impl_->grpc.Configure(std::move(spec)));
   impl_->options = options;
   impl_->service =
@@ -243,5 +245,7 @@ void CoordinatorServer::Shutdown() {
 }
 
 void CoordinatorServer::Wait() { impl_->stopped.WaitForNotification(); }
+
+int CoordinatorServer::metrics_port() const { return impl_->grpc.metrics_port(); }
 
 }  // namespace pb

@@ -12,6 +12,10 @@
 #include "common/status.h"
 #include "coordinator/edit_scheduler.h"
 
+namespace prometheus {
+class Registry;
+}  // namespace prometheus
+
 namespace pb {
 
 struct CoordinatorServerOptions {
@@ -25,6 +29,9 @@ struct CoordinatorServerOptions {
   /// EditService calls must carry "authorization: Bearer T" with T one of these (empty: no
   /// check). Health and reflection stay open.
   std::vector<std::string> bearer_tokens;
+  /// "host:port" of GET /metrics (port 0 picks one), serving `metrics`; empty serves none.
+  std::string metrics_address;
+  std::shared_ptr<prometheus::Registry> metrics;
 };
 
 class CoordinatorServer {
@@ -36,6 +43,8 @@ class CoordinatorServer {
 
   /// Listens on `address` ("host:port"; port 0 picks one); returns the bound port. At most once.
   absl::StatusOr<int> Start(const std::string& address, const CoordinatorServerOptions& options);
+  /// The /metrics port; 0 when none is served.
+  int metrics_port() const;
   /// Health NOT_SERVING, close the listener, end Watch streams, let other calls finish within
   /// drain_grace. Idempotent.
   void Shutdown();

@@ -126,9 +126,23 @@ Json ToJson(const EditConfig& c) {
   };
 }
 
-// Reads back a JSON whose shape was already checked against ToJson's.
-absl::Status FromJson(const Json& j, EditConfig& c) {
-  ModelConfig& m = c.model;
+// FromJson's parts; each reads back a JSON whose shape was already checked against ToJson's.
+absl::Status Vec3FromJson(const Json& a, const std::string& key, Vec3& out) {
+  if (!a.is_array() || a.size() != 3) return absl::InvalidArgumentError(absl::StrCat(key, ": expected [x, y, z]"));
+  out = {a[0], a[1], a[2]};
+  return absl::OkStatus();
+}
+
+template <typename T>
+absl::Status PairFromJson(const Json& a, const std::string& key, T& lo, T& hi) {
+  if (!a.is_array() || a.size() != 2) return absl::InvalidArgumentError(absl::StrCat(key, ": expected [min, max]"));
+  a[0].get_to(lo);
+  a[1].get_to(hi);
+  return absl::OkStatus();
+}
+
+// mesh, prompt, run length and export.
+void JobFromJson(const Json& j, EditConfig& c) {
   c.mesh = j["mesh"];
   c.mesh_limits.max_faces = j["mesh_limits"]["max_faces"];
   c.mesh_limits.max_file_bytes = j["mesh_limits"]["max_file_bytes"];
@@ -148,59 +162,55 @@ absl::Status FromJson(const Json& j, EditConfig& c) {
   c.export_options.threshold = j["export"]["threshold"];
   c.export_options.dilate_texels = j["export"]["dilate_texels"];
   c.export_options.write_glb = j["export"]["glb"];
-  const std::pair<const char*, FieldConfig*> fields[] = {
-      {"localization", &m.localization}, {"texture", &m.texture}, {"background", &m.background}};
-  for (const auto& [name, f] : fields) {
-    const Json& fj = j["fields"][name];
-    f->fourier_features = fj["fourier_features"];
-    f->sigma = fj["sigma"];
-    f->width = fj["width"];
-    f->depth = fj["depth"];
-    RETURN_IF_ERROR(ParseEnum(kActivations, absl::StrCat("fields.", name, ".activation"), fj["activation"], f->activation));
-    RETURN_IF_ERROR(ParseEnum(kEncodings, absl::StrCat("fields.", name, ".encoding"), fj["encoding"], f->encoding));
-    const Json& hj = fj["hashgrid"];
-    HashGridConfig& h = f->hashgrid;
-    h.levels = hj["levels"];
-    h.log2_table_size = hj["log2_table_size"];
-    h.features_per_level = hj["features_per_level"];
-    h.base_resolution = hj["base_resolution"];
-    h.finest_resolution = hj["finest_resolution"];
-    h.width = hj["width"];
-    h.depth = hj["depth"];
-  }
-  const Json& r = j["render"];
+}
+
+absl::Status FieldFromJson(const Json& fj, const std::string& name, FieldConfig& f) {
+  f.fourier_features = fj["fourier_features"];
+  f.sigma = fj["sigma"];
+  f.width = fj["width"];
+  f.depth = fj["depth"];
+  RETURN_IF_ERROR(ParseEnum(kActivations, absl::StrCat("fields.", name, ".activation"), fj["activation"], f.activation));
+  RETURN_IF_ERROR(ParseEnum(kEncodings, absl::StrCat("fields.", name, ".encoding"), fj["encoding"], f.encoding));
+  const Json& hj = fj["hashgrid"];
+  HashGridConfig& h = f.hashgrid;
+  h.levels = hj["levels"];
+  h.log2_table_size = hj["log2_table_size"];
+  h.features_per_level = hj["features_per_level"];
+  h.base_resolution = hj["base_resolution"];
+  h.finest_resolution = hj["finest_resolution"];
+  h.width = hj["width"];
+  h.depth = hj["depth"];
+  return absl::OkStatus();
+}
+
+absl::Status RenderFromJson(const Json& r, ModelConfig& m) {
   RETURN_IF_ERROR(ParseEnum(kSampling, "render.sampling", r["sampling"], m.sampling));
   m.texture_resolution = r["texture_resolution"];
   m.supersample = r["supersample"];
   m.chunk_points = r["chunk_points"];
   m.shade_localization = r["shade_localization"];
-  auto vec3 = [](const Json& a, const std::string& key, Vec3& out) -> absl::Status {
-    if (!a.is_array() || a.size() != 3) return absl::InvalidArgumentError(absl::StrCat(key, ": expected [x, y, z]"));
-    out = {a[0], a[1], a[2]};
-    return absl::OkStatus();
-  };
-  auto pair = [](const Json& a, const std::string& key, auto& lo, auto& hi) -> absl::Status {
-    if (!a.is_array() || a.size() != 2) return absl::InvalidArgumentError(absl::StrCat(key, ": expected [min, max]"));
-    a[0].get_to(lo);
-    a[1].get_to(hi);
-    return absl::OkStatus();
-  };
-  RETURN_IF_ERROR(vec3(r["highlight"], "render.highlight", m.highlight));
-  RETURN_IF_ERROR(vec3(r["gray"], "render.gray", m.gray));
+  RETURN_IF_ERROR(Vec3FromJson(r["highlight"], "render.highlight", m.highlight));
+  RETURN_IF_ERROR(Vec3FromJson(r["gray"], "render.gray", m.gray));
   RETURN_IF_ERROR(ParseEnum(kAtlas, "render.atlas", r["atlas"], m.atlas_mode));
   m.atlas.gutter_texels = r["atlas_gutter_texels"];
   m.normalize.enabled = r["normalize"];
   m.normalize.scale = r["normalize_scale"];
-  RETURN_IF_ERROR(vec3(r["normalize_offset"], "render.normalize_offset", m.normalize.offset));
+  RETURN_IF_ERROR(Vec3FromJson(r["normalize_offset"], "render.normalize_offset", m.normalize.offset));
   m.threads = r["threads"];
-  const Json& cam = j["cameras"];
-  RETURN_IF_ERROR(pair(cam["radius"], "cameras.radius", c.cameras.radius_min, c.cameras.radius_max));
-  RETURN_IF_ERROR(pair(cam["elevation"], "cameras.elevation", c.cameras.elevation_min, c.cameras.elevation_max));
-  RETURN_IF_ERROR(pair(cam["azimuth"], "cameras.azimuth", c.cameras.azimuth_min, c.cameras.azimuth_max));
-  c.cameras.azimuth_offset = cam["azimuth_offset"];
-  c.cameras.fov_y_deg = cam["fov_y"];
-  m.learning_rate = j["optim"]["learning_rate"];
-  const Json& g = j["guidance"];
+  return absl::OkStatus();
+}
+
+absl::Status CamerasFromJson(const Json& cam, CameraSampling& cameras) {
+  RETURN_IF_ERROR(PairFromJson(cam["radius"], "cameras.radius", cameras.radius_min, cameras.radius_max));
+  RETURN_IF_ERROR(PairFromJson(cam["elevation"], "cameras.elevation", cameras.elevation_min, cameras.elevation_max));
+  RETURN_IF_ERROR(PairFromJson(cam["azimuth"], "cameras.azimuth", cameras.azimuth_min, cameras.azimuth_max));
+  cameras.azimuth_offset = cam["azimuth_offset"];
+  cameras.fov_y_deg = cam["fov_y"];
+  return absl::OkStatus();
+}
+
+// The scorers, the cascade and score distillation's settings.
+absl::Status GuidanceFromJson(const Json& g, EditConfig& c) {
   c.scorer = g["scorer"];
   c.stage_types = g["stage_types"].get<std::vector<std::string>>();
   c.stage_addresses = g["stage_addresses"].get<std::vector<std::string>>();
@@ -221,12 +231,12 @@ absl::Status FromJson(const Json& j, EditConfig& c) {
   c.lambdas.clear();
   for (size_t i = 0; i < g["lambdas"].size(); ++i) {
     LambdaRamp l;
-    RETURN_IF_ERROR(pair(g["lambdas"][i], absl::StrCat("guidance.lambdas[", i, "]"), l.start, l.end));
+    RETURN_IF_ERROR(PairFromJson(g["lambdas"][i], absl::StrCat("guidance.lambdas[", i, "]"), l.start, l.end));
     c.lambdas.push_back(l);
   }
   c.guidance_scale = g["guidance_scale"];
-  RETURN_IF_ERROR(pair(g["t_range"], "guidance.t_range", c.distillation.t_min, c.distillation.t_max));
-  RETURN_IF_ERROR(pair(g["s_range"], "guidance.s_range", c.distillation.s_min, c.distillation.s_max));
+  RETURN_IF_ERROR(PairFromJson(g["t_range"], "guidance.t_range", c.distillation.t_min, c.distillation.t_max));
+  RETURN_IF_ERROR(PairFromJson(g["s_range"], "guidance.s_range", c.distillation.s_min, c.distillation.s_max));
   RETURN_IF_ERROR(ParseEnum(kWeightings, "guidance.weighting", g["weighting"], c.distillation.weighting));
   c.distillation.nan_to_num = g["nan_to_num"];
   c.distillation.grad_clip = g["grad_clip"];
@@ -239,6 +249,19 @@ absl::Status FromJson(const Json& j, EditConfig& c) {
       return absl::InvalidArgumentError(absl::StrCat("guidance.branch_weights[", i, "]: expected 3 numbers (localization, texture, background), got ", w.size()));
     c.branch_weights.push_back({w[0].get<double>(), w[1].get<double>(), w[2].get<double>()});
   }
+  return absl::OkStatus();
+}
+
+absl::Status FromJson(const Json& j, EditConfig& c) {
+  ModelConfig& m = c.model;
+  JobFromJson(j, c);
+  const std::pair<const char*, FieldConfig*> fields[] = {
+      {"localization", &m.localization}, {"texture", &m.texture}, {"background", &m.background}};
+  for (const auto& [name, f] : fields) RETURN_IF_ERROR(FieldFromJson(j["fields"][name], name, *f));
+  RETURN_IF_ERROR(RenderFromJson(j["render"], m));
+  RETURN_IF_ERROR(CamerasFromJson(j["cameras"], c.cameras));
+  m.learning_rate = j["optim"]["learning_rate"];
+  RETURN_IF_ERROR(GuidanceFromJson(j["guidance"], c));
   const Json& a = j["ablation"];
   RETURN_IF_ERROR(ParseEnum(kCompositions, "ablation.composition", a["composition"], c.composition));
   m.background_branch = a["background_branch"];
@@ -571,8 +594,10 @@ absl::Status ValidateEditConfig(const EditConfig& c) {
   for (float x : {m.normalize.offset.x, m.normalize.offset.y, m.normalize.offset.z})
     RETURN_IF_ERROR(InRange("render.normalize_offset", x, -1e6, 1e6));
   RETURN_IF_ERROR(InRange("optim.learning_rate", m.learning_rate, 1e-12, 10));
-  if (c.stage_resolutions.empty() || c.stage_resolutions.size() > 4)
-    return Bad("guidance.stage_resolutions: between 1 and 4 stages, got ", c.stage_resolutions.size());
+  if (int64_t(c.stage_resolutions.size()) < config_range::kCascadeStages.lo ||
+      int64_t(c.stage_resolutions.size()) > config_range::kCascadeStages.hi)
+    return Bad("guidance.stage_resolutions: between ", config_range::kCascadeStages.lo, " and ",
+               config_range::kCascadeStages.hi, " stages, got ", c.stage_resolutions.size());
   for (size_t i = 0; i < c.stage_resolutions.size(); ++i)
     RETURN_IF_ERROR(InRange(absl::StrCat("guidance.stage_resolutions[", i, "]"), c.stage_resolutions[i],
                             r::kStageResolution));

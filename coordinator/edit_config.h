@@ -44,6 +44,7 @@ inline constexpr Range kGutterTexels{0, 64};
 inline constexpr Range kThreads{0, 256};  // 0 = every core
 inline constexpr Range kStageResolution{kMinStageResolution, kMaxStageResolution};
 inline constexpr Range kMaxFaces{1, 50'000'000};
+inline constexpr Range kCascadeStages{1, 4};
 inline constexpr Range kMaxFileBytes{1, int64_t(4) << 30};
 }  // namespace config_range
 

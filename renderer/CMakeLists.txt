@@ -51,6 +51,7 @@ target_link_libraries(pb_model PUBLIC pb_geometry PRIVATE torch OpenEXR::OpenEXR
 # the model comes in through edit_model.h). Only common/ and proto/ below it: the config's
 # schema comes in as a ModelSpecDecoder.
 add_library(pb_renderer_service STATIC
+  renderer_main.cc
   renderer_server.cc
   renderer_requests.cc
   renderer_metrics.cc

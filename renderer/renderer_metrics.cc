@@ -9,13 +9,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
+#include "common/code_counters.h"
 #include "common/metrics_endpoint.h"
 
 namespace pb {
 namespace {
-
-// absl status codes 0..16 are the gRPC codes; anything else is reported as UNKNOWN.
-constexpr int kNumCodes = 17;
 
 constexpr std::array<const char*, kNumRendererMethods> kMethodNames = {
     "Open", "Render", "Apply", "Checkpoint", "Export", "Close"};
@@ -47,12 +45,11 @@ bool ParseRendererMethod(absl::string_view path, RendererMethod* method) {
 
 struct RendererMetrics::Impl {
   std::shared_ptr<prometheus::Registry> registry = std::make_shared<prometheus::Registry>();
-  std::array<std::array<prometheus::Counter*, kNumCodes>, kNumRendererMethods> requests{};
+  std::array<CodeCounters, kNumRendererMethods> requests{};
   std::array<prometheus::Histogram*, kNumRendererMethods> durations{};
   prometheus::Gauge* in_flight = nullptr;
   prometheus::Gauge* edits = nullptr;
   prometheus::Gauge* charged = nullptr;
-  MetricsEndpoint endpoint;  // last: stops serving before the metrics go
 };
 
 RendererMetrics::RendererMetrics(int64_t memory_budget_bytes) : impl_(std::make_unique<Impl>()) {
@@ -65,13 +62,9 @@ RendererMetrics::RendererMetrics(int64_t memory_budget_bytes) : impl_(std::make_
                         .Name("paintbrush_renderer_request_duration_seconds")
                         .Help("Renderer calls from arrival to the answer sent, by method.")
                         .Register(registry);
-  // Every series exists up front, so rate() over an error code is 0 rather than absent.
   for (int m = 0; m < kNumRendererMethods; ++m) {
     const std::string method = kMethodNames[size_t(m)];
-    for (int code = 0; code < kNumCodes; ++code) {
-      impl_->requests[size_t(m)][size_t(code)] = &requests.Add(
-          {{"method", method}, {"code", absl::StatusCodeToString(absl::StatusCode(code))}});
-    }
+    impl_->requests[size_t(m)] = CodeCounters(requests, {{"method", method}});
     impl_->durations[size_t(m)] = &durations.Add({{"method", method}}, DurationBuckets());
   }
   const auto gauge = [&](const char* name, const char* help) {
@@ -90,19 +83,13 @@ RendererMetrics::RendererMetrics(int64_t memory_budget_bytes) : impl_(std::make_
 
 RendererMetrics::~RendererMetrics() = default;
 
-absl::StatusOr<int> RendererMetrics::Expose(const std::string& address) {
-  return impl_->endpoint.Expose(address, impl_->registry);
-}
-
-void RendererMetrics::StopExposer() { impl_->endpoint.Stop(); }
+std::shared_ptr<prometheus::Registry> RendererMetrics::registry() const { return impl_->registry; }
 
 void RendererMetrics::RecordRequest(RendererMethod method, absl::StatusCode code,
                                     absl::Duration duration) {
   const int m = int(method);
   if (m < 0 || m >= kNumRendererMethods) return;
-  const int c =
-      int(code) >= 0 && int(code) < kNumCodes ? int(code) : int(absl::StatusCode::kUnknown);
-  impl_->requests[size_t(m)][size_t(c)]->Increment();
+  impl_->requests[size_t(m)].Increment(code);
   impl_->durations[size_t(m)]->Observe(absl::ToDoubleSeconds(duration));
 }
 

@@ -16,6 +16,10 @@
 #include "absl/time/time.h"
 #include "common/status.h"
 
+namespace prometheus {
+class Registry;
+}  // namespace prometheus
+
 namespace pb {
 
 /// The RPCs of paintbrush.v1.Renderer, the values of the `method` label.
@@ -35,11 +39,8 @@ class RendererMetrics {
   RendererMetrics(const RendererMetrics&) = delete;
   RendererMetrics& operator=(const RendererMetrics&) = delete;
 
-  /// Serves GET /metrics over HTTP on `address` ("host:port", port 0 picks a free one);
-  /// returns the bound port. At most once per instance.
-  absl::StatusOr<int> Expose(const std::string& address);
-  /// Stops the HTTP endpoint (civetweb takes up to ~2 s to join its threads).
-  void StopExposer();
+  /// What the server's /metrics serves (GrpcServerSpec::metrics).
+  std::shared_ptr<prometheus::Registry> registry() const;
 
   /// One finished call: its status code and time from arrival to the answer sent.
   void RecordRequest(RendererMethod method, absl::StatusCode code, absl::Duration duration);

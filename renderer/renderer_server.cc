@@ -493,7 +493,6 @@ struct RendererServer::Impl {
   std::unique_ptr<ServerState> state;
   std::unique_ptr<RendererService> service;
   GrpcServer grpc;
-  int metrics_port = 0;
   std::atomic<bool> shutdown_started{false};
   absl::Notification stopped;
 };
@@ -520,18 +519,16 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
   spec.interceptors.push_back([impl = impl_.get()] {
     return std::make_unique<CallObserverFactory>(impl->state.get());
   });
+  auto state = std::make_unique<ServerState>(options.memory_budget_bytes, options.compute_slots);
+  spec.metrics_address = options.metrics_address;
+  spec.metrics = state->metrics.registry();
   RETURN_IF_ERROR(impl_->grpc.Configure(std::move(spec)));
   impl_->options = options;
-  impl_->state = std::make_unique<ServerState>(options.memory_budget_bytes, options.compute_slots);
+  impl_->state = std::move(state);
   impl_->service =
       std::make_unique<RendererService>(options.memory_budget_bytes, options.decode_model_spec,
                                         impl_->state.get());
-  if (!options.metrics_address.empty()) {
-    ASSIGN_OR_RETURN(impl_->metrics_port, impl_->state->metrics.Expose(options.metrics_address));
-  }
-  absl::StatusOr<int> port = impl_->grpc.Start(address, impl_->service.get());
-  if (!port.ok()) impl_->state->metrics.StopExposer();
-  return port;
+  return impl_->grpc.Start(address, impl_->service.get());
 }
 
 // gRPC's own Server::Shutdown(deadline) also waits, up to the deadline, for every client to
@@ -540,7 +537,6 @@ absl::StatusOr<int> RendererServer::Start(const std::string& address,
 void RendererServer::Shutdown() {
   if (impl_->shutdown_started.exchange(true)) return Wait();
   if (impl_->state != nullptr) impl_->grpc.Drain(impl_->state->gate, impl_->options.drain_grace);
-  if (impl_->state != nullptr) impl_->state->metrics.StopExposer();
   impl_->stopped.Notify();
 }
 
@@ -554,7 +550,7 @@ int64_t RendererServer::memory_bytes() const {
   return impl_->service == nullptr ? 0 : impl_->service->memory_bytes();
 }
 
-int RendererServer::metrics_port() const { return impl_->metrics_port; }
+int RendererServer::metrics_port() const { return impl_->grpc.metrics_port(); }
 
 const RendererMetrics& RendererServer::metrics() const { return impl_->state->metrics; }
 

@@ -44,3 +44,7 @@ target_link_libraries(pb_scorer_service PUBLIC pb_scorer pb_proto pb_tensor_code
 add_library(pb_scorer_tiny STATIC tiny_unet.cc tiny_prior.cc tiny_stage.cc)
 target_link_libraries(pb_scorer_tiny PUBLIC pb_scorer PRIVATE pb_torch_placement torch nlohmann_json::nlohmann_json pb_structured_text)
 target_compile_definitions(pb_scorer_tiny PRIVATE PB_TINY_PRIOR_DIR="${PROJECT_SOURCE_DIR}/scorer/models/tiny")
+
+# The scorer process put together (scorer_main.h): the service and every backend it can serve.
+add_library(pb_scorer_main STATIC scorer_main.cc)
+target_link_libraries(pb_scorer_main PUBLIC pb_scorer_service PRIVATE pb_scorer_torch pb_scorer_tiny absl::strings)

@@ -8,13 +8,11 @@
 #include <array>
 
 #include "absl/strings/str_cat.h"
+#include "common/code_counters.h"
 #include "common/metrics_endpoint.h"
 
 namespace pb {
 namespace {
-
-// absl status codes 0..16 are the gRPC codes; anything else is reported as UNKNOWN.
-constexpr int kNumCodes = 17;
 
 // From a 0.5 ms mock pass to a minute-long CPU forward pass of a real UNet.
 const prometheus::Histogram::BucketBoundaries& DurationBuckets() {
@@ -33,13 +31,12 @@ const prometheus::Histogram::BucketBoundaries& BatchBuckets() {
 
 struct ScorerMetrics::Impl {
   std::shared_ptr<prometheus::Registry> registry = std::make_shared<prometheus::Registry>();
-  std::array<prometheus::Counter*, kNumCodes> requests{};
+  CodeCounters requests;
   prometheus::Histogram* request_duration = nullptr;
   prometheus::Histogram* queue_duration = nullptr;
   prometheus::Histogram* compute_duration = nullptr;
   prometheus::Histogram* batch_size = nullptr;
   prometheus::Gauge* pending = nullptr;
-  MetricsEndpoint endpoint;  // last: stops serving before the metrics go
 };
 
 ScorerMetrics::ScorerMetrics(int stage) : impl_(std::make_unique<Impl>()) {
@@ -49,12 +46,7 @@ ScorerMetrics::ScorerMetrics(int stage) : impl_(std::make_unique<Impl>()) {
                        .Name("paintbrush_scorer_requests_total")
                        .Help("Score calls answered, by gRPC status code.")
                        .Register(registry);
-  // Every code gets a series up front, so rate() over an error code is 0 rather than absent.
-  for (int code = 0; code < kNumCodes; ++code) {
-    prometheus::Labels with_code = labels;
-    with_code["code"] = absl::StatusCodeToString(absl::StatusCode(code));
-    impl_->requests[code] = &requests.Add(with_code);
-  }
+  impl_->requests = CodeCounters(requests, labels);
   const auto histogram = [&](const char* name, const char* help,
                              const prometheus::Histogram::BucketBoundaries& buckets) {
     return &prometheus::BuildHistogram().Name(name).Help(help).Register(registry).Add(labels,
@@ -80,16 +72,10 @@ ScorerMetrics::ScorerMetrics(int stage) : impl_(std::make_unique<Impl>()) {
 
 ScorerMetrics::~ScorerMetrics() = default;
 
-absl::StatusOr<int> ScorerMetrics::Expose(const std::string& address) {
-  return impl_->endpoint.Expose(address, impl_->registry);
-}
-
-void ScorerMetrics::StopExposer() { impl_->endpoint.Stop(); }
+std::shared_ptr<prometheus::Registry> ScorerMetrics::registry() const { return impl_->registry; }
 
 void ScorerMetrics::RecordRequest(absl::StatusCode code, absl::Duration duration) {
-  const int index =
-      int(code) >= 0 && int(code) < kNumCodes ? int(code) : int(absl::StatusCode::kUnknown);
-  impl_->requests[index]->Increment();
+  impl_->requests.Increment(code);
   impl_->request_duration->Observe(absl::ToDoubleSeconds(duration));
 }
 

@@ -13,6 +13,10 @@
 #include "absl/time/time.h"
 #include "common/status.h"
 
+namespace prometheus {
+class Registry;
+}  // namespace prometheus
+
 namespace pb {
 
 class ScorerMetrics {
@@ -23,11 +27,8 @@ class ScorerMetrics {
   ScorerMetrics(const ScorerMetrics&) = delete;
   ScorerMetrics& operator=(const ScorerMetrics&) = delete;
 
-  /// Serves GET /metrics over HTTP on `address` ("host:port", port 0 picks a free one);
-  /// returns the bound port. At most once per instance.
-  absl::StatusOr<int> Expose(const std::string& address);
-  /// Stops the HTTP endpoint (civetweb takes up to ~2 s to join its threads).
-  void StopExposer();
+  /// What the server's /metrics serves (GrpcServerSpec::metrics).
+  std::shared_ptr<prometheus::Registry> registry() const;
 
   /// One answered Score call: its status code and time from arrival to answer.
   void RecordRequest(absl::StatusCode code, absl::Duration duration);

@@ -230,7 +230,6 @@ struct ScorerServer::Impl {
   std::unique_ptr<ScorerMetrics> metrics;
   std::unique_ptr<ScorerService> service;
   GrpcServer grpc;
-  int metrics_port = 0;
 
   std::thread load_thread;
   absl::Notification loaded;
@@ -319,14 +318,14 @@ absl::StatusOr<int> ScorerServer::Start(const std::string& address,
       {GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, kMinClientPingIntervalMs}};
   spec.rewrite_undecodable = false;  // Score decodes its own bytes
   spec.serving_at_start = false;     // SERVING once loaded and warmed up
+  auto metrics = std::make_unique<ScorerMetrics>(options.stage);
+  spec.metrics_address = options.metrics_address;
+  spec.metrics = metrics->registry();
   RETURN_IF_ERROR(impl_->grpc.Configure(std::move(spec)));
   impl_->options = options;
-  impl_->metrics = std::make_unique<ScorerMetrics>(options.stage);
+  impl_->metrics = std::move(metrics);
   impl_->state.metrics = impl_->metrics.get();
   impl_->state.max_message_bytes = options.max_message_bytes;
-  if (!options.metrics_address.empty()) {
-    ASSIGN_OR_RETURN(impl_->metrics_port, impl_->metrics->Expose(options.metrics_address));
-  }
 
   impl_->service = std::make_unique<ScorerService>(&impl_->state);
   ASSIGN_OR_RETURN(const int port, impl_->grpc.Start(address, impl_->service.get()));
@@ -368,13 +367,12 @@ void ScorerServer::Shutdown() {
     if (impl_->batcher != nullptr) impl_->batcher->Shutdown();
     impl_->grpc.Wait();
   }
-  if (impl_->metrics != nullptr) impl_->metrics->StopExposer();
   impl_->stopped.Notify();
 }
 
 void ScorerServer::Wait() { impl_->stopped.WaitForNotification(); }
 
-int ScorerServer::metrics_port() const { return impl_->metrics_port; }
+int ScorerServer::metrics_port() const { return impl_->grpc.metrics_port(); }
 
 const ScorerMetrics& ScorerServer::metrics() const { return *impl_->metrics; }
 

@@ -36,7 +36,8 @@ function(pb_test_suite name folder)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES LABELS ${folder})
 endfunction()
 
-pb_test_suite(common_tests common pb_common pb_metrics pb_structured_text prometheus-cpp::core)
+pb_test_suite(common_tests common pb_common pb_metrics pb_grpc_server pb_structured_text pb_test_support_grpc
+  prometheus-cpp::core)
 pb_test_suite(geometry_tests geometry pb_geometry)
 pb_test_suite(scorer_tests scorer pb_scorer)
 pb_test_suite(torchscript_tests torchscript pb_scorer_torch pb_torch_placement torch)

@@ -13,6 +13,10 @@
 #include "common/status.h"
 #include "coordinator/job_store.h"
 
+namespace prometheus {
+class Registry;
+}  // namespace prometheus
+
 namespace pb {
 
 class CoordinatorMetrics {
@@ -23,9 +27,8 @@ class CoordinatorMetrics {
   CoordinatorMetrics(const CoordinatorMetrics&) = delete;
   CoordinatorMetrics& operator=(const CoordinatorMetrics&) = delete;
 
-  /// Serves GET /metrics on `address` ("host:port", port 0 picks one); returns the port.
-  absl::StatusOr<int> Expose(const std::string& address);
-  void StopExposer();
+  /// What the coordinator's /metrics serves (CoordinatorServerOptions::metrics).
+  std::shared_ptr<prometheus::Registry> registry() const;
 
   void RecordStep(double seconds);
   void RecordFanout(int stage, double seconds);

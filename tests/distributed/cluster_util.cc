@@ -26,27 +26,33 @@ std::string Slurp(const fs::path& p) {
 
 }  // namespace
 
-std::string TinyEditConfig(int steps, int checkpoint_every) {
+std::string TinyEditConfig(int steps, int checkpoint_every, int stages) {
+  std::vector<std::string> resolutions, lambdas;
+  for (int s = 0; s < stages; ++s) {
+    resolutions.push_back(absl::StrCat(16 << s));
+    lambdas.push_back(s == 0 ? "[1, 1]" : "[0, 0.8]");
+  }
+  // Two stages keep the preset's lambdas, so the config equals what older tests submitted.
+  const std::string ramps = stages == 2 ? "" : absl::StrCat(R"(, "lambdas": [)", absl::StrJoin(lambdas, ", "), "]");
   return absl::StrCat(
       R"({"steps": )", steps, R"(, "views": 2, "checkpoint_every": )", checkpoint_every,
       R"(, "snapshots": 2, "export": {"resolution": 64}, "mesh": "builtin:creature?seed=4",
-      "guidance": {"stage_resolutions": [16, 32]},
+      "guidance": {"stage_resolutions": [)", absl::StrJoin(resolutions, ", "), "]", ramps, R"(},
       "fields": {"localization": {"width": 16, "fourier_features": 16},
                  "texture": {"width": 16, "fourier_features": 16},
                  "background": {"width": 16, "fourier_features": 16}}})");
 }
 
 Cluster::Cluster(const std::string& dir, const Options& options) : dir_(dir), options_(options) {
-  for (int r = 0; r < options.replicas_per_stage; ++r) {
-    stage1_.push_back(std::make_unique<test_support::ChildProcess>(
-        std::vector<std::string>{"scorer", "--host", "127.0.0.1", "--stage", "1", "--resolution",
-                                 "16"},
-        absl::StrCat(dir, "/stage1-", r, ".log"), options.prefix));
-    stage2_.push_back(std::make_unique<test_support::ChildProcess>(
-        std::vector<std::string>{"scorer", "--host", "127.0.0.1", "--stage", "2", "--resolution",
-                                 "32", "--lower-resolution", "16"},
-        absl::StrCat(dir, "/stage2-", r, ".log"), options.prefix));
-  }
+  stages_.resize(size_t(options.stages));
+  for (int s = 1; s <= options.stages; ++s)
+    for (int r = 0; r < options.replicas_per_stage; ++r) {
+      std::vector<std::string> args{"scorer", "--host", "127.0.0.1", "--stage", absl::StrCat(s), "--resolution",
+                                    absl::StrCat(16 << (s - 1))};
+      if (s > 1) args.insert(args.end(), {"--lower-resolution", absl::StrCat(16 << (s - 2))});
+      stages_[size_t(s - 1)].push_back(std::make_unique<test_support::ChildProcess>(
+          args, absl::StrCat(dir, "/stage", s, "-", r, ".log"), options.prefix));
+    }
   for (int r = 0; r < options.renderers; ++r)
   {
     std::vector<std::string> args{"renderer", "--host", "127.0.0.1", "--grace-seconds", "1"};
@@ -54,7 +60,9 @@ Cluster::Cluster(const std::string& dir, const Options& options) : dir_(dir), op
     renderers_.push_back(
         std::make_unique<test_support::ChildProcess>(args, absl::StrCat(dir, "/renderer-", r, ".log"), options.prefix));
   }
-  for (auto* group : {&stage1_, &stage2_, &renderers_})
+  std::vector<std::vector<std::unique_ptr<test_support::ChildProcess>>*> groups{&renderers_};
+  for (auto& stage : stages_) groups.push_back(&stage);
+  for (auto* group : groups)
     for (auto& p : *group)
       if (!p->AwaitListening(absl::Seconds(60))) {
         ADD_FAILURE() << "a service did not start:\n" << p->Log();
@@ -71,22 +79,14 @@ std::string Cluster::Addresses(
 }
 
 bool Cluster::StartCoordinator() {
-  std::vector<std::string> s1;
-  for (const auto& p : stage1_) s1.push_back(p->address());
-  s1.insert(s1.end(), extra_stage1_.begin(), extra_stage1_.end());
-  std::vector<std::string> args{"coordinator",
-                                "--host",
-                                "127.0.0.1",
-                                "--data",
-                                data_dir(),
-                                "--renderers",
-                                Addresses(renderers_),
-                                "--stage1",
-                                absl::StrJoin(s1, ","),
-                                "--stage2",
-                                Addresses(stage2_),
-                                "--grace-seconds",
-                                "1"};
+  std::vector<std::string> args{"coordinator", "--host", "127.0.0.1", "--data", data_dir(),
+                                "--renderers", Addresses(renderers_), "--grace-seconds", "1"};
+  for (size_t s = 0; s < stages_.size(); ++s) {
+    std::vector<std::string> addresses;
+    for (const auto& p : stages_[s]) addresses.push_back(p->address());
+    if (s == 0) addresses.insert(addresses.end(), extra_stage1_.begin(), extra_stage1_.end());
+    args.insert(args.end(), {absl::StrCat("--stage", s + 1), absl::StrJoin(addresses, ",")});
+  }
   args.insert(args.end(), options_.coordinator_flags.begin(), options_.coordinator_flags.end());
   coordinator_.reset();  // SIGKILL of the previous one, if any
   coordinator_ = std::make_unique<test_support::ChildProcess>(

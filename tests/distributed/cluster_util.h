@@ -13,14 +13,15 @@
 
 namespace pb::test {
 
-/// The flags of a tiny, fast edit (16/32 px stages, width-16 fields) with `steps` steps; the
-/// scorers must serve 16 and 32 px.
-std::string TinyEditConfig(int steps, int checkpoint_every);
+/// The config of a tiny, fast edit (stages of 16, 32, 64... px, width-16 fields) with `steps`
+/// steps; the scorers must serve those sizes (Cluster's do).
+std::string TinyEditConfig(int steps, int checkpoint_every, int stages = 2);
 
 /// Scorer replicas, renderers and a coordinator, each a process, in `dir`.
 class Cluster {
  public:
   struct Options {
+    int stages = 2;  // cascade stages; stage s serves 16 * 2^(s-1) px
     int replicas_per_stage = 2;
     int renderers = 1;
     std::vector<std::string> coordinator_flags;  // extra flags
@@ -33,9 +34,7 @@ class Cluster {
   /// Starts (or restarts) the coordinator over the same data folder.
   bool StartCoordinator();
   test_support::ChildProcess& coordinator() { return *coordinator_; }
-  std::vector<std::unique_ptr<test_support::ChildProcess>>& stage(int s) {
-    return s == 1 ? stage1_ : stage2_;
-  }
+  std::vector<std::unique_ptr<test_support::ChildProcess>>& stage(int s) { return stages_[size_t(s - 1)]; }
   std::vector<std::unique_ptr<test_support::ChildProcess>>& renderers() { return renderers_; }
   /// Extra stage-1 address (e.g. a replica in a namespace) given to the next StartCoordinator.
   void AddStage1Address(const std::string& address) { extra_stage1_.push_back(address); }
@@ -49,7 +48,8 @@ class Cluster {
   Options options_;
   bool ok_ = false;
   int coordinator_starts_ = 0;
-  std::vector<std::unique_ptr<test_support::ChildProcess>> stage1_, stage2_, renderers_;
+  std::vector<std::vector<std::unique_ptr<test_support::ChildProcess>>> stages_;
+  std::vector<std::unique_ptr<test_support::ChildProcess>> renderers_;
   std::vector<std::string> extra_stage1_;
   std::unique_ptr<test_support::ChildProcess> coordinator_;
   std::unique_ptr<paintbrush::v1::EditService::Stub> stub_;

@@ -125,6 +125,46 @@ TEST_F(Distributed, SubmitWaitWritesTheFilesOfTheInProcessEdit) {
   EXPECT_EQ(status, 2);
 }
 
+// Any number of cascade stages: a coordinator given --stage1..--stage3 runs a three-stage edit
+// over three scorer pools, with the files of the same edit in one process.
+TEST_F(Distributed, ThreeStageCascadeEqualsTheInProcessEdit) {
+  dir_.Write("three.json", TinyEditConfig(12, 6, 3));
+  int status = -1;
+  const std::string flags = absl::StrCat(" --preset fast --config ", dir_ / "three.json", " --threads 1");
+  std::string out = RunCommand(absl::StrCat(Binary(), " edit", flags, " --quiet --out ", dir_ / "local"), &status);
+  ASSERT_EQ(status, 0) << out;
+  const std::string json = RunCommand(absl::StrCat(Binary(), " edit", flags, " --print-config"), &status);
+  ASSERT_EQ(status, 0) << json;
+  ASSERT_EQ(nlohmann::json::parse(json)["guidance"]["stage_resolutions"].size(), 3u);
+
+  Cluster::Options options;
+  options.stages = 3;
+  options.replicas_per_stage = 1;
+  Cluster cluster(dir_.path(), options);
+  ASSERT_TRUE(cluster.ok());
+  ASSERT_TRUE(cluster.StartCoordinator());
+  EXPECT_NE(cluster.coordinator().Log().find("stage 3: "), std::string::npos) << cluster.coordinator().Log();
+  const std::string id = Submit(cluster.client(), json, "three");
+  const v1::EditStatus done = AwaitStatus(cluster.client(), id, IsTerminal, absl::Minutes(5));
+  ASSERT_EQ(done.state(), v1::SUCCEEDED) << done.error() << cluster.coordinator().Log();
+  for (int s = 1; s <= 3; ++s)
+    EXPECT_GT(test_support::ScorerCallsServed(cluster.stage(s)[0]->metrics_port(), s), 0) << "stage " << s;
+  const auto want = ResultFiles(dir_ / "local"), got = ResultFiles(EditDir(cluster, id));
+  ASSERT_FALSE(want.empty());
+  for (const auto& [name, bytes] : want) {
+    const auto it = got.find(name);
+    ASSERT_NE(it, got.end()) << name;
+    EXPECT_TRUE(it->second == bytes) << name << " differs from the in-process run";
+  }
+
+  // A gap in the stage flags is refused before anything starts, naming the missing flag.
+  out = RunCommand(absl::StrCat(Binary(), " coordinator --data ", dir_ / "gap", " --renderers 127.0.0.1:1 --stage1 ",
+                                cluster.stage(1)[0]->address(), " --stage3 ", cluster.stage(3)[0]->address(), " 2>&1"),
+                   &status);
+  EXPECT_EQ(status, 2) << out;
+  EXPECT_NE(out.find("--stage3 without --stage2"), std::string::npos) << out;
+}
+
 // The hash-grid encoding through the services: its keys and the chunk size reach the renderers
 // in the config, and the files equal the in-process edit's.
 TEST_F(Distributed, HashGridEditEqualsTheInProcessEdit) {

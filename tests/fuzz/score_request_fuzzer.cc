@@ -17,7 +17,7 @@ namespace {
 namespace v1 = paintbrush::v1;
 using pb::fuzz::Require;
 
-std::vector<std::unique_ptr<pb::CascadeStage>> MakeStages() {
+std::vector<std::unique_ptr<pb::CascadeStage>> CreateStages() {
   std::vector<std::unique_ptr<pb::CascadeStage>> stages;
   for (const char* type : {"gaussian", "region"}) {
     for (int stage : {1, 2}) {
@@ -46,7 +46,7 @@ void CheckHalves(const v1::Tensor& tensor, const pb::ImageBatch& images) {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  static const std::vector<std::unique_ptr<pb::CascadeStage>> stages = MakeStages();
+  static const std::vector<std::unique_ptr<pb::CascadeStage>> stages = CreateStages();
   v1::ScoreRequest message;
   if (!message.ParseFromArray(data, int(size))) return 0;
   const absl::StatusOr<pb::ScoreRequest> request = pb::DecodeScoreRequest(message);

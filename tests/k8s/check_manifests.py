@@ -178,6 +178,10 @@ class Binary:
                 section = text.split("\nflags:\n", 1)[-1]
                 self._flags[command] = set(re.findall(r"^\s+--([a-z0-9][a-z0-9-]*)", section,
                                                       re.MULTILINE))
+                # A numbered family, `--stageN ... (N = 1..4)`: --stage1 .. --stage4.
+                for prefix, top in re.findall(r"^\s+--([a-z0-9-]+)N .*\(N = 1\.\.(\d+)\)$", section,
+                                              re.MULTILINE):
+                    self._flags[command].update("%s%d" % (prefix, n) for n in range(1, int(top) + 1))
                 for name, value in re.findall(r"^\s+--([a-z0-9-]+) .*\(default: ([^)]*)\)$",
                                               section, re.MULTILINE):
                     self._defaults[(command, name)] = value

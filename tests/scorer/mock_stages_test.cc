@@ -72,7 +72,7 @@ void ExpectClosedForm(const ImageBatch& residual, const ScoreRequest& request,
   }
 }
 
-TEST(MakeStageTest, RejectsBadConfig) {
+TEST(CreateStageTest, RejectsBadConfig) {
   ExpectConfigError(Config("warp", 1, 64, 0),
                     "type: unknown stage backend 'warp' (valid: zero, gaussian, region, mock)");
   ExpectConfigError(Config("zero", 0, 64, 0), "stage: expected a 1-based cascade position, got 0");
@@ -85,7 +85,7 @@ TEST(MakeStageTest, RejectsBadConfig) {
   ExpectConfigError(bad_schedule, "schedule: unknown noise schedule 'quadratic'");
 }
 
-TEST(MakeStageTest, UnknownParamsListValidKeys) {
+TEST(CreateStageTest, UnknownParamsListValidKeys) {
   ExpectConfigError(Config("gaussian", 1, 64, 0, {{"sigmaa", "0.1"}}),
                     "params: unknown key 'sigmaa' for stage type 'gaussian' (valid: colour, "
                     "fallback_colour, max_batch, sigma)");
@@ -94,7 +94,7 @@ TEST(MakeStageTest, UnknownParamsListValidKeys) {
   ExpectConfigError(Config("zero", 1, 64, 0, {{"sigma", "1"}}), "(valid: max_batch)");
 }
 
-TEST(MakeStageTest, RejectsBadParamValues) {
+TEST(CreateStageTest, RejectsBadParamValues) {
   ExpectConfigError(Config("gaussian", 1, 64, 0, {{"sigma", "abc"}}),
                     "params.sigma: expected a number in [0.001, 10], got 'abc'");
   ExpectConfigError(Config("gaussian", 1, 64, 0, {{"sigma", "0"}}), "params.sigma");
@@ -108,7 +108,7 @@ TEST(MakeStageTest, RejectsBadParamValues) {
                     "params.max_batch: expected an integer in [1, 4096], got '0'");
 }
 
-TEST(MakeStageTest, InfoDescribesTheStage) {
+TEST(CreateStageTest, InfoDescribesTheStage) {
   std::unique_ptr<CascadeStage> stage = Make(Config("gaussian", 2, 32, 8, {{"sigma", "0.2"}}));
   ASSERT_NE(stage, nullptr);
   const StageInfo& info = stage->info();

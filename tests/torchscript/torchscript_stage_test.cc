@@ -499,7 +499,7 @@ TEST_F(TorchScriptStageTest, RejectsMissingAndBrokenModelFiles) {
   }
 }
 
-TEST_F(TorchScriptStageTest, RegistrationAddsTheTypeToMakeStage) {
+TEST_F(TorchScriptStageTest, RegistrationAddsTheTypeToCreateStage) {
   StageConfig config;
   config.type = "no-such-backend";
   ExpectError(config, absl::StatusCode::kInvalidArgument, "torchscript");

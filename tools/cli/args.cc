@@ -20,6 +20,28 @@ Args& Args::Switch(const std::string& name, const std::string& help) {
   return *this;
 }
 
+Args& Args::Numbered(const std::string& prefix, int max_n, const std::string& metavar, const std::string& help) {
+  order_.push_back(absl::StrCat(prefix, "N"));
+  flags_[order_.back()] = Flag{metavar, absl::StrCat(help, " (N = 1..", max_n, ")"), "", false};
+  numbered_[prefix] = max_n;
+  for (int n = 1; n <= max_n; ++n) flags_[absl::StrCat(prefix, n)] = Flag{metavar, help, "", false};
+  return *this;
+}
+
+absl::StatusOr<std::map<int, std::string>> Args::GetNumbered(const std::string& prefix) const {
+  std::map<int, std::string> values;
+  const auto family = numbered_.find(prefix);
+  if (family == numbered_.end()) return values;
+  for (int n = 1; n <= family->second; ++n)
+    if (Has(absl::StrCat(prefix, n))) values[n] = Get(absl::StrCat(prefix, n));
+  if (!values.empty())
+    for (int n = 1; n < values.rbegin()->first; ++n)
+      if (!values.count(n))
+        return absl::InvalidArgumentError(absl::StrCat("--", prefix, values.rbegin()->first, " without --", prefix, n,
+                                                       ": give one flag per stage, from 1 without a gap"));
+  return values;
+}
+
 absl::Status Args::Parse(int argc, char** argv, int first) {
   for (int i = first; i < argc; ++i) {
     std::string arg = argv[i];
@@ -37,7 +59,8 @@ absl::Status Args::Parse(int argc, char** argv, int first) {
       inline_value = true;
     }
     const auto it = flags_.find(name);
-    if (it == flags_.end())
+    const bool placeholder = name.size() > 1 && name.back() == 'N' && numbered_.count(name.substr(0, name.size() - 1));
+    if (it == flags_.end() || placeholder)
       return absl::InvalidArgumentError(absl::StrCat(command_, ": unknown flag --", name, " (see --help)"));
     if (it->second.is_switch) {
       if (inline_value) return absl::InvalidArgumentError(absl::StrCat("--", name, " takes no value"));
@@ -83,7 +106,7 @@ absl::StatusOr<double> Args::GetDouble(const std::string& name) const {
 std::string Args::Usage() const {
   std::string out = absl::StrCat("usage: paintbrush ", command_, " [flags]\n\n", summary_, "\n\nflags:\n");
   for (const std::string& name : order_) {
-    const Flag& f = flags_.at(name);
+    const Flag& f = flags_.at(name);  // a Numbered family shows once, as --prefixN
     std::string left = absl::StrCat("  --", name, f.is_switch ? "" : absl::StrCat(" ", f.metavar));
     if (left.size() < 30) left.resize(30, ' ');
     absl::StrAppend(&out, left, " ", f.help, f.fallback.empty() ? "" : absl::StrCat(" (default: ", f.fallback, ")"), "\n");

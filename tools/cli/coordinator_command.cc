@@ -1,8 +1,5 @@
 // `paintbrush coordinator`: the job service's flags; coordinator/coordinator_main.h puts the
 // process together.
-#include <pthread.h>
-#include <signal.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <string>
@@ -12,7 +9,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "common/grpc_security.h"
+#include "common/process_signals.h"
 #include "coordinator/coordinator_main.h"
+#include "coordinator/edit_config.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/edit_flags.h"
@@ -29,8 +28,6 @@ absl::Status ReadFlags(const Args& args, CoordinatorProcessOptions& process) {
   SchedulerOptions& options = process.scheduler;
   ClientOptions& scorer_options = process.scorer;
   CoordinatorServerOptions& server_options = process.server;
-  ASSIGN_OR_RETURN(process.port, args.GetInt("port", 0, 65535));
-  ASSIGN_OR_RETURN(process.metrics_port, args.GetInt("metrics-port", -1, 65535));
   ASSIGN_OR_RETURN(options.max_running, args.GetInt("max-running", 1, 1024));
   ASSIGN_OR_RETURN(options.max_attempts, args.GetInt("max-attempts", 1, 1000));
   ASSIGN_OR_RETURN(options.keep_ended_views, args.GetInt("keep-ended-views", 0, 1 << 24));
@@ -63,25 +60,24 @@ absl::Status ReadFlags(const Args& args, CoordinatorProcessOptions& process) {
           absl::StrCat("--token-file: ", tokens.status().message()));
     server_options.bearer_tokens = *std::move(tokens);
   }
-  for (const char* f : {"data", "renderers", "stage1", "stage2"})
+  for (const char* f : {"data", "renderers", "stage1"})
     if (args.Get(f).empty())
       return absl::InvalidArgumentError(absl::StrCat("--", f, " is required"));
   options.data_dir = args.Get("data");
   options.renderers = absl::StrSplit(args.Get("renderers"), ',', absl::SkipEmpty());
-  process.host = args.Get("host");
-  for (const char* stage : {"stage1", "stage2"}) process.stage_addresses.push_back(args.Get(stage));
+  ASSIGN_OR_RETURN(process.listen, ListenFromFlags(args));
+  ASSIGN_OR_RETURN(const auto stages, args.GetNumbered("stage"));
+  for (const auto& [n, addresses] : stages) {
+    if (addresses.empty()) return absl::InvalidArgumentError(absl::StrCat("--stage", n, ": no address"));
+    process.stage_addresses.push_back(addresses);
+  }
   return absl::OkStatus();
 }
 
 }  // namespace
 
 int CoordinatorCommand(int argc, char** argv) {
-  // Blocked before any thread exists, so only the sigwait below sees them.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGINT);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  const sigset_t signals = BlockTerminationSignals();
 
   Args args(
       "coordinator",
@@ -93,15 +89,13 @@ int CoordinatorCommand(int argc, char** argv) {
       "\"coordinator listening on HOST:PORT metrics HOST:MPORT\" once bound. TLS: the\n"
       "--tls-cert/--tls-key/--tls-client-ca flags secure EditService, the --tls-ca and\n"
       "--tls-client-* flags its calls to renderers and scorers (docs/security.md).");
-  args.Value("host", "ADDR", "address to listen on", "0.0.0.0")
-      .Value("port", "P", "gRPC port; 0 picks a free one", "0")
-      .Value("metrics-port", "Q", "/metrics port; 0 picks a free one, -1 serves none", "0")
-      .Value("data", "DIR", "job store, meshes, checkpoints and results")
+  AddListenFlags(args);
+  args.Value("data", "DIR", "job store, meshes, checkpoints and results")
       .Value("renderers", "ADDRS",
              "renderer processes: host:port[,host:port...] or dns:///name:port")
-      .Value("stage1", "ADDRS",
-             "stage-1 scorer replicas: host:port[,host:port...] or dns:///name:port")
-      .Value("stage2", "ADDRS", "stage-2 scorer replicas")
+      .Numbered("stage", int(config_range::kCascadeStages.hi), "ADDRS",
+                "stage-N scorer replicas, one flag per cascade stage from 1: host:port[,host:port...] or "
+                "dns:///name:port")
       .Value("max-running", "N", "edits optimized at once", "8")
       .Value("max-attempts", "N",
              "starts of one edit (renderer failovers included) before it fails", "6")

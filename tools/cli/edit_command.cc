@@ -82,9 +82,10 @@ int EditCommand(int argc, char** argv) {
     if (!stored.ok()) return Fail(stored.status());
     config = *stored;
     // Scoring is a pure function of the request, so a resumed run may use other scorer replicas.
-    for (int i = 1; i <= 2; ++i)
-      if (args.Has(absl::StrCat("stage", i)) && int(config.stage_addresses.size()) >= i)
-        config.stage_addresses[i - 1] = args.Get(absl::StrCat("stage", i));
+    auto stage_flags = args.GetNumbered("stage");
+    if (!stage_flags.ok()) return Fail(stage_flags.status(), 2);
+    for (const auto& [i, addresses] : *stage_flags)
+      if (int(config.stage_addresses.size()) >= i) config.stage_addresses[i - 1] = addresses;
   } else {
     if (absl::Status st = BuildEditConfig(args, config); !st.ok()) return Fail(st, 2);
     // The analytic mock knows no words: say so when the user did not ask for it by name.

@@ -80,11 +80,10 @@ absl::Status ApplyFlags(const Args& args, EditConfig& c) {
     ASSIGN_OR_RETURN(c.model.threads, IntFlag(args, "threads", config_range::kThreads));
   }
   if (args.Has("scorer")) c.scorer = args.Get("scorer");
-  for (int i = 1; i <= 2; ++i) {
-    const std::string flag = absl::StrCat("stage", i);
-    if (!args.Has(flag)) continue;
+  ASSIGN_OR_RETURN(const auto stage_flags, args.GetNumbered("stage"));
+  for (const auto& [i, addresses] : stage_flags) {
     if (int(c.stage_addresses.size()) < i) c.stage_addresses.resize(i);
-    c.stage_addresses[i - 1] = args.Get(flag);
+    c.stage_addresses[i - 1] = addresses;
   }
   if (args.Has("sampling")) {
     const std::string s = args.Get("sampling");
@@ -172,9 +171,8 @@ void AddEditFlags(Args& args, bool local) {
     args.Value("scorer", "TYPE",
                "scorer backend for every stage: tiny, mock, region, gaussian, zero, torchscript, or grpc")
         .Value("stage-param", "K=V[,K=V]", "backend settings for every stage (e.g. weights=DIR for tiny)")
-        .Value("stage1", "ADDRS",
-               "with --scorer grpc: stage-1 scorers, host:port[,host:port...] or dns:///name:port")
-        .Value("stage2", "ADDRS", "with --scorer grpc: stage-2 scorers");
+        .Numbered("stage", int(config_range::kCascadeStages.hi), "ADDRS",
+                  "with --scorer grpc: stage-N scorers, host:port[,host:port...] or dns:///name:port");
   args.Value("stages", "SEL", "csd (all stages), stage1 (plain SDS) or stage2 (stage 2 only)")
       .Value("lambda1", "W[,END]", "stage-1 weight, or a linear ramp over the run")
       .Value("lambda2", "W[,END]", "stage-2 weight, or a linear ramp over the run")
@@ -269,6 +267,20 @@ absl::Status BuildEditConfig(const Args& args, EditConfig& config) {
   RETURN_IF_ERROR(ApplyFlags(args, config));
   if (!prior.note.empty() && config.scorer == "tiny") std::fprintf(stderr, "%s\n", prior.note.c_str());
   return absl::OkStatus();
+}
+
+void AddListenFlags(Args& args) {
+  args.Value("host", "ADDR", "address to listen on", "0.0.0.0")
+      .Value("port", "P", "gRPC port; 0 picks a free one", "0")
+      .Value("metrics-port", "Q", "/metrics port; 0 picks a free one, -1 serves none", "0");
+}
+
+absl::StatusOr<ListenAddress> ListenFromFlags(const Args& args) {
+  ListenAddress listen;
+  listen.host = args.Get("host");
+  ASSIGN_OR_RETURN(listen.port, args.GetInt("port", 0, 65535));
+  ASSIGN_OR_RETURN(listen.metrics_port, args.GetInt("metrics-port", -1, 65535));
+  return listen;
 }
 
 void AddServerTlsFlags(Args& args) {

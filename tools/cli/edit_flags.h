@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "common/grpc_security.h"
+#include "common/grpc_server.h"
 #include "coordinator/edit_config.h"
 #include "tools/cli/args.h"
 
@@ -43,6 +44,9 @@ absl::Status BuildEditConfig(const Args& args, EditConfig& config);
 /// --tls-cert, --tls-key (the server's certificate) and --tls-client-ca (mutual TLS: only
 /// clients with a certificate from this CA get in).
 void AddServerTlsFlags(Args& args);
+/// --host, --port and --metrics-port of a server process.
+void AddListenFlags(Args& args);
+absl::StatusOr<ListenAddress> ListenFromFlags(const Args& args);
 /// The server flags as TlsOptions, every file read and checked; errors name the flag.
 absl::StatusOr<TlsOptions> ServerTlsFromFlags(const Args& args);
 /// --tls-ca (the CA that verifies the servers this process calls), --tls-client-cert and

@@ -1,21 +1,14 @@
-// `paintbrush scorer`: one cascade stage as a gRPC service (one process per stage replica).
-#include <pthread.h>
-#include <signal.h>
-
-#include <atomic>
+// `paintbrush scorer`: one cascade stage as a gRPC service (one process per stage replica); its
+// flags, read into ScorerProcessOptions (scorer/scorer_main.h puts the process together).
 #include <cstdio>
 #include <cstring>
 #include <map>
 #include <string>
-#include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "scorer/cascade_stage.h"
-#include "scorer/scorer_server.h"
-#include "scorer/tiny_prior.h"
-#include "scorer/tiny_stage.h"
-#include "scorer/torchscript_stage.h"
+#include "scorer/scorer_main.h"
 #include "tools/cli/args.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/edit_flags.h"
@@ -54,8 +47,10 @@ absl::Status SplitParams(int argc, char** argv, std::vector<char*>& rest,
   return absl::OkStatus();
 }
 
-absl::Status ReadFlags(const Args& args, StageConfig& config, ScorerServerOptions& options,
-                       int& port, int& metrics_port) {
+absl::Status ReadFlags(const Args& args, ScorerProcessOptions& process) {
+  StageConfig& config = process.stage;
+  ScorerServerOptions& options = process.server;
+  ASSIGN_OR_RETURN(process.listen, ListenFromFlags(args));
   ASSIGN_OR_RETURN(config.stage, args.GetInt("stage", 1, 8));
   config.type = args.Get("backend");
   config.schedule = args.Get("schedule");
@@ -74,8 +69,6 @@ absl::Status ReadFlags(const Args& args, StageConfig& config, ScorerServerOption
   }
   if (args.Has("model")) config.params["model"] = args.Get("model");
 
-  ASSIGN_OR_RETURN(port, args.GetInt("port", 0, 65535));
-  ASSIGN_OR_RETURN(metrics_port, args.GetInt("metrics-port", -1, 65535));
   options.stage = config.stage;
   ASSIGN_OR_RETURN(options.batching.max_batch, args.GetInt("max-batch", 0, 4096));
   ASSIGN_OR_RETURN(options.batching.max_queue, args.GetInt("max-queue", 1, 1 << 20));
@@ -98,26 +91,16 @@ absl::Status ReadFlags(const Args& args, StageConfig& config, ScorerServerOption
 }  // namespace
 
 int ScorerCommand(int argc, char** argv) {
-  // Blocked before any thread exists, so every thread inherits the mask and only sigwait below
-  // sees them. SIGUSR1 wakes the waiter when loading fails.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGUSR1);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-
+  const sigset_t signals = BlockScorerSignals();
   Args args("scorer",
             "Serves one stage of the cascaded diffusion model over gRPC (paintbrush.v1.Scorer):\n"
             "dynamic batching, grpc.health.v1 (SERVING once the backend is loaded and warmed\n"
             "up), reflection, Prometheus /metrics, graceful drain on SIGTERM. Prints\n"
             "\"scorer listening on HOST:PORT metrics HOST:MPORT\" once bound.");
   args.Value("stage", "N", "1-based stage of the cascade", "1")
-      .Value("backend", "TYPE", "tiny, zero, gaussian, region, mock or torchscript", "mock")
-      .Value("host", "ADDR", "address to listen on", "0.0.0.0")
-      .Value("port", "P", "gRPC port; 0 picks a free one", "0")
-      .Value("metrics-port", "Q", "/metrics port; 0 picks a free one, -1 serves none", "0")
-      .Value("resolution", "R", "image size of this stage (default 64 for stage 1, else 256; tiny: 16, 64)")
+      .Value("backend", "TYPE", "tiny, zero, gaussian, region, mock or torchscript", "mock");
+  AddListenFlags(args);
+  args.Value("resolution", "R", "image size of this stage (default 64 for stage 1, else 256; tiny: 16, 64)")
       .Value("lower-resolution", "r", "image size of the stage below (default 0 / 64)")
       .Value("schedule", "NAME", "noise schedule: cosine or linear", "cosine")
       .Value("max-batch", "N", "views per forward pass; 0 takes the backend's", "0")
@@ -130,52 +113,16 @@ int ScorerCommand(int argc, char** argv) {
       .Value("grace-seconds", "S", "on SIGTERM, time in-flight calls get to finish", "25");
   AddServerTlsFlags(args);
   std::vector<char*> rest;
-  StageConfig config;
-  if (absl::Status st = SplitParams(argc, argv, rest, config.params); !st.ok()) return Fail(2, st);
+  ScorerProcessOptions process;
+  if (absl::Status st = SplitParams(argc, argv, rest, process.stage.params); !st.ok()) return Fail(2, st);
   if (absl::Status st = args.Parse(int(rest.size()), rest.data()); !st.ok()) return Fail(2, st);
   if (args.help()) {
     std::printf("%s", args.Usage().c_str());
     return 0;
   }
-  ScorerServerOptions options;
-  int port = 0, metrics_port = 0;
-  if (absl::Status st = ReadFlags(args, config, options, port, metrics_port); !st.ok()) {
-    return Fail(2, st);
-  }
-  const std::string host = args.Get("host");
-  if (metrics_port >= 0) options.metrics_address = absl::StrCat(host, ":", metrics_port);
-
-  RegisterTorchScriptBackend();
-  RegisterTinyBackend();
-  ScorerServer server([config] { return CreateStage(config); });
-  absl::StatusOr<int> bound = server.Start(absl::StrCat(host, ":", port), options);
-  if (!bound.ok()) return Fail(1, bound.status());
-  const std::string metrics =
-      metrics_port >= 0 ? absl::StrCat(host, ":", server.metrics_port()) : "none";
-  std::printf("scorer listening on %s:%d metrics %s\n", host.c_str(), *bound, metrics.c_str());
-  std::fflush(stdout);
-
-  std::atomic<bool> terminated{false};
-  std::thread waiter([&] {
-    int signal = 0;
-    sigwait(&signals, &signal);
-    if (signal != SIGUSR1) {
-      terminated = true;
-      std::fprintf(stderr, "paintbrush scorer: %s, draining\n", strsignal(signal));
-    }
-    server.Shutdown();
-  });
-  const absl::Status ready = server.WaitUntilReady();
-  if (ready.ok()) {
-    std::fprintf(stderr, "paintbrush scorer: stage %d serving (backend %s, warm-up done)\n",
-                 config.stage, config.type.c_str());
-  } else if (!terminated) {
-    Fail(1, ready);
-    pthread_kill(waiter.native_handle(), SIGUSR1);
-  }
-  server.Wait();
-  waiter.join();
-  return ready.ok() || terminated ? 0 : 1;
+  if (absl::Status st = ReadFlags(args, process); !st.ok()) return Fail(2, st);
+  if (absl::Status st = RunScorer(std::move(process), signals); !st.ok()) return Fail(1, st);
+  return 0;
 }
 
 }  // namespace pb::cli
