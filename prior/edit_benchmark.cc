@@ -71,10 +71,25 @@ std::vector<char> SeenFaces(const Mesh& mesh, const CameraSampling& cameras, int
   return seen;
 }
 
+std::vector<char> OuterFaces(const Mesh& mesh) {
+  // Around the middle of its box, from every elevation (the edit's cameras stay above the horizon).
+  Vec3 lo = mesh.positions.empty() ? Vec3{0, 0, 0} : mesh.positions[0], hi = lo;
+  for (const Vec3& p : mesh.positions)
+    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)},
+    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+  CameraSampling sphere;
+  sphere.elevation_min = -90, sphere.elevation_max = 90;
+  sphere.target = (lo + hi) * 0.5f;
+  const float extent = Length(hi - lo);
+  sphere.radius_min = 1.2f * extent, sphere.radius_max = 1.6f * extent;
+  return SeenFaces(mesh, sphere, 512);
+}
+
 absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, const FieldFunction& fields,
-                                       const std::vector<char>& seen_faces) {
-  if (!seen_faces.empty() && seen_faces.size() != mesh.faces.size())
-    return absl::InvalidArgumentError("seen faces: one flag per face of the mesh");
+                                       const FaceSets& face_sets) {
+  for (const auto* flags : {&face_sets.outer, &face_sets.seen})
+    if (!flags->empty() && flags->size() != mesh.faces.size())
+      return absl::InvalidArgumentError("face sets: one flag per face of the mesh");
   ASSIGN_OR_RETURN(const PartFrame part, FindPart(mesh, task.part));
   std::string colour;
   Pattern pattern;
@@ -85,7 +100,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   std::vector<Vec3> points;
   std::vector<int> faces;
   std::vector<double> weight;
-  std::vector<char> inside, seen;
+  std::vector<char> inside, seen, outer;
   for (int f = 0; f < mesh.num_faces(); ++f) {
     const Tri& t = mesh.faces[f];
     const double w = FaceArea(mesh, f) / 7.0;
@@ -95,14 +110,15 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
       faces.push_back(f);
       weight.push_back(w);
       inside.push_back(in);
-      seen.push_back(seen_faces.empty() || seen_faces[f]);
+      seen.push_back(face_sets.seen.empty() || face_sets.seen[f]);
+      outer.push_back(face_sets.outer.empty() || face_sets.outer[f]);
     }
   }
   const EditModel::FieldSamples v = fields(points, faces);
   if (v.p.size() != points.size() || v.texture.size() != points.size())
     return absl::InternalError("field function returned the wrong number of samples");
   EditScores s;
-  double inter = 0, uni = 0, inter_seen = 0, uni_seen = 0, outside_w = 0, leak = 0;
+  double inter = 0, uni = 0, inter_seen = 0, uni_seen = 0, inter_all = 0, uni_all = 0, outside_w = 0, leak = 0;
   const Vec3 c = StyleColourRgb(colour), white = kPatternSecondColour;
   Vec3 fg_sum{0, 0, 0}, all_sum{0, 0, 0};
   double fg_w = 0, part_w = 0;
@@ -112,6 +128,10 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   const float axis2 = std::max(1e-6f, Dot(axis, axis));
   for (size_t i = 0; i < points.size(); ++i) {
     const bool pred = v.p[i] > 0.5f;
+    if (pred && inside[i]) inter_all += weight[i];
+    if (pred || inside[i]) uni_all += weight[i];
+    // The rest only on the outer surface: what is inside the mesh no render shows.
+    if (!outer[i]) continue;
     const double w = weight[i];
     if (pred && inside[i]) inter += w, inter_seen += seen[i] * w;
     if (pred || inside[i]) uni += w, uni_seen += seen[i] * w;
@@ -134,6 +154,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   }
   s.iou = uni > 0 ? inter / uni : 0;
   s.iou_seen = uni_seen > 0 ? inter_seen / uni_seen : 0;
+  s.iou_all_faces = uni_all > 0 ? inter_all / uni_all : 0;
   s.leakage = outside_w > 0 ? leak / outside_w : 0;
   const Vec3 painted = fg_w > 0 ? fg_sum / float(fg_w) : all_sum / float(std::max(part_w, 1e-12));
   s.colour_error = Length(painted - c);
@@ -155,7 +176,11 @@ absl::StatusOr<EditScores> ScoreEdit(EditModel& model, const BenchTask& task, co
   return ScoreFields(
       model.mesh(), task,
       [&model](const std::vector<Vec3>& points, const std::vector<int>&) { return model.EvaluateFields(points); },
-      SeenFaces(model.mesh(), cameras));
+      [&] {
+        FaceSets sets{OuterFaces(model.mesh()), SeenFaces(model.mesh(), cameras)};
+        for (size_t f = 0; f < sets.outer.size(); ++f) sets.outer[f] |= sets.seen[f];
+        return sets;
+      }());
 }
 
 std::vector<BenchMethod> DefaultBenchMethods() {
@@ -235,6 +260,7 @@ struct Metric {
 };
 constexpr Metric kMetrics[] = {{"IoU", "iou", &EditScores::iou, false, 3},
                                {"IoU (seen)", "iou_seen", &EditScores::iou_seen, false, 3},
+                               {"IoU (all faces)", "iou_all_faces", &EditScores::iou_all_faces, false, 3},
                                {"colour error", "colour_error", &EditScores::colour_error, false, 3},
                                {"leakage", "leakage", &EditScores::leakage, false, 3},
                                {"pattern score", "pattern_score", &EditScores::pattern_score, true, 3},

@@ -25,11 +25,12 @@ std::vector<BenchMethod> DefaultBenchMethods();
 
 /// The scores of one finished edit (docs/benchmark.md).
 struct EditScores {
-  double iou = 0;             // area-weighted, localization > 0.5 vs the ground-truth part
+  double iou = 0;             // area-weighted, localization > 0.5 vs the ground-truth part, on the outer surface
   double iou_seen = 0;        // the same over the surface the edit's cameras see (SeenFaces)
+  double iou_all_faces = 0;   // the same over every face, those inside the mesh included
   double colour_error = 0;    // RGB distance of the painted colour inside the part to the prompt's
   double leakage = 0;         // mean |texture branch - gray| outside the part
-  double pattern_score = -2;  // best-phase correlation with the prompted pattern; -2 = solid task
+  double pattern_score = -2;  // best-phase correlation with the prompted pattern (outer surface); -2 = solid task
   double pattern_seen = -2;   // the same over the part's seen surface
   double seconds = 0;
 };
@@ -43,10 +44,19 @@ using FieldFunction =
 /// the authors' cameras never go below the horizon) no method can edit, only guess.
 std::vector<char> SeenFaces(const Mesh& mesh, const CameraSampling& cameras, int views = 256, int resolution = 256);
 inline constexpr uint64_t kSeenCamerasSeed = 0x5EE4;
-/// Scores `fields` on `mesh` (normalized, labelled) for `task`: 7 area-weighted samples a face;
-/// the "seen" scores over the faces `seen_faces` flags (empty: all).
+/// The faces on the outside of `mesh`: those some view from anywhere around it sees (SeenFaces
+/// over the whole sphere of directions). The rest lie inside the mesh (builtin:creature's
+/// primitives overlap): no render shows them, so no edit is judged there.
+std::vector<char> OuterFaces(const Mesh& mesh);
+
+/// Which faces a score counts: `outer` for the plain scores, `seen` for the "seen" ones (empty:
+/// every face).
+struct FaceSets {
+  std::vector<char> outer, seen;
+};
+/// Scores `fields` on `mesh` (normalized, labelled) for `task`: 7 area-weighted samples a face.
 absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, const FieldFunction& fields,
-                                       const std::vector<char>& seen_faces = {});
+                                       const FaceSets& faces = {});
 /// ScoreFields on an edit model's own mesh and fields, seen from the edit's `cameras`.
 absl::StatusOr<EditScores> ScoreEdit(EditModel& model, const BenchTask& task, const CameraSampling& cameras);
 

@@ -4,6 +4,9 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cstdio>
 
 #include <filesystem>
 #include <fstream>
@@ -160,9 +163,7 @@ TEST(BenchScores, TheSeenScoresLeaveOutWhatNoCameraSees) {
   const std::vector<char> seen = SeenFaces(mesh, CameraSampling{});
   // Faces no camera sees: the creature's primitives overlap, so some of its surface is inside
   // it (seen from nowhere, even from below), and the authors' cameras stay above the horizon.
-  CameraSampling sphere;
-  sphere.elevation_min = -90, sphere.elevation_max = 90;
-  const std::vector<char> seen_anywhere = SeenFaces(mesh, sphere);
+  const std::vector<char> seen_anywhere = OuterFaces(mesh);
   double total = 0, unseen = 0, inside = 0;
   for (int f = 0; f < mesh.num_faces(); ++f) {
     const double a = FaceArea(mesh, f);
@@ -170,6 +171,8 @@ TEST(BenchScores, TheSeenScoresLeaveOutWhatNoCameraSees) {
     unseen += seen[f] ? 0 : a;
     inside += seen_anywhere[f] ? 0 : a;
   }
+  std::printf("creature 1000004: area %.3f, seen by no edit camera %.3f, inside the mesh %.3f\n", total, unseen,
+              inside);
   EXPECT_GT(inside, 0.02 * total);
   EXPECT_GT(unseen, inside) << "and a little of the underside";
   EXPECT_LT(unseen, 0.3 * total);
@@ -182,14 +185,27 @@ TEST(BenchScores, TheSeenScoresLeaveOutWhatNoCameraSees) {
       if (!seen[faces[i]]) s.p[i] = 1 - s.p[i], s.texture[i] = {0.71f, 0.71f, 0.71f};
     return s;
   };
-  const EditScores s = ScoreFields(mesh, task, wrong_unseen, seen).value();
+  const EditScores s = ScoreFields(mesh, task, wrong_unseen, {{}, seen}).value();
   EXPECT_DOUBLE_EQ(s.iou_seen, 1);
   EXPECT_LT(s.iou, 0.95);
+  EXPECT_EQ(s.iou, s.iou_all_faces) << "no outer flags: every face is outer";
   EXPECT_GT(s.pattern_seen, 0.99);
   EXPECT_LT(s.pattern_score, s.pattern_seen - 0.02);
   const EditScores all = ScoreFields(mesh, task, wrong_unseen).value();
   EXPECT_EQ(all.iou_seen, all.iou) << "no flags: every face is seen";
-  EXPECT_FALSE(ScoreFields(mesh, task, truth, std::vector<char>(3, 1)).ok());
+  // Wrong only inside the mesh: perfect plain scores, and only the all-faces IoU sees it.
+  const FieldFunction wrong_inside = [&](const std::vector<Vec3>& points, const std::vector<int>& faces) {
+    EditModel::FieldSamples s = truth(points, faces);
+    for (size_t i = 0; i < points.size(); ++i)
+      if (!seen_anywhere[faces[i]]) s.p[i] = 1 - s.p[i], s.texture[i] = {0.71f, 0.71f, 0.71f};
+    return s;
+  };
+  const EditScores outer = ScoreFields(mesh, task, wrong_inside, {seen_anywhere, seen}).value();
+  EXPECT_DOUBLE_EQ(outer.iou, 1);
+  EXPECT_GT(outer.pattern_score, 0.99);
+  EXPECT_LT(outer.iou_all_faces, 0.95);
+  EXPECT_FALSE(ScoreFields(mesh, task, truth, {{}, std::vector<char>(3, 1)}).ok());
+  EXPECT_FALSE(ScoreFields(mesh, task, truth, {std::vector<char>(3, 1), {}}).ok());
 }
 
 std::string Paintbrush(const std::string& args, int* status) {
@@ -260,16 +276,17 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
   std::vector<std::vector<std::string>> rows;
   while (std::getline(csv_file, line)) rows.push_back(absl::StrSplit(line, ','));
   ASSERT_EQ(rows.size(), 1u + 4 + 2 * 2) << "header, 2 tasks x 2 methods, a mean and an sd per method";
-  EXPECT_THAT(rows[0], ::testing::ElementsAre("task", "method", "seed", "iou", "iou_seen", "colour_error", "leakage",
-                                              "pattern_score", "pattern_seen", "seconds", "error"));
+  EXPECT_THAT(rows[0], ::testing::ElementsAre("task", "method", "seed", "iou", "iou_seen", "iou_all_faces",
+                                              "colour_error", "leakage", "pattern_score", "pattern_seen", "seconds",
+                                              "error"));
   for (size_t i = 1; i <= 4; ++i) {
     EXPECT_EQ(rows[i][2], "0") << "the seed";
-    for (int column : {3, 4}) {
+    for (int column : {3, 4, 5}) {
       const double iou = std::stod(rows[i][column]);
       EXPECT_GE(iou, 0);
       EXPECT_LE(iou, 1);
     }
-    EXPECT_EQ(rows[i][7].empty(), rows[i][0] == "tail-blue") << "pattern score only for the patterned task";
+    EXPECT_EQ(rows[i][8].empty(), rows[i][0] == "tail-blue") << "pattern score only for the patterned task";
   }
   EXPECT_EQ(rows[1][1], "sds");
   EXPECT_EQ(rows[2][1], "csd");
@@ -311,6 +328,31 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
   EXPECT_THAT(Paintbrush("bench-edits --out " + (dir / "x") + " --tasks " + (dir / "none.json"), &status), HasSubstr("none.json"));
   EXPECT_EQ(status, 2);
   EXPECT_THAT(Paintbrush("bench-edits --print-tasks", &status), HasSubstr("\"mesh_seed\": 1000001"));
+}
+
+// A --config file's per-stage settings reach the stages (the harness adds the weights folder
+// without dropping them); --guidance, when given, sets every stage.
+TEST(BenchEditsCommand, TheConfigFilesStageSettingsReachTheStages) {
+  test_support::ScratchDir dir;
+  const std::string tasks = dir.Write("tasks.json", R"({"tasks": [
+    {"name": "tail-blue", "mesh_seed": 1000011, "part": "tail", "style": "blue"}]})");
+  const std::string config = dir.Write("s2.json", R"({"guidance": {"stage_params": [{}, {"guidance_scale": 77}]}})");
+  auto scorers = [&](const std::string& extra) {
+    int status = -1;
+    const std::string out = Paintbrush("bench-edits --out " + (dir / "b") + " --tasks " + tasks + " --config " +
+                                           config + " --steps 1 --methods csd --seeds 0 --quiet" + extra,
+                                       &status);
+    EXPECT_EQ(status, 0) << out;
+    std::ifstream file(dir / "b/tail-blue/csd/seed-0/edit.json");
+    return nlohmann::json::parse(file, nullptr, false)["scorers"];
+  };
+  const nlohmann::json own = scorers("");
+  ASSERT_EQ(own.size(), 2u) << own.dump();
+  EXPECT_THAT(own[0].get<std::string>(), HasSubstr("stage=1 guidance_scale=30 "));
+  EXPECT_THAT(own[1].get<std::string>(), HasSubstr("stage=2 guidance_scale=77 "));
+  const nlohmann::json flag = scorers(" --guidance 12");
+  ASSERT_EQ(flag.size(), 2u) << flag.dump();
+  EXPECT_THAT(flag[1].get<std::string>(), HasSubstr("stage=2 guidance_scale=12 "));
 }
 
 }  // namespace

@@ -82,7 +82,11 @@ int BenchEditsCommand(int argc, char** argv) {
     if (!steps.ok()) return Fail(2, steps.status());
     options.base.steps = *steps;
   }
-  options.base.stage_params.assign(options.base.stage_resolutions.size(), {{"weights", args.Get("weights")}});
+  // The config file's per-stage settings stay (a stage-2 guidance scale, say); the flags,
+  // when given, win, and the weights default to --weights' default.
+  options.base.stage_params.resize(options.base.stage_resolutions.size());
+  for (auto& p : options.base.stage_params)
+    if (args.Has("weights") || !p.count("weights")) p["weights"] = args.Get("weights");
   if (args.Has("guidance")) {
     auto g = args.GetDouble("guidance");
     if (!g.ok()) return Fail(2, g.status());
