@@ -4,11 +4,51 @@
 #include <grpcpp/health_check_service_interface.h>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "common/undecodable_request.h"
 
 namespace pb {
+namespace {
+
+// Sees one call from its arrival until its ServerContext is destroyed (in the synchronous
+// server, after the answer has been sent), and reports it then.
+class CallEndObserver final : public grpc::experimental::Interceptor {
+ public:
+  CallEndObserver(std::string method, const GrpcServerSpec* spec)
+      : method_(std::move(method)), spec_(spec), arrival_(absl::Now()) {}
+  ~CallEndObserver() override { spec_->on_call_end(method_, code_, absl::Now() - arrival_); }
+
+  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
+    if (methods->QueryInterceptionHookPoint(grpc::experimental::InterceptionHookPoints::PRE_SEND_STATUS))
+      code_ = absl::StatusCode(int(methods->GetSendStatus().error_code()));
+    methods->Proceed();
+  }
+
+ private:
+  const std::string method_;
+  const GrpcServerSpec* const spec_;
+  const absl::Time arrival_;
+  absl::StatusCode code_ = absl::StatusCode::kCancelled;  // no answer was sent
+};
+
+class CallEndObserverFactory final : public grpc::experimental::ServerInterceptorFactoryInterface {
+ public:
+  explicit CallEndObserverFactory(const GrpcServerSpec* spec)
+      : spec_(spec), prefix_(absl::StrCat("/", spec->service_name, "/")) {}
+  grpc::experimental::Interceptor* CreateServerInterceptor(grpc::experimental::ServerRpcInfo* info) override {
+    absl::string_view method = info->method();
+    if (!absl::ConsumePrefix(&method, prefix_)) return nullptr;  // health, reflection
+    return new CallEndObserver(std::string(method), spec_);
+  }
+
+ private:
+  const GrpcServerSpec* const spec_;
+  const std::string prefix_;
+};
+
+}  // namespace
 
 grpc::Status ToGrpcStatus(const absl::Status& status) {
   if (status.ok()) return grpc::Status::OK;
@@ -62,6 +102,7 @@ absl::StatusOr<int> GrpcServer::Start(const std::string& address, grpc::Service*
     interceptors.push_back(std::make_unique<UndecodableRequestInterceptorFactory>());
   }
   for (const auto& make : spec.interceptors) interceptors.push_back(make());
+  if (spec.on_call_end) interceptors.push_back(std::make_unique<CallEndObserverFactory>(&spec_));
   if (!interceptors.empty()) builder.experimental().SetInterceptorCreators(std::move(interceptors));
   server_ = builder.BuildAndStart();
   if (server_ == nullptr || port == 0) {

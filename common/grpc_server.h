@@ -67,6 +67,10 @@ struct GrpcServerSpec {
   /// metrics; empty serves none.
   std::string metrics_address;
   std::shared_ptr<prometheus::Registry> metrics;
+  /// Called once per call of this service (health and reflection aside) when it ends: the
+  /// method's name ("Submit"), the status code sent (CANCELLED when none was) and the time from
+  /// arrival until the answer was sent. Optional; for request metrics.
+  std::function<void(const std::string& method, absl::StatusCode code, absl::Duration duration)> on_call_end;
 };
 
 class GrpcServer {

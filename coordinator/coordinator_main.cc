@@ -57,6 +57,9 @@ absl::Status RunCoordinator(CoordinatorProcessOptions options, const sigset_t& s
   ASSIGN_OR_RETURN(std::unique_ptr<EditScheduler> scheduler, EditScheduler::Create(scheduler_options));
   options.server.metrics_address = options.listen.Metrics();
   options.server.metrics = metrics.registry();
+  options.server.on_call_end = [&metrics](const std::string& method, absl::StatusCode code, absl::Duration d) {
+    metrics.RecordRequest(method, code, d);
+  };
   CoordinatorServer server(scheduler.get());
   ASSIGN_OR_RETURN(const int bound, server.Start(options.listen.Grpc(), options.server));
   std::printf("coordinator listening on %s\n", options.listen.Listening(bound, server.metrics_port()).c_str());

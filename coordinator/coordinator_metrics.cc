@@ -8,10 +8,14 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "common/code_counters.h"
 #include "common/metrics_endpoint.h"
 
 namespace pb {
 namespace {
+
+// paintbrush.v1.EditService's methods, the `method` label's values.
+constexpr const char* kMethods[] = {"Submit", "Get", "Watch", "Cancel", "List"};
 
 constexpr EditState kStates[] = {EditState::kQueued, EditState::kRunning, EditState::kSucceeded,
                                  EditState::kFailed, EditState::kCancelled};
@@ -34,6 +38,8 @@ struct CoordinatorMetrics::Impl {
   std::map<EditState, prometheus::Gauge*> edits;
   prometheus::Gauge* queue = nullptr;
   prometheus::Gauge* running = nullptr;
+  std::map<std::string, CodeCounters> requests;
+  std::map<std::string, prometheus::Histogram*> request_duration;
 };
 
 CoordinatorMetrics::CoordinatorMetrics(int stages) : impl_(std::make_unique<Impl>()) {
@@ -90,7 +96,26 @@ CoordinatorMetrics::CoordinatorMetrics(int stages) : impl_(std::make_unique<Impl
                         .Help("Edits being optimized now.")
                         .Register(r)
                         .Add({});
+  auto& requests = prometheus::BuildCounter()
+                       .Name("paintbrush_coordinator_requests_total")
+                       .Help("EditService calls answered, by method and gRPC status code.")
+                       .Register(r);
+  auto& request_duration = prometheus::BuildHistogram()
+                               .Name("paintbrush_coordinator_request_duration_seconds")
+                               .Help("EditService calls from arrival to the answer sent (a Watch: its whole stream).")
+                               .Register(r);
+  for (const char* method : kMethods) {
+    impl_->requests[method] = CodeCounters(requests, {{"method", method}});
+    impl_->request_duration[method] = &request_duration.Add({{"method", method}}, DurationBuckets());
+  }
   RegisterBuildInfo(r);
+}
+
+void CoordinatorMetrics::RecordRequest(const std::string& method, absl::StatusCode code, absl::Duration duration) {
+  const auto it = impl_->requests.find(method);
+  if (it == impl_->requests.end()) return;
+  it->second.Increment(code);
+  impl_->request_duration[method]->Observe(absl::ToDoubleSeconds(duration));
 }
 
 CoordinatorMetrics::~CoordinatorMetrics() = default;

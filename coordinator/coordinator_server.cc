@@ -229,6 +229,7 @@ absl::StatusOr<int> CoordinatorServer::Start(const std::string& address,
   spec.address_name = "coordinator";
   spec.metrics_address = options.metrics_address;
   spec.metrics = options.metrics;
+  spec.on_call_end = options.on_call_end;
   RETURN_IF_ERROR(impl_->grpc.Configure(std::move(spec)));
   impl_->options = options;
   impl_->service =

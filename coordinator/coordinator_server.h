@@ -3,6 +3,7 @@
  *  List) over an EditScheduler, with grpc.health.v1; optionally TLS and bearer tokens. */
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -32,6 +33,8 @@ struct CoordinatorServerOptions {
   /// "host:port" of GET /metrics (port 0 picks one), serving `metrics`; empty serves none.
   std::string metrics_address;
   std::shared_ptr<prometheus::Registry> metrics;
+  /// Each EditService call when it ends (GrpcServerSpec::on_call_end); optional.
+  std::function<void(const std::string& method, absl::StatusCode code, absl::Duration duration)> on_call_end;
 };
 
 class CoordinatorServer {

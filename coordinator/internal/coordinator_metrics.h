@@ -3,13 +3,16 @@
  *  paintbrush_coordinator_steps_total, _step_duration_seconds histogram,
  *  _edits{state} and _queue_length / _running_edits gauges, _edits_submitted_total,
  *  _stage_fanout_duration_seconds{stage} histogram, _stage_retries_total{stage},
- *  _renderer_failovers_total, and paintbrush_build_info. */
+ *  _renderer_failovers_total, _requests_total{method,code} and _request_duration_seconds{method}
+ *  of the EditService calls, and paintbrush_build_info. */
 #pragma once
 
 #include <map>
 #include <memory>
 #include <string>
 
+#include "absl/status/status.h"
+#include "absl/time/time.h"
 #include "common/status.h"
 #include "coordinator/job_store.h"
 
@@ -35,6 +38,8 @@ class CoordinatorMetrics {
   void RecordRetry(int stage);
   void RecordFailover();
   void RecordSubmit();
+  /// One EditService call ended ("Submit", "Get", "Watch", "Cancel", "List"; others ignored).
+  void RecordRequest(const std::string& method, absl::StatusCode code, absl::Duration duration);
   /// Snapshot of the job table and the scheduler (called periodically).
   void SetEdits(const std::map<EditState, int>& by_state, int queue_length, int running);
 

@@ -8,6 +8,7 @@
 #include <prometheus/gauge.h>
 #include <prometheus/registry.h>
 
+#include <atomic>
 #include <memory>
 #include <string>
 
@@ -60,6 +61,23 @@ TEST(GrpcServerTest, AFailedStartLeavesNoEndpointBehind) {
   EXPECT_GT(server.metrics_port(), 0);
   server.Close();
   server.Wait();
+}
+
+// on_call_end sees the service's own calls only: a health probe (which stays open for a Watch)
+// is not one of them.
+TEST(GrpcServerTest, HealthCallsAreNotReportedAsTheServicesCalls) {
+  GrpcServerSpec spec = SpecWithMetrics();
+  std::atomic<int> ended{0};
+  spec.on_call_end = [&ended](const std::string&, absl::StatusCode, absl::Duration) { ++ended; };
+  GrpcServer server;
+  ASSERT_TRUE(server.Configure(spec).ok());
+  grpc::Service nothing;
+  const absl::StatusOr<int> port = server.Start("127.0.0.1:0", &nothing);
+  ASSERT_TRUE(port.ok()) << port.status();
+  EXPECT_EQ(test_support::CheckHealth(absl::StrCat("127.0.0.1:", *port), kServiceName), "SERVING");
+  server.Close();
+  server.Wait();
+  EXPECT_EQ(ended.load(), 0);
 }
 
 TEST(GrpcServerTest, AMetricsAddressNeedsARegistry) {

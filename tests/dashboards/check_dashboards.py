@@ -654,6 +654,10 @@ class Run:
             ("coordinator-0", "paintbrush_coordinator_edits", {"state": "succeeded"}, 1),
             ("coordinator-0", "paintbrush_coordinator_running_edits", {}, 0),
             ("coordinator-0", "paintbrush_coordinator_renderer_failovers_total", {}, 0),
+            ("coordinator-0", "paintbrush_coordinator_requests_total",
+             {"method": "Submit", "code": "OK"}, 1),
+            ("coordinator-0", "paintbrush_coordinator_request_duration_seconds_count",
+             {"method": "Submit"}, 1),
             ("renderer-0", "paintbrush_renderer_requests_total", {"method": "Open", "code": "OK"},
              1),
             ("renderer-0", "paintbrush_renderer_edits", {}, 0),  # closed at the end
