@@ -15,10 +15,10 @@ sigset_t BlockTerminationSignals(std::initializer_list<int> extra) {
 }
 
 int WaitForSignal(const sigset_t& signals) {
+  // sigwait fails only for a set with an invalid signal (EINVAL), which BlockTerminationSignals
+  // never builds; it is not interrupted (no EINTR), so one call is the whole wait.
   int signal = 0;
-  while (sigwait(&signals, &signal) != 0) {
-  }
-  return signal;
+  return sigwait(&signals, &signal) == 0 ? signal : -1;
 }
 
 }  // namespace pb

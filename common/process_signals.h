@@ -13,7 +13,7 @@ namespace pb {
 /// later; returns the set for WaitForSignal. Call first in main, before any thread exists.
 sigset_t BlockTerminationSignals(std::initializer_list<int> extra = {});
 
-/// Waits until one of `signals` (blocked) arrives; returns it.
+/// Waits until one of `signals` (blocked) arrives; returns it (-1 for an invalid set).
 int WaitForSignal(const sigset_t& signals);
 
 }  // namespace pb
