@@ -8,5 +8,5 @@ foreach(src ${pb_bench_sources})
 endforeach()
 # The scorer service benchmark starts in-process servers (and metrics endpoints).
 if(TARGET scorer_bench)
-  target_link_libraries(scorer_bench PRIVATE pb_scorer_service pb_scorer_torch pb_thread_stack_fix)
+  target_link_libraries(scorer_bench PRIVATE pb_scorer_service pb_scorer_torch pb_scorer_tiny pb_thread_stack_fix)
 endif()

@@ -8,6 +8,8 @@
 //
 // The backend is any CreateStage type (default `gaussian`), e.g. the TorchScript stand-in:
 //   scorer_bench --backend=torchscript --param=model=DIR/stage1   (tools/make_standin_models.py)
+// or the committed tiny prior's stage 2 as an edit step calls it (4 views x 3 branches):
+//   scorer_bench --backend=tiny --stage=2 --resolution=64 --lower-resolution=16 --views=12
 // Mocks score requests one by one, so batching can only add queueing there; a backend with a
 // batched forward pass (torchscript) is what it is for.
 #include <benchmark/benchmark.h>
@@ -25,10 +27,12 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "common/allocator.h"
 #include "common/rng.h"
 #include "scorer/cascade_stage.h"
 #include "scorer/scorer_client.h"
 #include "scorer/scorer_server.h"
+#include "scorer/tiny_stage.h"
 #include "scorer/torchscript_stage.h"
 
 namespace pb {
@@ -249,7 +253,9 @@ BENCHMARK(BM_OverGrpc)
 }  // namespace pb
 
 int main(int argc, char** argv) {
+  pb::KeepLargeAllocationsMapped();  // as the CLI does: tensors are reallocated every call
   pb::RegisterTorchScriptBackend();
+  pb::RegisterTinyBackend();
   if (!pb::ParseFlags(argc, argv)) return 2;
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 2;

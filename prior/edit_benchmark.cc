@@ -18,6 +18,7 @@
 #include "common/progress.h"
 #include "coordinator/edit_loop.h"
 #include "prior/oracle_stage.h"
+#include "prior/pattern_match.h"
 #include "nlohmann/json.hpp"
 #include "prior/prior_dataset.h"
 #include "renderer/rasterizer.h"
@@ -28,34 +29,6 @@ namespace {
 
 using Json = nlohmann::json;
 namespace fs = std::filesystem;
-
-// Weighted Pearson correlation of a and b (0 when either is constant).
-double Correlation(const std::vector<double>& a, const std::vector<double>& b, const std::vector<double>& w) {
-  double sw = 0, ma = 0, mb = 0;
-  for (size_t i = 0; i < a.size(); ++i) sw += w[i], ma += w[i] * a[i], mb += w[i] * b[i];
-  if (sw <= 0) return 0;
-  ma /= sw, mb /= sw;
-  double cab = 0, caa = 0, cbb = 0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    const double da = a[i] - ma, db = b[i] - mb;
-    cab += w[i] * da * db, caa += w[i] * da * da, cbb += w[i] * db * db;
-  }
-  if (caa < 1e-9 * sw || cbb < 1e-9 * sw) return 0;
-  return cab / std::sqrt(caa * cbb);
-}
-
-// The pattern's phases searched: 16 along the stripes' axis, 6^3 for the 3D lattices.
-std::vector<Vec3> Phases(Pattern pattern) {
-  std::vector<Vec3> phases;
-  if (pattern == Pattern::kStriped) {
-    for (int i = 0; i < 16; ++i) phases.push_back({i / 16.f, 0, 0});
-  } else {
-    for (int i = 0; i < 6; ++i)
-      for (int j = 0; j < 6; ++j)
-        for (int k = 0; k < 6; ++k) phases.push_back({i / 6.f, j / 6.f, k / 6.f});
-  }
-  return phases;
-}
 
 std::string Cell(double v, int digits = 3) { return absl::StrFormat("%.*f", digits, v); }
 
@@ -122,8 +95,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   const Vec3 c = StyleColourRgb(colour), white = kPatternSecondColour;
   Vec3 fg_sum{0, 0, 0}, all_sum{0, 0, 0};
   double fg_w = 0, part_w = 0;
-  std::vector<double> a, wa, wa_seen;
-  std::vector<Vec3> part_points;
+  PaintedPart part_paint, part_paint_seen;
   const Vec3 axis = c - white;
   const float axis2 = std::max(1e-6f, Dot(axis, axis));
   for (size_t i = 0; i < points.size(); ++i) {
@@ -147,10 +119,10 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
       fg_sum += tex * float(w);
       fg_w += w;
     }
-    a.push_back(Dot(tex - white, axis) / axis2);
-    wa.push_back(w);
-    wa_seen.push_back(seen[i] * w);
-    part_points.push_back(points[i]);
+    part_paint.points.push_back(points[i]);
+    part_paint.value.push_back(Dot(tex - white, axis) / axis2);
+    part_paint.weight.push_back(w);
+    part_paint_seen.weight.push_back(seen[i] * w);
   }
   s.iou = uni > 0 ? inter / uni : 0;
   s.iou_seen = uni_seen > 0 ? inter_seen / uni_seen : 0;
@@ -159,15 +131,11 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   const Vec3 painted = fg_w > 0 ? fg_sum / float(fg_w) : all_sum / float(std::max(part_w, 1e-12));
   s.colour_error = Length(painted - c);
   if (pattern != Pattern::kSolid) {
-    double best = -1, best_seen = -1;
-    std::vector<double> f(part_points.size());
-    for (const Vec3& phase : Phases(pattern)) {
-      for (size_t i = 0; i < part_points.size(); ++i) f[i] = PatternValue(pattern, part, part_points[i], phase);
-      best = std::max(best, Correlation(a, f, wa));
-      best_seen = std::max(best_seen, Correlation(a, f, wa_seen));
-    }
-    s.pattern_score = best;
-    s.pattern_seen = best_seen;
+    part_paint_seen.points = part_paint.points;
+    part_paint_seen.value = part_paint.value;
+    s.pattern_score = TrainedPosePatternScore(pattern, part, part_paint);
+    s.pattern_seen = TrainedPosePatternScore(pattern, part, part_paint_seen);
+    s.pattern_any_pose = AnyPosePatternScore(pattern, part, part_paint);
   }
   return s;
 }
@@ -265,6 +233,7 @@ constexpr Metric kMetrics[] = {{"IoU", "iou", &EditScores::iou, false, 3},
                                {"leakage", "leakage", &EditScores::leakage, false, 3},
                                {"pattern score", "pattern_score", &EditScores::pattern_score, true, 3},
                                {"pattern (seen)", "pattern_seen", &EditScores::pattern_seen, true, 3},
+                               {"pattern (any pose)", "pattern_any_pose", &EditScores::pattern_any_pose, true, 3},
                                {"seconds", "seconds", &EditScores::seconds, false, 0}};
 
 struct Moments {

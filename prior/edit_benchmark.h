@@ -32,6 +32,7 @@ struct EditScores {
   double leakage = 0;         // mean |texture branch - gray| outside the part
   double pattern_score = -2;  // best-phase correlation with the prompted pattern (outer surface); -2 = solid task
   double pattern_seen = -2;   // the same over the part's seen surface
+  double pattern_any_pose = -2;  // the same in the best pose: any rotation of the pattern (pattern_match.h)
   double seconds = 0;
 };
 

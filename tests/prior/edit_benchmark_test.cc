@@ -277,7 +277,8 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
   while (std::getline(csv_file, line)) rows.push_back(absl::StrSplit(line, ','));
   ASSERT_EQ(rows.size(), 1u + 4 + 2 * 2) << "header, 2 tasks x 2 methods, a mean and an sd per method";
   EXPECT_THAT(rows[0], ::testing::ElementsAre("task", "method", "seed", "iou", "iou_seen", "iou_all_faces",
-                                              "colour_error", "leakage", "pattern_score", "pattern_seen", "seconds",
+                                              "colour_error", "leakage", "pattern_score", "pattern_seen",
+                                              "pattern_any_pose", "seconds",
                                               "error"));
   for (size_t i = 1; i <= 4; ++i) {
     EXPECT_EQ(rows[i][2], "0") << "the seed";

@@ -1,0 +1,220 @@
+#include "prior/pattern_match.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+
+#include "common/rng.h"
+
+namespace pb {
+namespace {
+
+// A rotation about the part's centre, row-major.
+using Rotation = std::array<float, 9>;
+
+constexpr Rotation kIdentity = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+
+Vec3 Rotate(const Rotation& r, Vec3 d) {
+  return {r[0] * d.x + r[1] * d.y + r[2] * d.z, r[3] * d.x + r[4] * d.y + r[5] * d.z,
+          r[6] * d.x + r[7] * d.y + r[8] * d.z};
+}
+
+Rotation Multiply(const Rotation& a, const Rotation& b) {
+  Rotation c{};
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      for (int k = 0; k < 3; ++k) c[3 * i + j] += a[3 * i + k] * b[3 * k + j];
+  return c;
+}
+
+Rotation FromQuaternion(double w, double x, double y, double z) {
+  return {float(1 - 2 * (y * y + z * z)), float(2 * (x * y - w * z)),     float(2 * (x * z + w * y)),
+          float(2 * (x * y + w * z)),     float(1 - 2 * (x * x + z * z)), float(2 * (y * z - w * x)),
+          float(2 * (x * z - w * y)),     float(2 * (y * z + w * x)),     float(1 - 2 * (x * x + y * y))};
+}
+
+// `radians` about the x, y or z axis.
+Rotation AboutAxis(int axis, double radians) {
+  const double h = radians / 2;
+  return FromQuaternion(std::cos(h), axis == 0 ? std::sin(h) : 0, axis == 1 ? std::sin(h) : 0,
+                        axis == 2 ? std::sin(h) : 0);
+}
+
+// Uniform over rotations (Shoemake's subgroup algorithm), from a fixed seed: the same poses for
+// every edit, so scores are comparable.
+std::vector<Rotation> PoseDraws(int n) {
+  std::vector<Rotation> out;
+  Rng rng(0x9A77E2);
+  constexpr double kTwoPi = 6.283185307179586;
+  for (int i = 0; i < n; ++i) {
+    const double u1 = rng.Uniform(), u2 = rng.Uniform(), u3 = rng.Uniform();
+    const double a = std::sqrt(1 - u1), b = std::sqrt(u1);
+    out.push_back(FromQuaternion(b * std::cos(kTwoPi * u3), a * std::sin(kTwoPi * u2), a * std::cos(kTwoPi * u2),
+                                 b * std::sin(kTwoPi * u3)));
+  }
+  return out;
+}
+
+// Phases per axis: stripes use x only.
+std::vector<Vec3> Phases(Pattern pattern, int per_axis) {
+  std::vector<Vec3> phases;
+  const float step = 1.f / float(per_axis);
+  if (pattern == Pattern::kStriped) {
+    for (int i = 0; i < per_axis; ++i) phases.push_back({i * step, 0, 0});
+  } else {
+    for (int i = 0; i < per_axis; ++i)
+      for (int j = 0; j < per_axis; ++j)
+        for (int k = 0; k < per_axis; ++k) phases.push_back({i * step, j * step, k * step});
+  }
+  return phases;
+}
+
+// The painted values centred once; a pattern (0/1 a point) then correlates in one pass.
+class Correlator {
+ public:
+  Correlator(const PartFrame& part, const PaintedPart& painted) : part_(part) {
+    double sw = 0, ma = 0;
+    for (size_t i = 0; i < painted.points.size(); ++i) sw += painted.weight[i], ma += painted.weight[i] * painted.value[i];
+    if (sw > 0) ma /= sw;
+    for (size_t i = 0; i < painted.points.size(); ++i) {
+      if (painted.weight[i] <= 0) continue;
+      d_.push_back(painted.points[i] - part.centre);
+      w_.push_back(painted.weight[i]);
+      wa_.push_back(painted.weight[i] * (painted.value[i] - ma));
+      caa_ += painted.weight[i] * (painted.value[i] - ma) * (painted.value[i] - ma);
+    }
+    sw_ = sw;
+  }
+
+  // 0 where either side is constant.
+  double operator()(Pattern pattern, const Rotation& r, Vec3 phase) const {
+    double swf = 0, swaf = 0;
+    for (size_t i = 0; i < d_.size(); ++i) {
+      const float f = PatternValue(pattern, part_, part_.centre + Rotate(r, d_[i]), phase);
+      swf += w_[i] * f;
+      swaf += wa_[i] * f;
+    }
+    // With f in {0, 1}, sum w (f - mean f)^2 = swf (1 - swf / sw); sum w (a - mean a) f needs no
+    // mean of f, as sum w (a - mean a) = 0.
+    const double cff = swf * (1 - swf / sw_);
+    if (caa_ < 1e-9 * sw_ || cff < 1e-9 * sw_) return 0;
+    return swaf / std::sqrt(caa_ * cff);
+  }
+
+  double BestPhase(Pattern pattern, const Rotation& r, const std::vector<Vec3>& phases) const {
+    double best = -1;
+    for (const Vec3& phase : phases) best = std::max(best, (*this)(pattern, r, phase));
+    return best;
+  }
+
+  bool empty() const { return d_.empty() || sw_ <= 0; }
+
+ private:
+  const PartFrame& part_;
+  std::vector<Vec3> d_;
+  std::vector<double> w_, wa_;
+  double caa_ = 0, sw_ = 0;
+};
+
+// The pattern's fundamental wavevectors in its own frame (where PatternValue reads q = R d):
+// the painting's power there says how well a pose fits, whatever the phase, and varies smoothly
+// with the pose, so a local search can climb it.
+std::vector<Vec3> Fundamentals(Pattern pattern, const PartFrame& part) {
+  constexpr float kTwoPi = 6.2831853f;
+  switch (pattern) {
+    case Pattern::kStriped:
+      return {part.axis * (kTwoPi / kStripePeriod)};
+    case Pattern::kDotted: {
+      const float k = kTwoPi / kDotSpacing;
+      return {{k, 0, 0}, {0, k, 0}, {0, 0, k}};
+    }
+    case Pattern::kCheckered: {  // a product of square waves of period 2 cells along each axis
+      const float k = kTwoPi / (2 * kCheckerCell);
+      return {{k, k, k}, {k, k, -k}, {k, -k, k}, {-k, k, k}};
+    }
+    case Pattern::kSolid:
+      break;
+  }
+  return {};
+}
+
+class PoseFit {
+ public:
+  PoseFit(const PartFrame& part, const PaintedPart& painted, Pattern pattern)
+      : waves_(Fundamentals(pattern, part)) {
+    double sw = 0, ma = 0;
+    for (size_t i = 0; i < painted.points.size(); ++i) sw += painted.weight[i], ma += painted.weight[i] * painted.value[i];
+    if (sw > 0) ma /= sw;
+    for (size_t i = 0; i < painted.points.size(); ++i)
+      if (painted.weight[i] > 0) d_.push_back(painted.points[i] - part.centre), wa_.push_back(painted.weight[i] * (painted.value[i] - ma));
+  }
+  // Sum over the wavevectors of |sum_i w_i (a_i - mean) exp(i k . R d_i)|^2.
+  double operator()(const Rotation& r) const {
+    double power = 0;
+    for (const Vec3& k : waves_) {
+      // k . (R d) = (R^T k) . d
+      const Vec3 kw{r[0] * k.x + r[3] * k.y + r[6] * k.z, r[1] * k.x + r[4] * k.y + r[7] * k.z,
+                    r[2] * k.x + r[5] * k.y + r[8] * k.z};
+      double re = 0, im = 0;
+      for (size_t i = 0; i < d_.size(); ++i) {
+        const double x = Dot(kw, d_[i]);
+        re += wa_[i] * std::cos(x), im += wa_[i] * std::sin(x);
+      }
+      power += re * re + im * im;
+    }
+    return power;
+  }
+
+ private:
+  std::vector<Vec3> waves_;
+  std::vector<Vec3> d_;
+  std::vector<double> wa_;
+};
+
+constexpr int kPoseDraws = 512;
+constexpr int kSearchStarts = 6;
+constexpr int kFinalists = 3;
+
+}  // namespace
+
+double TrainedPosePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted) {
+  if (pattern == Pattern::kSolid) return 0;
+  const Correlator correlate(part, painted);
+  if (correlate.empty()) return 0;
+  return correlate.BestPhase(pattern, kIdentity, Phases(pattern, pattern == Pattern::kStriped ? 16 : 6));
+}
+
+double AnyPosePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted) {
+  if (pattern == Pattern::kSolid) return 0;
+  const Correlator correlate(part, painted);
+  if (correlate.empty()) return 0;
+  // Poses by their fit at the fundamentals: the trained one and the draws, the best few climbed
+  // locally; then the pattern itself, at every phase of a fine grid, in the best of those.
+  const PoseFit fit(part, painted, pattern);
+  std::vector<Rotation> poses = PoseDraws(kPoseDraws);
+  poses.insert(poses.begin(), kIdentity);
+  std::vector<std::pair<double, Rotation>> scored;
+  for (const Rotation& r : poses) scored.push_back({fit(r), r});
+  std::partial_sort(scored.begin(), scored.begin() + kSearchStarts, scored.end(),
+                    [](const auto& a, const auto& b) { return a.first > b.first; });
+  scored.resize(kSearchStarts);
+  constexpr double kDegree = 3.141592653589793 / 180;
+  for (auto& [score, pose] : scored)
+    for (double step : {8.0, 4.0, 2.0, 1.0})
+      for (bool moved = true; moved;) {
+        moved = false;
+        for (int axis = 0; axis < 3; ++axis)
+          for (double sign : {-1.0, 1.0}) {
+            const Rotation next = Multiply(pose, AboutAxis(axis, sign * step * kDegree));
+            const double v = fit(next);
+            if (v > score * (1 + 1e-9)) score = v, pose = next, moved = true;
+          }
+      }
+  std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  const std::vector<Vec3> phases = Phases(pattern, pattern == Pattern::kStriped ? 32 : 10);
+  double best = TrainedPosePatternScore(pattern, part, painted);
+  for (int i = 0; i < kFinalists; ++i) best = std::max(best, correlate.BestPhase(pattern, scored[i].second, phases));
+  return best;
+}
+
+}  // namespace pb

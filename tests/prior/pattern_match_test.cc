@@ -1,0 +1,118 @@
+// The two pattern scores of bench-edits against paintings whose pattern and pose are known.
+#include "prior/pattern_match.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+
+#include "common/rng.h"
+#include "renderer/mesh.h"
+
+namespace pb {
+namespace {
+
+constexpr double kPi = 3.141592653589793;
+
+// `rotate`d about the part's centre by `degrees` about the unit `axis` (Rodrigues).
+Vec3 Turn(Vec3 d, Vec3 axis, double degrees) {
+  const float c = float(std::cos(degrees * kPi / 180)), s = float(std::sin(degrees * kPi / 180));
+  return d * c + Cross(axis, d) * s + axis * (Dot(axis, d) * (1 - c));
+}
+
+struct Part {
+  Mesh mesh;
+  PartFrame frame;
+};
+
+Part BodyOf(uint64_t seed, const std::string& name) {
+  Part p{NormalizedCreature(seed).value(), {}};
+  p.frame = FindPart(p.mesh, name).value();
+  return p;
+}
+
+// The part's faces, one sample at each centroid weighted by area, painted by `value`.
+PaintedPart Paint(const Part& part, const std::function<double(Vec3)>& value) {
+  PaintedPart out;
+  for (int f = 0; f < part.mesh.num_faces(); ++f) {
+    if (!InPart(part.frame, part.mesh.face_labels[f])) continue;
+    const Tri& t = part.mesh.faces[f];
+    const Vec3 a = part.mesh.positions[t[0]], b = part.mesh.positions[t[1]], c = part.mesh.positions[t[2]];
+    const Vec3 centroid = (a + b + c) / 3.f;
+    out.points.push_back(centroid);
+    out.value.push_back(value(centroid));
+    out.weight.push_back(0.5 * Length(Cross(b - a, c - a)));
+  }
+  return out;
+}
+
+// The pattern as the training renders paint it, turned by `degrees` about `axis` and shifted.
+PaintedPart Patterned(const Part& part, Pattern pattern, Vec3 axis, double degrees, Vec3 phase) {
+  return Paint(part, [&](Vec3 p) {
+    return PatternValue(pattern, part.frame, part.frame.centre + Turn(p - part.frame.centre, axis, degrees), phase);
+  });
+}
+
+TEST(PatternMatch, TheTrainingPatternScoresOneInBothPoses) {
+  const Part body = BodyOf(1000004, "body"), legs = BodyOf(1000004, "legs");
+  for (const auto& [part, pattern] : {std::pair{&body, Pattern::kStriped}, std::pair{&legs, Pattern::kDotted},
+                                      std::pair{&body, Pattern::kCheckered}}) {
+    const PaintedPart painted = Patterned(*part, pattern, {0, 0, 1}, 0, {0, 0, 0});
+    EXPECT_GT(TrainedPosePatternScore(pattern, part->frame, painted), 0.99) << int(pattern);
+    EXPECT_GT(AnyPosePatternScore(pattern, part->frame, painted), 0.99) << int(pattern);
+  }
+}
+
+TEST(PatternMatch, ATurnedPatternScoresOnlyInTheBestPose) {
+  const Part body = BodyOf(1000004, "body");
+  const Vec3 axis = Normalize({0.3f, 1.f, 0.5f});
+  for (Pattern pattern : {Pattern::kStriped, Pattern::kDotted, Pattern::kCheckered}) {
+    const PaintedPart painted = Patterned(body, pattern, axis, 37, {0.3f, 0.1f, 0.6f});
+    const double trained = TrainedPosePatternScore(pattern, body.frame, painted);
+    const double any = AnyPosePatternScore(pattern, body.frame, painted);
+    EXPECT_LT(trained, 0.4) << int(pattern);
+    EXPECT_GT(any, 0.85) << int(pattern);
+  }
+}
+
+TEST(PatternMatch, PaintingsWithoutThePatternStayLow) {
+  const Part body = BodyOf(1000004, "body");
+  // Plain colour: nothing to correlate.
+  const PaintedPart plain = Paint(body, [](Vec3) { return 1.0; });
+  EXPECT_EQ(AnyPosePatternScore(Pattern::kStriped, body.frame, plain), 0);
+  // Independent noise a point.
+  Rng rng(3);
+  const PaintedPart noise = Paint(body, [&](Vec3) { return rng.Uniform(); });
+  EXPECT_LT(AnyPosePatternScore(Pattern::kStriped, body.frame, noise), 0.2);
+  EXPECT_LT(AnyPosePatternScore(Pattern::kCheckered, body.frame, noise), 0.2);
+  // Blotches: a smooth random field, thresholded (what plain SDS paints at 16^2).
+  std::vector<std::pair<Vec3, float>> waves;
+  for (int i = 0; i < 6; ++i)
+    waves.push_back({Normalize({float(rng.Uniform(-1, 1)), float(rng.Uniform(-1, 1)), float(rng.Uniform(-1, 1))}) *
+                         float(2 * kPi / rng.Uniform(0.3, 0.6)),
+                     float(rng.Uniform(0, 2 * kPi))});
+  const PaintedPart blotches = Paint(body, [&](Vec3 p) {
+    double v = 0;
+    for (const auto& [k, phase] : waves) v += std::sin(Dot(k, p) + phase);
+    return v > 0 ? 1.0 : 0.0;
+  });
+  for (Pattern pattern : {Pattern::kStriped, Pattern::kDotted, Pattern::kCheckered})
+    EXPECT_LT(AnyPosePatternScore(pattern, body.frame, blotches), 0.35) << int(pattern);
+  // Another pattern than the prompted one.
+  const PaintedPart dots = Patterned(body, Pattern::kDotted, {0, 0, 1}, 0, {0, 0, 0});
+  EXPECT_LT(AnyPosePatternScore(Pattern::kStriped, body.frame, dots), 0.5);
+}
+
+TEST(PatternMatch, TheBestPoseNeverScoresBelowTheTrainedOne) {
+  const Part head = BodyOf(1000002, "head");
+  Rng rng(5);
+  const PaintedPart painted = Paint(head, [&](Vec3 p) {
+    return 0.5 * PatternValue(Pattern::kCheckered, head.frame, p) + 0.5 * rng.Uniform();
+  });
+  EXPECT_GE(AnyPosePatternScore(Pattern::kCheckered, head.frame, painted),
+            TrainedPosePatternScore(Pattern::kCheckered, head.frame, painted));
+  EXPECT_GT(TrainedPosePatternScore(Pattern::kCheckered, head.frame, painted), 0.5);
+}
+
+}  // namespace
+}  // namespace pb
