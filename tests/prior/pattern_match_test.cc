@@ -103,15 +103,20 @@ TEST(PatternMatch, PaintingsWithoutThePatternStayLow) {
   EXPECT_LT(AnyPosePatternScore(Pattern::kStriped, body.frame, dots), 0.5);
 }
 
-TEST(PatternMatch, TheBestPoseNeverScoresBelowTheTrainedOne) {
+TEST(PatternMatch, ATurnedPatternUnderNoiseIsStillFound) {
+  // Half pattern, half noise, on a smaller part (the head), turned 60 degrees.
   const Part head = BodyOf(1000002, "head");
   Rng rng(5);
-  const PaintedPart painted = Paint(head, [&](Vec3 p) {
-    return 0.5 * PatternValue(Pattern::kCheckered, head.frame, p) + 0.5 * rng.Uniform();
-  });
-  EXPECT_GE(AnyPosePatternScore(Pattern::kCheckered, head.frame, painted),
-            TrainedPosePatternScore(Pattern::kCheckered, head.frame, painted));
-  EXPECT_GT(TrainedPosePatternScore(Pattern::kCheckered, head.frame, painted), 0.5);
+  for (Pattern pattern : {Pattern::kStriped, Pattern::kCheckered}) {
+    const PaintedPart painted = Paint(head, [&](Vec3 p) {
+      const Vec3 q = head.frame.centre + Turn(p - head.frame.centre, {1, 0, 0}, 60);
+      return 0.5 * PatternValue(pattern, head.frame, q, {0.2f, 0.4f, 0.7f}) + 0.5 * rng.Uniform();
+    });
+    const double trained = TrainedPosePatternScore(pattern, head.frame, painted);
+    const double any = AnyPosePatternScore(pattern, head.frame, painted);
+    EXPECT_GT(any, 0.6) << int(pattern);
+    EXPECT_GT(any, trained + 0.3) << int(pattern);
+  }
 }
 
 }  // namespace
