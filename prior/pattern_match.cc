@@ -108,6 +108,9 @@ class Correlator {
   }
 
   bool empty() const { return d_.empty() || sw_ <= 0; }
+  // Each point's offset from the part's centre, and w (a - mean a).
+  const std::vector<Vec3>& offsets() const { return d_; }
+  const std::vector<double>& centred() const { return wa_; }
 
  private:
   const PartFrame& part_;
@@ -140,14 +143,8 @@ std::vector<Vec3> Fundamentals(Pattern pattern, const PartFrame& part) {
 
 class PoseFit {
  public:
-  PoseFit(const PartFrame& part, const PaintedPart& painted, Pattern pattern)
-      : waves_(Fundamentals(pattern, part)) {
-    double sw = 0, ma = 0;
-    for (size_t i = 0; i < painted.points.size(); ++i) sw += painted.weight[i], ma += painted.weight[i] * painted.value[i];
-    if (sw > 0) ma /= sw;
-    for (size_t i = 0; i < painted.points.size(); ++i)
-      if (painted.weight[i] > 0) d_.push_back(painted.points[i] - part.centre), wa_.push_back(painted.weight[i] * (painted.value[i] - ma));
-  }
+  PoseFit(const Correlator& painted, Pattern pattern, const PartFrame& part)
+      : painted_(painted), waves_(Fundamentals(pattern, part)) {}
   // Sum over the wavevectors of |sum_i w_i (a_i - mean) exp(i k . R d_i)|^2.
   double operator()(const Rotation& r) const {
     double power = 0;
@@ -156,9 +153,9 @@ class PoseFit {
       const Vec3 kw{r[0] * k.x + r[3] * k.y + r[6] * k.z, r[1] * k.x + r[4] * k.y + r[7] * k.z,
                     r[2] * k.x + r[5] * k.y + r[8] * k.z};
       double re = 0, im = 0;
-      for (size_t i = 0; i < d_.size(); ++i) {
-        const double x = Dot(kw, d_[i]);
-        re += wa_[i] * std::cos(x), im += wa_[i] * std::sin(x);
+      for (size_t i = 0; i < painted_.offsets().size(); ++i) {
+        const double x = Dot(kw, painted_.offsets()[i]);
+        re += painted_.centred()[i] * std::cos(x), im += painted_.centred()[i] * std::sin(x);
       }
       power += re * re + im * im;
     }
@@ -166,9 +163,8 @@ class PoseFit {
   }
 
  private:
+  const Correlator& painted_;
   std::vector<Vec3> waves_;
-  std::vector<Vec3> d_;
-  std::vector<double> wa_;
 };
 
 constexpr int kPoseDraws = 512;
@@ -190,7 +186,7 @@ double AnyPosePatternScore(Pattern pattern, const PartFrame& part, const Painted
   if (correlate.empty()) return 0;
   // Poses by their fit at the fundamentals: the trained one and the draws, the best few climbed
   // locally; then the pattern itself, at every phase of a fine grid, in the best of those.
-  const PoseFit fit(part, painted, pattern);
+  const PoseFit fit(correlate, pattern, part);
   std::vector<Rotation> poses = PoseDraws(kPoseDraws);
   poses.insert(poses.begin(), kIdentity);
   std::vector<std::pair<double, Rotation>> scored;
