@@ -323,8 +323,11 @@ absl::StatusOr<StepReport> EditLoop::Step() {
   BranchImages grads;
   for (int br = 0; br < kNumBranches; ++br) grads.images[br].resize(render.images[br].size());
 
-  // Every (stage, branch) request of the step goes out at once: one ScoreMany per stage, the
-  // stages in parallel, so remote pools see the whole step and can batch it.
+  // Every (stage, branch) request of the step goes out at once: one ScoreMany per stage, so
+  // remote pools see the whole step and can batch it. Stages that wait on a service overlap;
+  // in-process ones run one after another on this thread, each with every core (side by side
+  // they split the cores between two thread pools and ran a third slower: tools/demo 66-70 s
+  // against 52-55 s with the v1 prior's cheaper stage 1, docs/tiny-prior.md).
   struct StageWork {
     double lambda = 0;
     std::vector<int> branches;
@@ -365,9 +368,10 @@ absl::StatusOr<StepReport> EditLoop::Step() {
     w.seconds = Since(start);
   };
   std::vector<std::thread> threads;
-  for (size_t i = 1; i < work.size(); ++i)
-    if (!work[i].requests.empty()) threads.emplace_back(score_stage, i);
-  if (!work.empty() && !work[0].requests.empty()) score_stage(0);
+  for (size_t i = 0; i < work.size(); ++i)
+    if (!work[i].requests.empty() && !s.stages[i]->ComputesHere()) threads.emplace_back(score_stage, i);
+  for (size_t i = 0; i < work.size(); ++i)
+    if (!work[i].requests.empty() && s.stages[i]->ComputesHere()) score_stage(i);
   for (std::thread& t : threads) t.join();
 
   for (size_t i = 0; i < work.size(); ++i) {

@@ -43,6 +43,7 @@ class PooledStage final : public CascadeStage {
   PooledStage(std::shared_ptr<CascadeStage> pool, std::function<void(int, double)> on_fanout)
       : pool_(std::move(pool)), on_fanout_(std::move(on_fanout)) {}
   const StageInfo& info() const override { return pool_->info(); }
+  bool ComputesHere() const override { return pool_->ComputesHere(); }
   absl::StatusOr<ImageBatch> Score(const ScoreRequest& request) override { return pool_->Score(request); }
   std::vector<absl::StatusOr<ImageBatch>> ScoreMany(const std::vector<const ScoreRequest*>& requests) override {
     const auto t0 = Clock::now();

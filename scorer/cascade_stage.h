@@ -57,6 +57,10 @@ class CascadeStage {
   /// backends with a batched forward pass override it. Results must equal Score()'s, request
   /// by request, up to floating-point reassociation.
   virtual std::vector<absl::StatusOr<ImageBatch>> ScoreMany(const std::vector<const ScoreRequest*>& requests);
+  /// True for a backend that computes on this process's cores, false for one that waits on a
+  /// service. The edit loop overlaps only the stages that wait: two in-process stages side by
+  /// side would split the same cores between two thread pools.
+  virtual bool ComputesHere() const { return true; }
 };
 
 /// Selects a backend by type string ("zero", "gaussian", "region", ...). `params` holds

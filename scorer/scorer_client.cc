@@ -92,6 +92,7 @@ class RemoteStage final : public CascadeStage {
         send_limit_(std::min<int64_t>(options.max_message_bytes, server_max_message_bytes)) {}
 
   const StageInfo& info() const override { return info_; }
+  bool ComputesHere() const override { return false; }
 
   absl::StatusOr<ImageBatch> Score(const ScoreRequest& request) override {
     v1::ScoreRequest message;

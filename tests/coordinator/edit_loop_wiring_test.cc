@@ -4,9 +4,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <mutex>
 #include <set>
+#include <thread>
 
 #include "common/rng.h"
 #include "coordinator/edit_loop.h"
@@ -367,6 +370,65 @@ TEST_F(GradientProbe, LocalizationAndBackgroundBranchesNeverReachTheTextureField
   }
   EXPECT_EQ(Norm(Probe(kLocalizationBranch), loc_ + tex_, loc_ + tex_ + bg_), 0);
   EXPECT_GT(Norm(Probe(kBackgroundBranch), loc_ + tex_, loc_ + tex_ + bg_), 0);
+}
+
+// Where a step's stages run: in-process ones one after another on the loop's thread, those that
+// wait on a service side by side.
+class PlacedStage : public CascadeStage {
+ public:
+  struct Shared {
+    std::mutex mu;
+    std::condition_variable cv;
+    int in_flight = 0, most_in_flight = 0;
+    std::set<std::thread::id> threads;
+  };
+  PlacedStage(int stage, bool computes_here, Shared* shared) : computes_here_(computes_here), shared_(shared) {
+    info_.stage = stage;
+    info_.resolution = kRes[stage - 1];
+    info_.lower_resolution = stage > 1 ? kRes[stage - 2] : 0;
+    info_.schedule = CosineSchedule();
+    info_.model_id = "placed";
+  }
+  const StageInfo& info() const override { return info_; }
+  bool ComputesHere() const override { return computes_here_; }
+  absl::StatusOr<ImageBatch> Score(const ScoreRequest& r) override {
+    return ImageBatch(r.images.batch, 3, info_.resolution, info_.resolution, 0.f);
+  }
+  std::vector<absl::StatusOr<ImageBatch>> ScoreMany(const std::vector<const ScoreRequest*>& requests) override {
+    std::unique_lock<std::mutex> lock(shared_->mu);
+    shared_->threads.insert(std::this_thread::get_id());
+    shared_->most_in_flight = std::max(shared_->most_in_flight, ++shared_->in_flight);
+    shared_->cv.notify_all();
+    // A stage that waits gives the other time to arrive: with both in flight, both go on.
+    if (!computes_here_)
+      shared_->cv.wait_for(lock, std::chrono::seconds(5), [&] { return shared_->in_flight == 2; });
+    --shared_->in_flight;
+    lock.unlock();
+    return CascadeStage::ScoreMany(requests);
+  }
+
+ private:
+  StageInfo info_;
+  bool computes_here_;
+  Shared* shared_;
+};
+
+TEST(EditLoopWiring, InProcessStagesTakeTurnsAndServedStagesOverlap) {
+  for (bool computes_here : {true, false}) {
+    PlacedStage::Shared shared;
+    std::vector<std::unique_ptr<CascadeStage>> stages;
+    for (int s = 1; s <= 2; ++s) stages.push_back(std::make_unique<PlacedStage>(s, computes_here, &shared));
+    EditConfig config = WiringConfig();
+    config.lambdas = {{1.0, 1.0}, {0.5, 0.5}};  // both stages every step
+    auto loop = EditLoop::Create(config, std::move(stages), std::make_unique<RecordingRenderer>()).value();
+    for (int k = 0; k < kSteps; ++k) ASSERT_TRUE(loop->Step().ok());
+    if (computes_here) {
+      EXPECT_EQ(shared.most_in_flight, 1) << "two in-process stages would split the cores";
+      EXPECT_EQ(shared.threads, std::set<std::thread::id>{std::this_thread::get_id()});
+    } else {
+      EXPECT_EQ(shared.most_in_flight, 2) << "served stages wait side by side";
+    }
+  }
 }
 
 }  // namespace
