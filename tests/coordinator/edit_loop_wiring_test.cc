@@ -27,17 +27,22 @@ struct Recorded {
   ScoreRequest request;
 };
 
+// Stage `stage` of the test's cascade (kRes).
+StageInfo TestStageInfo(int stage, const char* model_id) {
+  StageInfo info;
+  info.stage = stage;
+  info.resolution = kRes[stage - 1];
+  info.lower_resolution = stage > 1 ? kRes[stage - 2] : 0;
+  info.schedule = CosineSchedule();
+  info.model_id = model_id;
+  return info;
+}
+
 // A stage that keeps every request and answers a constant residual.
 class RecordingStage : public CascadeStage {
  public:
   RecordingStage(int stage, std::mutex* mu, std::vector<Recorded>* log, const int* step)
-      : mu_(mu), log_(log), step_(step) {
-    info_.stage = stage;
-    info_.resolution = kRes[stage - 1];
-    info_.lower_resolution = stage > 1 ? kRes[stage - 2] : 0;
-    info_.schedule = CosineSchedule();
-    info_.model_id = "recording";
-  }
+      : info_(TestStageInfo(stage, "recording")), mu_(mu), log_(log), step_(step) {}
   const StageInfo& info() const override { return info_; }
   absl::StatusOr<ImageBatch> Score(const ScoreRequest& r) override {
     std::lock_guard<std::mutex> lock(*mu_);
@@ -382,13 +387,8 @@ class PlacedStage : public CascadeStage {
     int in_flight = 0, most_in_flight = 0;
     std::set<std::thread::id> threads;
   };
-  PlacedStage(int stage, bool computes_here, Shared* shared) : computes_here_(computes_here), shared_(shared) {
-    info_.stage = stage;
-    info_.resolution = kRes[stage - 1];
-    info_.lower_resolution = stage > 1 ? kRes[stage - 2] : 0;
-    info_.schedule = CosineSchedule();
-    info_.model_id = "placed";
-  }
+  PlacedStage(int stage, bool computes_here, Shared* shared)
+      : info_(TestStageInfo(stage, "placed")), computes_here_(computes_here), shared_(shared) {}
   const StageInfo& info() const override { return info_; }
   bool ComputesHere() const override { return computes_here_; }
   absl::StatusOr<ImageBatch> Score(const ScoreRequest& r) override {
