@@ -326,8 +326,8 @@ absl::StatusOr<StepReport> EditLoop::Step() {
   // Every (stage, branch) request of the step goes out at once: one ScoreMany per stage, so
   // remote pools see the whole step and can batch it. Stages that wait on a service overlap;
   // in-process ones run one after another on this thread, each with every core (side by side
-  // they split the cores between two thread pools and ran a third slower: tools/demo 66-70 s
-  // against 52-55 s with the v1 prior's cheaper stage 1, docs/tiny-prior.md).
+  // they split the cores between two OpenMP teams: the demo's edit took 66-70 s, in turn
+  // 47-49 s; docs/design.md).
   struct StageWork {
     double lambda = 0;
     std::vector<int> branches;
