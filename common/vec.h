@@ -61,6 +61,28 @@ struct Mat4 {
     return {m[0] * d.x + m[1] * d.y + m[2] * d.z, m[4] * d.x + m[5] * d.y + m[6] * d.z,
             m[8] * d.x + m[9] * d.y + m[10] * d.z};
   }
+  /// The transposed 3x3 part applied to d: for a rotation, its inverse.
+  Vec3 InverseRotateDir(Vec3 d) const {
+    return {m[0] * d.x + m[4] * d.y + m[8] * d.z, m[1] * d.x + m[5] * d.y + m[9] * d.z,
+            m[2] * d.x + m[6] * d.y + m[10] * d.z};
+  }
 };
+
+/// The rotation of quaternion (x, y, z, w), glTF's order; normalized here, so it must not be 0.
+inline Mat4 QuaternionRotation(double x, double y, double z, double w) {
+  const double len = std::sqrt(x * x + y * y + z * z + w * w);
+  x /= len, y /= len, z /= len, w /= len;
+  Mat4 m;
+  m(0, 0) = float(1 - 2 * (y * y + z * z));
+  m(0, 1) = float(2 * (x * y - z * w));
+  m(0, 2) = float(2 * (x * z + y * w));
+  m(1, 0) = float(2 * (x * y + z * w));
+  m(1, 1) = float(1 - 2 * (x * x + z * z));
+  m(1, 2) = float(2 * (y * z - x * w));
+  m(2, 0) = float(2 * (x * z - y * w));
+  m(2, 1) = float(2 * (y * z + x * w));
+  m(2, 2) = float(1 - 2 * (x * x + y * y));
+  return m;
+}
 
 }  // namespace pb

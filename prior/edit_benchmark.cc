@@ -95,7 +95,8 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   const Vec3 c = StyleColourRgb(colour), white = kPatternSecondColour;
   Vec3 fg_sum{0, 0, 0}, all_sum{0, 0, 0};
   double fg_w = 0, part_w = 0;
-  PaintedPart part_paint, part_paint_seen;
+  PaintedPart part_paint;
+  std::vector<double> seen_weight;
   const Vec3 axis = c - white;
   const float axis2 = std::max(1e-6f, Dot(axis, axis));
   for (size_t i = 0; i < points.size(); ++i) {
@@ -122,7 +123,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
     part_paint.points.push_back(points[i]);
     part_paint.value.push_back(Dot(tex - white, axis) / axis2);
     part_paint.weight.push_back(w);
-    part_paint_seen.weight.push_back(seen[i] * w);
+    seen_weight.push_back(seen[i] * w);
   }
   s.iou = uni > 0 ? inter / uni : 0;
   s.iou_seen = uni_seen > 0 ? inter_seen / uni_seen : 0;
@@ -131,11 +132,10 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   const Vec3 painted = fg_w > 0 ? fg_sum / float(fg_w) : all_sum / float(std::max(part_w, 1e-12));
   s.colour_error = Length(painted - c);
   if (pattern != Pattern::kSolid) {
-    part_paint_seen.points = part_paint.points;
-    part_paint_seen.value = part_paint.value;
     s.pattern_score = TrainedPosePatternScore(pattern, part, part_paint);
-    s.pattern_seen = TrainedPosePatternScore(pattern, part, part_paint_seen);
     s.pattern_any_pose = AnyPosePatternScore(pattern, part, part_paint);
+    part_paint.weight = std::move(seen_weight);
+    s.pattern_seen = TrainedPosePatternScore(pattern, part, part_paint);
   }
   return s;
 }

@@ -1,7 +1,6 @@
 #include "prior/pattern_match.h"
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 
 #include "common/rng.h"
@@ -9,35 +8,16 @@
 namespace pb {
 namespace {
 
-// A rotation about the part's centre, row-major.
-using Rotation = std::array<float, 9>;
+// A rotation about the part's centre (the 3x3 part of a Mat4).
+using Rotation = Mat4;
 
-constexpr Rotation kIdentity = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-
-Vec3 Rotate(const Rotation& r, Vec3 d) {
-  return {r[0] * d.x + r[1] * d.y + r[2] * d.z, r[3] * d.x + r[4] * d.y + r[5] * d.z,
-          r[6] * d.x + r[7] * d.y + r[8] * d.z};
-}
-
-Rotation Multiply(const Rotation& a, const Rotation& b) {
-  Rotation c{};
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      for (int k = 0; k < 3; ++k) c[3 * i + j] += a[3 * i + k] * b[3 * k + j];
-  return c;
-}
-
-Rotation FromQuaternion(double w, double x, double y, double z) {
-  return {float(1 - 2 * (y * y + z * z)), float(2 * (x * y - w * z)),     float(2 * (x * z + w * y)),
-          float(2 * (x * y + w * z)),     float(1 - 2 * (x * x + z * z)), float(2 * (y * z - w * x)),
-          float(2 * (x * z - w * y)),     float(2 * (y * z + w * x)),     float(1 - 2 * (x * x + y * y))};
-}
+const Rotation kIdentity;
 
 // `radians` about the x, y or z axis.
 Rotation AboutAxis(int axis, double radians) {
   const double h = radians / 2;
-  return FromQuaternion(std::cos(h), axis == 0 ? std::sin(h) : 0, axis == 1 ? std::sin(h) : 0,
-                        axis == 2 ? std::sin(h) : 0);
+  return QuaternionRotation(axis == 0 ? std::sin(h) : 0, axis == 1 ? std::sin(h) : 0, axis == 2 ? std::sin(h) : 0,
+                            std::cos(h));
 }
 
 // Uniform over rotations (Shoemake's subgroup algorithm), from a fixed seed: the same poses for
@@ -49,8 +29,8 @@ std::vector<Rotation> PoseDraws(int n) {
   for (int i = 0; i < n; ++i) {
     const double u1 = rng.Uniform(), u2 = rng.Uniform(), u3 = rng.Uniform();
     const double a = std::sqrt(1 - u1), b = std::sqrt(u1);
-    out.push_back(FromQuaternion(b * std::cos(kTwoPi * u3), a * std::sin(kTwoPi * u2), a * std::cos(kTwoPi * u2),
-                                 b * std::sin(kTwoPi * u3)));
+    out.push_back(QuaternionRotation(a * std::sin(kTwoPi * u2), a * std::cos(kTwoPi * u2), b * std::sin(kTwoPi * u3),
+                                     b * std::cos(kTwoPi * u3)));
   }
   return out;
 }
@@ -68,6 +48,9 @@ std::vector<Vec3> Phases(Pattern pattern, int per_axis) {
   }
   return phases;
 }
+
+// The phases the trained-pose score searches: 16 along the stripes' axis, 6^3 for the lattices.
+std::vector<Vec3> TrainedPoseGrid(Pattern pattern) { return Phases(pattern, pattern == Pattern::kStriped ? 16 : 6); }
 
 // The painted values centred once; a pattern (0/1 a point) then correlates in one pass.
 class Correlator {
@@ -90,7 +73,7 @@ class Correlator {
   double operator()(Pattern pattern, const Rotation& r, Vec3 phase) const {
     double swf = 0, swaf = 0;
     for (size_t i = 0; i < d_.size(); ++i) {
-      const float f = PatternValue(pattern, part_, part_.centre + Rotate(r, d_[i]), phase);
+      const float f = PatternValue(pattern, part_, part_.centre + r.TransformDir(d_[i]), phase);
       swf += w_[i] * f;
       swaf += wa_[i] * f;
     }
@@ -149,9 +132,7 @@ class PoseFit {
   double operator()(const Rotation& r) const {
     double power = 0;
     for (const Vec3& k : waves_) {
-      // k . (R d) = (R^T k) . d
-      const Vec3 kw{r[0] * k.x + r[3] * k.y + r[6] * k.z, r[1] * k.x + r[4] * k.y + r[7] * k.z,
-                    r[2] * k.x + r[5] * k.y + r[8] * k.z};
+      const Vec3 kw = r.InverseRotateDir(k);  // k . (R d) = (R^T k) . d
       double re = 0, im = 0;
       for (size_t i = 0; i < painted_.offsets().size(); ++i) {
         const double x = Dot(kw, painted_.offsets()[i]);
@@ -177,7 +158,7 @@ double TrainedPosePatternScore(Pattern pattern, const PartFrame& part, const Pai
   if (pattern == Pattern::kSolid) return 0;
   const Correlator correlate(part, painted);
   if (correlate.empty()) return 0;
-  return correlate.BestPhase(pattern, kIdentity, Phases(pattern, pattern == Pattern::kStriped ? 16 : 6));
+  return correlate.BestPhase(pattern, kIdentity, TrainedPoseGrid(pattern));
 }
 
 double AnyPosePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted) {
@@ -201,14 +182,15 @@ double AnyPosePatternScore(Pattern pattern, const PartFrame& part, const Painted
         moved = false;
         for (int axis = 0; axis < 3; ++axis)
           for (double sign : {-1.0, 1.0}) {
-            const Rotation next = Multiply(pose, AboutAxis(axis, sign * step * kDegree));
+            const Rotation next = pose * AboutAxis(axis, sign * step * kDegree);
             const double v = fit(next);
             if (v > score * (1 + 1e-9)) score = v, pose = next, moved = true;
           }
       }
   std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
   const std::vector<Vec3> phases = Phases(pattern, pattern == Pattern::kStriped ? 32 : 10);
-  double best = TrainedPosePatternScore(pattern, part, painted);
+  // The trained pose on its own grid too, so this never scores below TrainedPosePatternScore.
+  double best = correlate.BestPhase(pattern, kIdentity, TrainedPoseGrid(pattern));
   for (int i = 0; i < kFinalists; ++i) best = std::max(best, correlate.BestPhase(pattern, scored[i].second, phases));
   return best;
 }

@@ -98,21 +98,6 @@ Mat4 Translation(const std::vector<double>& t) {
   return m;
 }
 
-Mat4 Rotation(const std::vector<double>& q) {
-  const double len = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-  const double x = q[0] / len, y = q[1] / len, z = q[2] / len, w = q[3] / len;
-  Mat4 m;
-  m(0, 0) = float(1 - 2 * (y * y + z * z));
-  m(0, 1) = float(2 * (x * y - z * w));
-  m(0, 2) = float(2 * (x * z + y * w));
-  m(1, 0) = float(2 * (x * y + z * w));
-  m(1, 1) = float(1 - 2 * (x * x + z * z));
-  m(1, 2) = float(2 * (y * z - x * w));
-  m(2, 0) = float(2 * (x * z - y * w));
-  m(2, 1) = float(2 * (y * z + x * w));
-  m(2, 2) = float(1 - 2 * (x * x + y * y));
-  return m;
-}
 
 Mat4 Scale(const std::vector<double>& s) {
   Mat4 m;
@@ -431,7 +416,7 @@ class GltfReader {
       const auto& q = node.rotation;
       if (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] == 0)
         return Error(name + ".rotation", "is a zero quaternion");
-      m = m * Rotation(q);
+      m = m * QuaternionRotation(q[0], q[1], q[2], q[3]);
     }
     if (!node.scale.empty()) m = m * Scale(node.scale);
     return m;
