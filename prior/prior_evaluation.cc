@@ -83,7 +83,16 @@ absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage
     std::vector<std::string> attributes = {"part"};
     if (look == Look::kTexture) attributes = {"part", "colour", "pattern"};
     const size_t first = results.size();
-    for (const std::string& a : attributes) results.push_back({LookName(look), a});
+    for (const std::string& a : attributes) {
+      AttributeAccuracy acc{LookName(look), a};
+      if (a == "part") acc.labels = parts;
+      if (a == "colour") acc.labels = colours;
+      if (a == "pattern")
+        for (const std::string& w : PatternWords()) acc.labels.push_back(w.empty() ? "none" : w);
+      for (auto& m : acc.confusion) m.assign(acc.labels.size(), std::vector<int>(acc.labels.size(), 0));
+      acc.by_part.assign(parts.size(), {0, 0, 0});
+      results.push_back(std::move(acc));
+    }
     for (int i = 0; i < o.renders_per_look; ++i) {
       Rng rng(NoiseKey(o.seed, i, int(look), kEvalStream));
       const uint64_t mesh_seed = o.mesh_seed_base + uint64_t(i);
@@ -109,6 +118,8 @@ absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage
         const std::vector<PaintSpec> candidates = Candidates(truth, attributes[k], &truth_index);
         acc.candidates = int(candidates.size());
         ++acc.renders;
+        const size_t part_index = std::find(parts.begin(), parts.end(), truth.part) - parts.begin();
+        ++acc.by_part[part_index][0];
         for (int stage = 1; stage <= 2; ++stage) {
           std::vector<ScoreRequest> requests(candidates.size(), base);
           std::vector<const ScoreRequest*> pointers;
@@ -132,6 +143,8 @@ absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage
             if (best < 0 || e < best_error) best = int(c), best_error = e;
           }
           acc.correct[stage - 1] += best == truth_index;
+          acc.by_part[part_index][stage] += best == truth_index;
+          ++acc.confusion[stage - 1][truth_index][best];
         }
       }
     }
@@ -147,6 +160,35 @@ std::string PriorEvalTable(const std::vector<AttributeAccuracy>& results) {
                                          a.candidates, 1.0 / std::max(1, a.candidates), a.renders,
                                          double(a.correct[0]) / std::max(1, a.renders),
                                          double(a.correct[1]) / std::max(1, a.renders)));
+  return md;
+}
+
+std::string PriorEvalDetails(const std::vector<AttributeAccuracy>& results) {
+  const auto& parts = SemanticPartNames();
+  std::string md = "Accuracy by the part the render paints (renders; stage 1 / stage 2):\n\n| look | attribute |";
+  for (const std::string& p : parts) absl::StrAppend(&md, " ", p, " |");
+  md += "\n|---|---|";
+  for (size_t p = 0; p < parts.size(); ++p) md += "---|";
+  md += "\n";
+  auto rate = [](int k, int n) { return n ? absl::StrFormat("%.2f", double(k) / n) : std::string("-"); };
+  for (const AttributeAccuracy& a : results) {
+    absl::StrAppend(&md, "| ", a.look, " | ", a.attribute, " |");
+    for (const auto& [n, c1, c2] : a.by_part) absl::StrAppend(&md, " ", n, ": ", rate(c1, n), " / ", rate(c2, n), " |");
+    md += "\n";
+  }
+  for (const AttributeAccuracy& a : results)
+    for (int stage = 1; stage <= 2; ++stage) {
+      absl::StrAppend(&md, "\n", a.look, " look, ", a.attribute, ", stage ", stage, " (rows: the truth; columns: what it named):\n\n| |");
+      for (const std::string& l : a.labels) absl::StrAppend(&md, " ", l, " |");
+      md += "\n|---|";
+      for (size_t l = 0; l < a.labels.size(); ++l) md += "---|";
+      md += "\n";
+      for (size_t t = 0; t < a.labels.size(); ++t) {
+        absl::StrAppend(&md, "| ", a.labels[t], " |");
+        for (int n : a.confusion[stage - 1][t]) absl::StrAppend(&md, " ", n, " |");
+        md += "\n";
+      }
+    }
   return md;
 }
 

@@ -4,6 +4,7 @@
  *  whose expected denoising error over a fixed set of (t, noise) draws is lowest wins. */
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -31,6 +32,13 @@ struct AttributeAccuracy {
   int candidates = 0;           // chance = 1 / candidates
   int renders = 0;
   int correct[2] = {0, 0};      // stage 1; stage 2 given the true low-resolution image
+  /// What was confused with what: the attribute's values in candidate order ("none" for no
+  /// pattern), and confusion[stage - 1][truth][named] counts.
+  std::vector<std::string> labels;
+  std::vector<std::vector<int>> confusion[2];
+  /// Where it fails: per part of the truth (SemanticPartNames order) {renders, correct at
+  /// stage 1, correct at stage 2}; a colour or pattern on the tail covers a pixel or two at 16².
+  std::vector<std::array<int, 3>> by_part;
 };
 
 /// `stage1` and `stage2` must score without guidance (guidance_scale 0: the residual is the
@@ -39,5 +47,7 @@ absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage
                                                              const PriorEvalOptions& options);
 /// The Markdown table of the results.
 std::string PriorEvalTable(const std::vector<AttributeAccuracy>& results);
+/// Markdown: accuracy per part of the truth, and each attribute's confusion matrix per stage.
+std::string PriorEvalDetails(const std::vector<AttributeAccuracy>& results);
 
 }  // namespace pb

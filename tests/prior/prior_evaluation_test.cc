@@ -39,6 +39,29 @@ TEST(EvalPrior, TheCommittedPriorNamesWhatItSees) {
   EXPECT_GE(r[1].correct[0], 3) << "stage 1 names the colour";
   EXPECT_GE(r[1].correct[1], 3) << "stage 2 names the colour";
   EXPECT_THAT(PriorEvalTable(r), HasSubstr("| texture | colour | 6 (0.17) | 4 |"));
+
+  // The details account for every decision: each confusion matrix holds every render once per
+  // stage with the correct ones on its diagonal, and the per-part counts add up to the same.
+  for (const AttributeAccuracy& a : r) {
+    ASSERT_EQ(a.labels.size(), size_t(a.candidates)) << a.look << " " << a.attribute;
+    ASSERT_EQ(a.by_part.size(), 4u);
+    int renders = 0, correct[2] = {0, 0};
+    for (const auto& [n, c1, c2] : a.by_part) renders += n, correct[0] += c1, correct[1] += c2;
+    EXPECT_EQ(renders, a.renders);
+    for (int stage = 0; stage < 2; ++stage) {
+      EXPECT_EQ(correct[stage], a.correct[stage]);
+      int total = 0, diagonal = 0;
+      for (size_t t = 0; t < a.labels.size(); ++t)
+        for (size_t n = 0; n < a.labels.size(); ++n) total += a.confusion[stage][t][n], diagonal += t == n ? a.confusion[stage][t][n] : 0;
+      EXPECT_EQ(total, a.renders);
+      EXPECT_EQ(diagonal, a.correct[stage]);
+    }
+  }
+  EXPECT_EQ(r[2].labels, (std::vector<std::string>{"none", "striped", "dotted", "checkered"}));
+  const std::string details = PriorEvalDetails(r);
+  EXPECT_THAT(details, HasSubstr("| look | attribute | body | head | legs | tail |"));
+  EXPECT_THAT(details, HasSubstr("texture look, pattern, stage 2 (rows: the truth; columns: what it named):\n\n"
+                                 "| | none | striped | dotted | checkered |"));
 }
 
 TEST(EvalPrior, RefusesStagesThatAreNotACascade) {

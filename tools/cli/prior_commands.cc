@@ -263,7 +263,7 @@ int EvalPriorCommand(int argc, char** argv) {
   o.seed = uint64_t(*seed);
   absl::StatusOr<std::vector<AttributeAccuracy>> results = EvaluatePrior(*stages[0], *stages[1], o);
   if (!results.ok()) return Fail(1, results.status(), "eval-prior");
-  std::printf("%s", PriorEvalTable(*results).c_str());
+  std::printf("%s\n%s", PriorEvalTable(*results).c_str(), PriorEvalDetails(*results).c_str());
   return 0;
 }
 
