@@ -226,7 +226,8 @@ int EvalPriorCommand(int argc, char** argv) {
             "(unseen creatures) the diffusion-classifier way. For each render the caption whose mean\n"
             "denoising error over fixed (t, noise) draws is lowest wins, among the captions that differ\n"
             "from the true one in one attribute (part, colour or pattern). Stage 2 is given the true\n"
-            "low-resolution image. Prints a Markdown table of accuracies (docs/tiny-prior.md).");
+            "low-resolution image. Prints a Markdown table of accuracies, then the accuracy by the\n"
+            "painted part and each attribute's confusion matrix per stage (docs/tiny-prior.md).");
   args.Value("weights", "DIR", "prior folder", DefaultTinyPriorFolder())
       .Value("renders", "N", "renders per look (texture, localization, background)", "20")
       .Value("draws", "N", "(t, noise) draws per render", "8")
