@@ -2,6 +2,7 @@
  *  @brief Small fixed-size vector and matrix types for geometry code (no torch). */
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -69,7 +70,10 @@ struct Mat4 {
 };
 
 /// The rotation of quaternion (x, y, z, w), glTF's order; normalized here, so it must not be 0.
+/// Scaled by its largest component first, so no finite quaternion's squares overflow or vanish.
 inline Mat4 QuaternionRotation(double x, double y, double z, double w) {
+  const double big = std::max({std::abs(x), std::abs(y), std::abs(z), std::abs(w)});
+  x /= big, y /= big, z /= big, w /= big;
   const double len = std::sqrt(x * x + y * y + z * z + w * w);
   x /= len, y /= len, z /= len, w /= len;
   Mat4 m;

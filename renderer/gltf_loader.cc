@@ -98,7 +98,6 @@ Mat4 Translation(const std::vector<double>& t) {
   return m;
 }
 
-
 Mat4 Scale(const std::vector<double>& s) {
   Mat4 m;
   m(0, 0) = float(s[0]);
@@ -414,7 +413,7 @@ class GltfReader {
     if (!node.translation.empty()) m = m * Translation(node.translation);
     if (!node.rotation.empty()) {
       const auto& q = node.rotation;
-      if (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] == 0)
+      if (std::all_of(q.begin(), q.end(), [](double c) { return c == 0; }))
         return Error(name + ".rotation", "is a zero quaternion");
       m = m * QuaternionRotation(q[0], q[1], q[2], q[3]);
     }

@@ -398,6 +398,29 @@ TEST_F(GltfTest, RotationQuaternionIsApplied) {
   ExpectNear(mesh->positions[2], {-1, 0, 0});  // y -> -x
 }
 
+// glTF asks for unit quaternions; the loader normalizes any finite nonzero one, at any scale,
+// without its squares overflowing to infinity or underflowing to zero.
+TEST_F(GltfTest, RotationQuaternionOfAnyScaleIsNormalized) {
+  for (const char* s : {"1e-200", "1e-30", "3", "1e30", "1e200", "1.5e308"}) {
+    GltfWriter w = Tetrahedron();
+    w.nodes = {absl::StrCat(R"({"mesh":0,"rotation":[0,0,)", s, ",", s, "]}")};
+    const absl::StatusOr<Mesh> mesh = LoadJson(w);
+    ASSERT_TRUE(mesh.ok()) << s << ": " << mesh.status();
+    ExpectNear(mesh->positions[1], {0, 1, 0});   // x -> y
+    ExpectNear(mesh->positions[2], {-1, 0, 0});  // y -> -x
+  }
+}
+
+TEST_F(GltfTest, ZeroQuaternionIsRefused) {
+  for (const char* q : {"[0,0,0,0]", "[0,-0,0,0]"}) {
+    GltfWriter w = Tetrahedron();
+    w.nodes = {absl::StrCat(R"({"mesh":0,"rotation":)", q, "}")};
+    const absl::StatusOr<Mesh> mesh = LoadJson(w);
+    ASSERT_FALSE(mesh.ok()) << q;
+    EXPECT_THAT(std::string(mesh.status().message()), HasSubstr("nodes[0].rotation: is a zero quaternion")) << q;
+  }
+}
+
 TEST_F(GltfTest, MirroringTransformKeepsOutwardWinding) {
   GltfWriter w = Tetrahedron();
   w.nodes = {R"({"mesh":0,"scale":[-1,1,1]})"};
