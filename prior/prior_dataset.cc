@@ -166,7 +166,7 @@ float PatternValue(Pattern pattern, const PartFrame& part, Vec3 p, Vec3 phase) {
     case Pattern::kDotted: {
       const Vec3 q{Frac(d.x / kDotSpacing + phase.x) - 0.5f, Frac(d.y / kDotSpacing + phase.y) - 0.5f,
                    Frac(d.z / kDotSpacing + phase.z) - 0.5f};
-      return Length(q) * kDotSpacing < kDotRadius ? 1.f : 0.f;
+      return Length(q) * kDotSpacing < kDotRadius ? 0.f : 1.f;  // white dots on the colour
     }
     case Pattern::kCheckered: {
       const int64_t k = int64_t(std::floor(d.x / kCheckerCell + 2 * phase.x)) +

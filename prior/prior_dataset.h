@@ -37,11 +37,13 @@ Vec3 StyleColourRgb(const std::string& name);
 inline constexpr Vec3 kPatternSecondColour{1.f, 1.f, 1.f};
 
 /// Pattern geometry in the normalized mesh frame (NormalizeMesh defaults). Stripes have period
-/// 0.12 across the part's principal axis, dots sit on a 0.12 lattice with radius 0.04, checker
-/// cells are 0.07: 4 to 6 pixels a period in a 64-pixel render, about one in a 16-pixel one, so
+/// 0.12 across the part's principal axis; "dotted" is white dots of radius 0.05 on a 0.12
+/// lattice over the colour (as a red polka-dot dress is red: the named colour is 70% of the
+/// part, so an edit that misses the dots still paints the colour asked for); checker cells are
+/// 0.07. That is 4 to 6 pixels a period in a 64-pixel render, about one in a 16-pixel one, so
 /// only the super-resolution stage can see them.
 inline constexpr float kStripePeriod = 0.12f;
-inline constexpr float kDotSpacing = 0.12f, kDotRadius = 0.04f;
+inline constexpr float kDotSpacing = 0.12f, kDotRadius = 0.05f;
 inline constexpr float kCheckerCell = 0.07f;
 
 struct PaintSpec {

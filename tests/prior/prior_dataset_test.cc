@@ -79,19 +79,20 @@ TEST(PriorPatterns, StripesHaveTheirPeriodAlongTheAxis) {
             PatternValue(Pattern::kStriped, part, {0, 0, 0.03f}, {0.5f, 0, 0}));
 }
 
-TEST(PriorPatterns, DotsCoverTheirAreaAndCheckerHalf) {
+TEST(PriorPatterns, DottedIsSevenTenthsColourAndCheckerHalf) {
   PartFrame part;
   Rng rng(5);
   double dots = 0, checker = 0;
   const int n = 200000;
+  const double h = 8 * kDotSpacing;  // whole lattice cells, so the fraction is exact in expectation
   for (int i = 0; i < n; ++i) {
-    const Vec3 p{float(rng.Uniform(-1, 1)), float(rng.Uniform(-1, 1)), float(rng.Uniform(-1, 1))};
+    const Vec3 p{float(rng.Uniform(-h, h)), float(rng.Uniform(-h, h)), float(rng.Uniform(-h, h))};
     dots += PatternValue(Pattern::kDotted, part, p);
     checker += PatternValue(Pattern::kCheckered, part, p);
   }
-  // Sphere volume fraction 4/3 pi r^3 / spacing^3 in 3D.
-  const double expected = 4.0 / 3.0 * M_PI * std::pow(kDotRadius / kDotSpacing, 3);
-  EXPECT_NEAR(dots / n, expected, 0.01);
+  // The colour is all but the white spheres: 1 - 4/3 pi r^3 / spacing^3 of the volume (0.70).
+  const double expected = 1 - 4.0 / 3.0 * M_PI * std::pow(kDotRadius / kDotSpacing, 3);
+  EXPECT_NEAR(dots / n, expected, 0.005);
   EXPECT_NEAR(checker / n, 0.5, 0.01);
   EXPECT_EQ(PatternValue(Pattern::kSolid, part, {0.1f, 0.2f, 0.3f}), 1.f);
 }
