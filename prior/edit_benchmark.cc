@@ -92,6 +92,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
     return absl::InternalError("field function returned the wrong number of samples");
   EditScores s;
   double inter = 0, uni = 0, inter_seen = 0, uni_seen = 0, inter_all = 0, uni_all = 0, outside_w = 0, leak = 0;
+  double predicted_w = 0;
   const Vec3 c = StyleColourRgb(colour), white = kPatternSecondColour;
   Vec3 fg_sum{0, 0, 0}, all_sum{0, 0, 0};
   double fg_w = 0, part_w = 0;
@@ -107,6 +108,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
     if (!outer[i]) continue;
     const double w = weight[i];
     if (pred && inside[i]) inter += w, inter_seen += seen[i] * w;
+    if (pred) predicted_w += w;
     if (pred || inside[i]) uni += w, uni_seen += seen[i] * w;
     const Vec3 tex = v.texture[i];
     if (!inside[i]) {
@@ -128,7 +130,9 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   s.iou = uni > 0 ? inter / uni : 0;
   s.iou_seen = uni_seen > 0 ? inter_seen / uni_seen : 0;
   s.iou_all_faces = uni_all > 0 ? inter_all / uni_all : 0;
+  s.precision = predicted_w > 0 ? inter / predicted_w : 0;
   s.leakage = outside_w > 0 ? leak / outside_w : 0;
+  s.recall = part_w > 0 ? inter / part_w : 0;
   const Vec3 painted = fg_w > 0 ? fg_sum / float(fg_w) : all_sum / float(std::max(part_w, 1e-12));
   s.colour_error = Length(painted - c);
   if (pattern != Pattern::kSolid) {
@@ -234,6 +238,8 @@ constexpr Metric kMetrics[] = {{"IoU", "iou", &EditScores::iou, false, 3},
                                {"pattern score", "pattern_score", &EditScores::pattern_score, true, 3},
                                {"pattern (seen)", "pattern_seen", &EditScores::pattern_seen, true, 3},
                                {"pattern (any pose)", "pattern_any_pose", &EditScores::pattern_any_pose, true, 3},
+                               {"precision", "precision", &EditScores::precision, false, 3},
+                               {"recall", "recall", &EditScores::recall, false, 3},
                                {"seconds", "seconds", &EditScores::seconds, false, 0}};
 
 struct Moments {

@@ -105,6 +105,8 @@ TEST(BenchScores, TheGroundTruthScoresPerfectly) {
                                 BenchTask{"d", 1000004, "head", "blue checkered"}}) {
     const EditScores s = ScoreFields(mesh, task, TruthFields(mesh, task, {})).value();
     EXPECT_DOUBLE_EQ(s.iou, 1) << task.name;
+    EXPECT_DOUBLE_EQ(s.precision, 1) << task.name;
+    EXPECT_DOUBLE_EQ(s.recall, 1) << task.name;
     EXPECT_NEAR(s.colour_error, 0, 1e-5) << task.name;
     EXPECT_DOUBLE_EQ(s.leakage, 0) << task.name;
     if (task.style.find(' ') != std::string::npos)
@@ -145,12 +147,29 @@ TEST(BenchScores, WrongLocalizationLosesIouAndLeaks) {
   inverted.outside_texture = {0.9f, 0.1f, 0.1f};
   const EditScores s = ScoreFields(mesh, task, TruthFields(mesh, task, inverted)).value();
   EXPECT_EQ(s.iou, 0);
+  EXPECT_EQ(s.precision, 0);
+  EXPECT_EQ(s.recall, 0);
   EXPECT_NEAR(s.leakage, std::sqrt(0.19 * 0.19 + 0.61 * 0.61 + 0.61 * 0.61), 1e-3);
   Truth everywhere;
   everywhere.p_outside = 1;
   const EditScores e = ScoreFields(mesh, task, TruthFields(mesh, task, everywhere)).value();
   EXPECT_GT(e.iou, 0);
   EXPECT_LT(e.iou, 0.1) << "the tail is a small part of the creature";
+  EXPECT_DOUBLE_EQ(e.recall, 1) << "all of the part is localized";
+  EXPECT_NEAR(e.precision, e.iou, 1e-12) << "the localized area is the union: the spill is all of the miss";
+  // Only the front half of the tail: nothing spills, half is missed.
+  const PartFrame tail = FindPart(mesh, "tail").value();
+  const FieldFunction front = [&](const std::vector<Vec3>& points, const std::vector<int>& faces) {
+    EditModel::FieldSamples f = TruthFields(mesh, task, {})(points, faces);
+    for (size_t i = 0; i < points.size(); ++i)
+      if (Dot(points[i] - tail.centre, tail.axis) < 0) f.p[i] = 0;
+    return f;
+  };
+  const EditScores h = ScoreFields(mesh, task, front).value();
+  EXPECT_DOUBLE_EQ(h.precision, 1);
+  EXPECT_GT(h.recall, 0.2);
+  EXPECT_LT(h.recall, 0.8);
+  EXPECT_NEAR(h.recall, h.iou, 1e-12) << "nothing outside the part: the union is the part";
   Truth half;
   half.p_inside = 0.5f;  // not above the threshold
   EXPECT_EQ(ScoreFields(mesh, task, TruthFields(mesh, task, half)).value().iou, 0);
@@ -278,7 +297,7 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
   ASSERT_EQ(rows.size(), 1u + 4 + 2 * 2) << "header, 2 tasks x 2 methods, a mean and an sd per method";
   EXPECT_THAT(rows[0], ::testing::ElementsAre("task", "method", "seed", "iou", "iou_seen", "iou_all_faces",
                                               "colour_error", "leakage", "pattern_score", "pattern_seen",
-                                              "pattern_any_pose", "seconds",
+                                              "pattern_any_pose", "precision", "recall", "seconds",
                                               "error"));
   for (size_t i = 1; i <= 4; ++i) {
     EXPECT_EQ(rows[i][2], "0") << "the seed";
