@@ -131,8 +131,8 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   s.iou_seen = uni_seen > 0 ? inter_seen / uni_seen : 0;
   s.iou_all_faces = uni_all > 0 ? inter_all / uni_all : 0;
   s.precision = predicted_w > 0 ? inter / predicted_w : 0;
-  s.leakage = outside_w > 0 ? leak / outside_w : 0;
   s.recall = part_w > 0 ? inter / part_w : 0;
+  s.leakage = outside_w > 0 ? leak / outside_w : 0;
   const Vec3 painted = fg_w > 0 ? fg_sum / float(fg_w) : all_sum / float(std::max(part_w, 1e-12));
   s.colour_error = Length(painted - c);
   if (pattern != Pattern::kSolid) {

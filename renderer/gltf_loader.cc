@@ -115,11 +115,17 @@ float Det3(const Mat4& m) {
 // Inverse transpose of the upper 3x3 up to a positive factor: the cofactor matrix, with the
 // determinant's sign so that mirrored normals still point outwards.
 Mat4 NormalMatrix(const Mat4& m) {
+  // Normals are renormalized, so the cofactors' scale is free: taken from the 3x3 scaled to its
+  // largest entry, so a finite transform's products neither overflow nor vanish in float.
+  float big = 0;
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) big = std::max(big, std::abs(m(r, k)));
+  const float inv = big > 0 ? 1 / big : 1;
   Mat4 c;
   for (int r = 0; r < 3; ++r)
     for (int k = 0; k < 3; ++k) {
       const int r1 = (r + 1) % 3, r2 = (r + 2) % 3, k1 = (k + 1) % 3, k2 = (k + 2) % 3;
-      c(r, k) = m(r1, k1) * m(r2, k2) - m(r1, k2) * m(r2, k1);
+      c(r, k) = (m(r1, k1) * inv) * (m(r2, k2) * inv) - (m(r1, k2) * inv) * (m(r2, k1) * inv);
     }
   if (Det3(m) < 0)
     for (int r = 0; r < 3; ++r)
@@ -380,6 +386,11 @@ class GltfReader {
       const tinygltf::Node& node = model_.nodes[item.node];
       ASSIGN_OR_RETURN(const Mat4 local, LocalMatrix(item.node));
       const Mat4 world = item.parent * local;
+      // Finite doubles can leave float range in the product (or in the cast of a large entry).
+      if (!std::all_of(world.m.begin(), world.m.end(), [](float x) { return std::isfinite(x); }))
+        return Error(absl::StrCat("nodes[", item.node, "]"),
+                     "its world transform (its own and its ancestors' translation, rotation, scale "
+                     "or matrix) overflows single precision");
       if (node.mesh >= 0 || node.mesh < -1) RETURN_IF_ERROR(AddMesh(item.node, world));
       for (size_t c = node.children.size(); c-- > 0;)
         stack.push_back(
@@ -612,8 +623,13 @@ class GltfReader {
     const bool mirrored = Det3(world) < 0;
     const Mat4 normal_matrix = NormalMatrix(world);
     std::vector<int> pos_id(data.positions.size()), nrm_id, uv_id;
-    for (size_t i = 0; i < data.positions.size(); ++i)
-      pos_id[i] = positions_.Add(world.TransformPoint(data.positions[i]), &mesh_.positions);
+    for (size_t i = 0; i < data.positions.size(); ++i) {
+      const Vec3 p = world.TransformPoint(data.positions[i]);
+      if (!IsFinite(p))
+        return Error(field + ".attributes.POSITION",
+                     absl::StrCat("vertex ", i, " overflows single precision under its node's transform"));
+      pos_id[i] = positions_.Add(p, &mesh_.positions);
+    }
     for (const Vec3& n : data.normals)
       nrm_id.push_back(normals_.Add(Normalize(normal_matrix.TransformDir(n)), &mesh_.normals));
     for (const Vec2& uv : data.uvs) uv_id.push_back(uvs_.Add({uv.x, uv.y, 0}, &uv3_));

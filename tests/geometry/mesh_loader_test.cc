@@ -421,6 +421,42 @@ TEST_F(GltfTest, ZeroQuaternionIsRefused) {
   }
 }
 
+// Finite transforms whose float world matrix or vertices overflow are refused naming the node
+// (or the primitive), not reported later as degenerate triangles or non-finite positions.
+TEST_F(GltfTest, TransformsThatOverflowFloatNameTheNode) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{R"({"mesh":0,"scale":[1e300,1,1]})"}, "nodes[0]: its world transform"},
+      {{R"({"mesh":0,"translation":[1e39,0,0]})"}, "nodes[0]: its world transform"},
+      {{R"({"mesh":0,"matrix":[1,0,0,0,0,1,0,0,0,0,-1e300,0,0,0,0,1]})"}, "nodes[0]: its world transform"},
+      // Each scale fits a float; their product does not.
+      {{R"({"children":[1],"scale":[1e20,1,1]})", R"({"mesh":0,"scale":[1e20,1,1]})"}, "nodes[1]: its world transform"},
+      // The matrix fits; a vertex under it does not.
+      {{R"({"mesh":0,"translation":[3e38,0,0],"scale":[3e38,1,1]})"},
+       "meshes[0].primitives[0].attributes.POSITION: vertex 1 overflows single precision"},
+  };
+  for (const auto& [nodes, message] : cases) {
+    GltfWriter w = Tetrahedron();
+    w.nodes = nodes;
+    const absl::StatusOr<Mesh> mesh = LoadJson(w);
+    ASSERT_FALSE(mesh.ok()) << nodes[0];
+    EXPECT_THAT(std::string(mesh.status().message()), HasSubstr(message)) << nodes[0];
+  }
+}
+
+// The normal matrix is taken at unit scale, so large and small uniform scales keep file normals.
+TEST_F(GltfTest, NormalsSurviveExtremeScales) {
+  for (const char* s : {"1e-15", "1e20", "1e30"}) {
+    GltfWriter w = Tetrahedron();
+    w.AddVec3({{1, 0, 0}, {1, 0, 0}, {1, 0, 0}, {1, 0, 0}});  // accessor 2
+    w.meshes = {R"({"primitives":[{"attributes":{"POSITION":0,"NORMAL":2},"indices":1}]})"};
+    w.nodes = {absl::StrCat(R"({"mesh":0,"scale":[)", s, ",", s, ",", s, "]}")};
+    const absl::StatusOr<Mesh> mesh = LoadJson(w);
+    ASSERT_TRUE(mesh.ok()) << s << ": " << mesh.status();
+    ASSERT_EQ(mesh->normals.size(), 1u) << s;
+    ExpectNear(mesh->normals[0], {1, 0, 0});
+  }
+}
+
 TEST_F(GltfTest, MirroringTransformKeepsOutwardWinding) {
   GltfWriter w = Tetrahedron();
   w.nodes = {R"({"mesh":0,"scale":[-1,1,1]})"};
