@@ -401,6 +401,10 @@ absl::Status ApplyPreset(const std::string& name, EditConfig& c) {
     // point with 16 times the weight of the 16^2 stage-1 one, and this small stage 2 is the noisier
     // of the two. Chosen on validation tasks apart from bench-edits (docs/benchmark.md).
     c.lambdas = {{1.0, 1.0}, {0.0, 0.2}};
+    // The authors' anneal_t (t <= 500 from half the run on): with the v5 prior the masks stop
+    // spilling off the body (validation, two seeds, docs/tiny-prior.md).
+    c.distillation.anneal_after = 0.5;
+    c.distillation.anneal_t_max = 500;
     c.steps = 400;
     c.checkpoint_every = 100;
     c.export_resolution = 256;

@@ -359,6 +359,21 @@ TEST(ApplyPresetTest, FastIsSmallerEverywhereAndValid) {
   EXPECT_DOUBLE_EQ(fast.lambdas[1].end, paper.lambdas[1].end);
 }
 
+// Chosen on the validation tasks for the v5 prior: the authors' anneal_t from half the run on.
+TEST(ApplyPresetTest, TinyAnnealsTheUpperTimestepFromHalfTheRun) {
+  EditConfig tiny;
+  ASSERT_TRUE(ApplyPreset("tiny", tiny).ok());
+  EXPECT_TRUE(ValidateEditConfig(tiny).ok()) << ValidateEditConfig(tiny);
+  const int half = tiny.steps / 2;
+  EXPECT_EQ(tiny.distillation.At(half - 1, tiny.steps).t_max, EditConfig().distillation.t_max);
+  EXPECT_EQ(tiny.distillation.At(half, tiny.steps).t_max, 500);
+  EXPECT_EQ(tiny.distillation.At(tiny.steps - 1, tiny.steps).t_min, EditConfig().distillation.t_min);
+  // The fast preset (no learned prior of its own) keeps the authors' default: never.
+  EditConfig fast;
+  ASSERT_TRUE(ApplyPreset("fast", fast).ok());
+  EXPECT_EQ(fast.distillation.At(fast.steps - 1, fast.steps).t_max, EditConfig().distillation.t_max);
+}
+
 TEST(ApplyPresetTest, RejectsUnknownNamesListingTheChoices) {
   EditConfig config;
   const absl::Status st = ApplyPreset("turbo", config);
