@@ -106,30 +106,30 @@ Mat4 Scale(const std::vector<double>& s) {
   return m;
 }
 
-float Det3(const Mat4& m) {
-  return m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) -
-         m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0)) +
-         m(0, 2) * (m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0));
+// In double: a float matrix's products never overflow or underflow there, so the sign (what
+// mirroring is told by) survives scales whose cube leaves float range.
+double Det3(const Mat4& m) {
+  auto e = [&m](int r, int k) { return double(m(r, k)); };
+  return e(0, 0) * (e(1, 1) * e(2, 2) - e(1, 2) * e(2, 1)) - e(0, 1) * (e(1, 0) * e(2, 2) - e(1, 2) * e(2, 0)) +
+         e(0, 2) * (e(1, 0) * e(2, 1) - e(1, 1) * e(2, 0));
 }
 
 // Inverse transpose of the upper 3x3 up to a positive factor: the cofactor matrix, with the
-// determinant's sign so that mirrored normals still point outwards.
+// determinant's sign so that mirrored normals still point outwards. Normals are renormalized,
+// so the factor is free: the cofactors are taken in double and divided by the largest, so any
+// finite transform gives float entries of at most 1.
 Mat4 NormalMatrix(const Mat4& m) {
-  // Normals are renormalized, so the cofactors' scale is free: taken from the 3x3 scaled to its
-  // largest entry, so a finite transform's products neither overflow nor vanish in float.
-  float big = 0;
-  for (int r = 0; r < 3; ++r)
-    for (int k = 0; k < 3; ++k) big = std::max(big, std::abs(m(r, k)));
-  const float inv = big > 0 ? 1 / big : 1;
-  Mat4 c;
+  double cof[3][3], big = 0;
   for (int r = 0; r < 3; ++r)
     for (int k = 0; k < 3; ++k) {
       const int r1 = (r + 1) % 3, r2 = (r + 2) % 3, k1 = (k + 1) % 3, k2 = (k + 2) % 3;
-      c(r, k) = (m(r1, k1) * inv) * (m(r2, k2) * inv) - (m(r1, k2) * inv) * (m(r2, k1) * inv);
+      cof[r][k] = double(m(r1, k1)) * m(r2, k2) - double(m(r1, k2)) * m(r2, k1);
+      big = std::max(big, std::abs(cof[r][k]));
     }
-  if (Det3(m) < 0)
-    for (int r = 0; r < 3; ++r)
-      for (int k = 0; k < 3; ++k) c(r, k) = -c(r, k);
+  const double f = (big > 0 ? 1 / big : 1) * (Det3(m) < 0 ? -1 : 1);
+  Mat4 c;
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) c(r, k) = float(cof[r][k] * f);
   return c;
 }
 

@@ -5,6 +5,7 @@
 #include <functional>
 #include <limits>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -454,6 +455,28 @@ TEST_F(GltfTest, NormalsSurviveExtremeScales) {
     ASSERT_TRUE(mesh.ok()) << s << ": " << mesh.status();
     ASSERT_EQ(mesh->normals.size(), 1u) << s;
     ExpectNear(mesh->normals[0], {1, 0, 0});
+  }
+}
+
+// Mirroring is told by the determinant's sign, which must survive scales whose cube leaves float
+// range (1e-16: it underflows to 0; 1e13 under a rotation: inf - inf).
+TEST_F(GltfTest, MirroringIsSeenAtExtremeScales) {
+  const float c = std::sqrt(0.5f);
+  const std::vector<std::tuple<std::string, float, Vec3>> cases = {
+      {R"({"mesh":0,"scale":[-1e-16,1e-16,1e-16]})", 1e-16f, {-1, 0, 0}},
+      {R"({"mesh":0,"rotation":[0,0,0.38268343,0.92387953],"scale":[-1e13,1e13,1e13]})", 1e13f, {-c, -c, 0}},
+  };
+  for (const auto& [node, scale, normal] : cases) {
+    GltfWriter w = Tetrahedron();
+    w.AddVec3({{1, 0, 0}, {1, 0, 0}, {1, 0, 0}, {1, 0, 0}});  // accessor 2
+    w.meshes = {R"({"primitives":[{"attributes":{"POSITION":0,"NORMAL":2},"indices":1}]})"};
+    w.nodes = {node};
+    absl::StatusOr<Mesh> mesh = LoadJson(w);
+    ASSERT_TRUE(mesh.ok()) << node << ": " << mesh.status();
+    ASSERT_EQ(mesh->normals.size(), 1u) << node;
+    ExpectNear(mesh->normals[0], normal);
+    for (Vec3& p : mesh->positions) p = p * (1 / scale);
+    EXPECT_NEAR(SignedVolume(*mesh), 1.0 / 6, 1e-4) << node << ": the winding is flipped with the mirror";
   }
 }
 
