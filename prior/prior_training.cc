@@ -124,15 +124,26 @@ absl::Status TrainStage(Shared& sh, int stage) {
     net = TinyStageNet(prior, stage);
     ema = TinyStageNet(prior, stage);
   }
+  const std::string ckpt = CheckpointPath(o, stage);
+  const int total = o.steps[stage - 1], batch = o.batch[stage - 1];
+  if (!fs::exists(ckpt) && !o.init_from.empty()) {
+    const std::string from = (fs::path(o.init_from) / absl::StrCat("stage", stage, ".pt")).string();
+    ASSIGN_OR_RETURN(const std::vector<std::string> fresh, LoadMatchingWeights(net, from));
+    if (total == 0 && !fresh.empty())
+      return absl::InvalidArgumentError(absl::StrCat("stage ", stage, " has 0 steps, but ", from, " lacks ",
+                                                     fresh.size(), " of its tensors (", fresh.front(), ", ...)"));
+    if (!o.quiet)
+      std::fprintf(stderr, "stage %d: warm start from %s (%zu new tensors%s%s)\n", stage, from.c_str(), fresh.size(),
+                   fresh.empty() ? "" : ", e.g. ", fresh.empty() ? "" : fresh.front().c_str());
+  }
   CopyInto(ema, net);
   for (auto& p : ema->parameters()) p.set_requires_grad(false);
+  if (total == 0) return SaveStageWeights(ema, (fs::path(o.out) / absl::StrCat("stage", stage, ".pt")).string());
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(o.learning_rate).weight_decay(0));
   int step = 0;
-  const std::string ckpt = CheckpointPath(o, stage);
   if (fs::exists(ckpt)) {
     ASSIGN_OR_RETURN(step, LoadTrainState(ckpt, net, ema, opt));
   }
-  const int total = o.steps[stage - 1], batch = o.batch[stage - 1];
   const int64_t N = sh.images[0].size(0);
   const int T = prior.num_timesteps;
   const torch::Tensor& x_all = sh.images[stage - 1];
@@ -213,9 +224,11 @@ absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOp
   if (data.pixels->size() != size_t(N * R * R * 3))
     return absl::InvalidArgumentError(absl::StrCat("training data: ", data.pixels->size(), " bytes for ", N,
                                                    " images of ", R, "x", R, "x3"));
-  if (o.steps.size() != 2 || o.batch.size() != 2 || o.steps[0] < 1 || o.steps[1] < 1 || o.batch[0] < 1 ||
+  if (o.steps.size() != 2 || o.batch.size() != 2 || o.steps[0] < 0 || o.steps[1] < 0 || o.batch[0] < 1 ||
       o.batch[1] < 1)
-    return absl::InvalidArgumentError("steps and batch: one positive number per stage");
+    return absl::InvalidArgumentError("steps and batch: one number per stage (steps >= 0, batch >= 1)");
+  if ((o.steps[0] == 0 || o.steps[1] == 0) && o.init_from.empty())
+    return absl::InvalidArgumentError("a stage of 0 steps keeps its warm-start weights: give init_from");
   if (o.checkpoint_every < 1) return absl::InvalidArgumentError("checkpoint_every must be >= 1");
   RETURN_IF_ERROR(EnsureWritableDir((fs::path(o.out) / "checkpoint").string()));
 
@@ -227,6 +240,12 @@ absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOp
     if (saved.vocabulary != prior.vocabulary)
       return absl::FailedPreconditionError(absl::StrCat(ckpt_dir, ": checkpoint has another vocabulary; the data differ"));
     prior = saved;
+  } else if (!o.init_from.empty()) {
+    ASSIGN_OR_RETURN(const TinyPriorConfig init, ReadTinyPriorConfig(o.init_from));
+    if (init.vocabulary != prior.vocabulary || init.max_tokens != prior.max_tokens)
+      return absl::FailedPreconditionError(absl::StrCat(o.init_from, ": another vocabulary than these data's; cannot warm-start from it"));
+    // The record says what the warm start's weights came from.
+    prior.command = absl::StrCat(init.command.empty() ? o.init_from : init.command, "; warm-started from those weights as: ", o.command);
   }
   if (prior.stages[1].resolution != R)
     return absl::InvalidArgumentError(absl::StrCat("training data are ", R, "x", R, "; stage 2 is ",

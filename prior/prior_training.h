@@ -15,8 +15,12 @@ namespace pb {
 struct PriorTrainingOptions {
   std::string out;                 // folder: prior.json, stage*.pt, checkpoint/, samples.png, log.csv
   std::string architecture = "v1";  // DefaultTinyPriorConfig's; a resume keeps the checkpoint's
+  /// Warm start (a first run only): a prior folder whose stage*.pt weights initialize the same-named
+  /// tensors (LoadMatchingWeights); the architecture may add blocks to the folder's. A stage of 0
+  /// steps is then not trained: its weights are the folder's, which must be all of it.
+  std::string init_from;
   uint64_t seed = 0;
-  std::vector<int> steps{6000, 7000};  // per stage
+  std::vector<int> steps{6000, 7000};  // per stage (0: keep init_from's)
   std::vector<int> batch{64, 32};
   double learning_rate = 1e-3;
   int warmup = 200;
@@ -38,7 +42,7 @@ struct PriorTrainingData {
   std::vector<std::string> held_out_captions;
 };
 
-/// Trains both stages from scratch (or resumes from out/checkpoint), writes the EMA weights and
+/// Trains both stages from scratch or from init_from (or resumes from out/checkpoint), writes the EMA weights and
 /// prior.json. Progress bars and a loss log; stops early (resumable) when `should_stop` says so.
 absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOptions& options,
                             const std::function<bool()>& should_stop = {});

@@ -33,9 +33,9 @@ TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary, cons
   c.vocabulary = {"<pad>", "<unk>"};
   for (std::string& w : vocabulary)
     if (w != "<pad>" && w != "<unk>") c.vocabulary.push_back(std::move(w));
-  if (architecture == "v2") {
+  if (architecture == "v2" || architecture == "v3") {
     c.text_encoder = "tokens";
-    c.stages = {{1, 16, 0, {32, 64, 96}, 1, "v", 8}, {2, 64, 16, {32, 64, 96}, 2, "v", 8}};
+    c.stages = {{1, 16, 0, {32, 64, 96}, 1, "v", 8}, {2, 64, 16, {32, 64, 96}, 2, "v", architecture == "v3" ? 16 : 8}};
   } else {
     c.stages = {{1, 16, 0, {32, 64, 64}, 1, "epsilon"}, {2, 64, 16, {32, 64, 96}, 2, "v"}};
   }

@@ -60,7 +60,8 @@ struct TinyPriorConfig {
 
 /// The default architecture for `vocabulary` (16^2 -> 64^2). "v1": FiLM from the averaged
 /// prompt, stage 1 predicts eps (the first committed weights); "v2": per-token cross-attention
-/// at 8^2 and below, a wider middle in stage 1, v prediction in both stages.
+/// at 8^2 and below, a wider middle in stage 1, v prediction in both stages; "v3": v2 with stage 2
+/// attending at 16^2 as well (v2 plus blocks that start at zero, so v2 weights warm-start it).
 TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary, const std::string& architecture = "v1");
 absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder);
 absl::Status WriteTinyPriorConfig(const TinyPriorConfig& config, const std::string& folder);

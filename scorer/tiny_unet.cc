@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <set>
 #include <sstream>
 
 #include "absl/strings/str_cat.h"
@@ -228,6 +229,63 @@ absl::Status SaveStageWeights(TinyStageNet& net, const std::string& path) {
     return absl::InternalError(absl::StrCat(path, ": ", e.what()));
   }
   return WriteFileAtomic(path, bytes.str());
+}
+
+namespace {
+
+void AllTensorNames(torch::nn::Module& m, const std::string& prefix, std::vector<std::string>& names) {
+  for (const auto& p : m.named_parameters(/*recurse=*/true)) names.push_back(prefix + p.key());
+  for (const auto& b : m.named_buffers(/*recurse=*/true)) names.push_back(prefix + b.key());
+}
+
+absl::Status LoadInto(torch::nn::Module& m, torch::serialize::InputArchive& archive, const std::string& prefix,
+                      const std::string& path, std::vector<std::string>& fresh) {
+  std::set<std::string> known;
+  auto copy = [&](const std::string& key, torch::Tensor& into, bool buffer) -> absl::Status {
+    known.insert(key);
+    torch::Tensor saved;
+    if (!archive.try_read(key, saved, buffer)) {
+      fresh.push_back(prefix + key);
+      return absl::OkStatus();
+    }
+    if (saved.sizes() != into.sizes())
+      return absl::InvalidArgumentError(absl::StrCat(path, ": ", prefix, key, " is ", c10::str(saved.sizes()),
+                                                     " there and ", c10::str(into.sizes()), " here"));
+    into.copy_(saved);
+    return absl::OkStatus();
+  };
+  for (auto& p : m.named_parameters(/*recurse=*/false)) RETURN_IF_ERROR(copy(p.key(), p.value(), false));
+  for (auto& b : m.named_buffers(/*recurse=*/false)) RETURN_IF_ERROR(copy(b.key(), b.value(), true));
+  for (const auto& child : m.named_children()) {
+    known.insert(child.key());
+    torch::serialize::InputArchive sub;
+    if (archive.try_read(child.key(), sub)) {
+      RETURN_IF_ERROR(LoadInto(*child.value(), sub, absl::StrCat(prefix, child.key(), "."), path, fresh));
+    } else {
+      AllTensorNames(*child.value(), absl::StrCat(prefix, child.key(), "."), fresh);
+    }
+  }
+  for (const std::string& key : archive.keys())
+    if (!known.count(key))
+      return absl::InvalidArgumentError(absl::StrCat(path, ": holds ", prefix, key,
+                                                     ", which this architecture does not have (not a warm start of it)"));
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<std::string>> LoadMatchingWeights(TinyStageNet& net, const std::string& path) {
+  if (!std::filesystem::exists(path)) return absl::NotFoundError(absl::StrCat(path, ": no such file"));
+  std::vector<std::string> fresh;
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(path);
+    torch::NoGradGuard no_grad;
+    RETURN_IF_ERROR(LoadInto(*net, archive, "", path, fresh));
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read these weights: ", e.what()));
+  }
+  return fresh;
 }
 
 torch::Tensor AlphasCumprod(const TinyPriorConfig& prior) {

@@ -97,6 +97,12 @@ TORCH_MODULE(TinyStageNet);
 absl::StatusOr<TinyStageNet> LoadTinyStage(const std::string& folder, const TinyPriorConfig& prior, int stage);
 absl::Status SaveStageWeights(TinyStageNet& net, const std::string& path);
 
+/// Warm start: copies every tensor of the weights file `path` (as SaveStageWeights writes) into
+/// the same-named tensor of `net`. The file must be a subset of `net`, shape for shape, so a newer
+/// architecture that only adds blocks (e.g. cross-attention, whose output starts at zero) starts
+/// as the older network. Returns the names of `net`'s tensors the file did not have.
+absl::StatusOr<std::vector<std::string>> LoadMatchingWeights(TinyStageNet& net, const std::string& path);
+
 /// abar_t of the prior's schedule as a tensor [T] (float64).
 torch::Tensor AlphasCumprod(const TinyPriorConfig& prior);
 

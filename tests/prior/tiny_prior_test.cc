@@ -76,6 +76,19 @@ std::vector<torch::Tensor> Weights(const std::string& folder, int stage) {
   return out;
 }
 
+void ExpectSameWeights(const std::string& a, const std::string& b, int stage) {
+  const auto x = Weights(a, stage), y = Weights(b, stage);
+  ASSERT_EQ(x.size(), y.size());
+  for (size_t i = 0; i < x.size(); ++i) EXPECT_TRUE(torch::equal(x[i], y[i])) << "stage " << stage << " tensor " << i;
+}
+
+PriorTrainingOptions MicroV2Options(const std::string& out, std::vector<int> steps) {
+  PriorTrainingOptions o = MicroOptions(out);
+  o.architecture = "v2";
+  o.steps = std::move(steps);
+  return o;
+}
+
 TEST(TinyPriorTokens, MapWordsToIdsPadAndTruncate) {
   TinyPriorConfig c = DefaultTinyPriorConfig({"a", "creature", "gray", "render", "tail", "with", "yellow"});
   c.max_tokens = 6;
@@ -131,11 +144,7 @@ TEST(TinyPriorTraining, WritesTheFolderAndAnInterruptedRunResumesToTheSameWeight
   ASSERT_TRUE(TrainTinyPrior(Training(), again).ok());
   // The record keeps the command that started the run and the one that finished it.
   EXPECT_EQ(ReadTinyPriorConfig(dir.path()).value().command, "train-prior --first; resumed as: train-prior --again");
-  for (int stage : {1, 2}) {
-    const auto a = Weights(straight, stage), b = Weights(dir.path(), stage);
-    ASSERT_EQ(a.size(), b.size());
-    for (size_t i = 0; i < a.size(); ++i) EXPECT_TRUE(torch::equal(a[i], b[i])) << "stage " << stage << " tensor " << i;
-  }
+  for (int stage : {1, 2}) ExpectSameWeights(straight, dir.path(), stage);
   // The weights moved away from the zero-initialized output.
   const auto w = Weights(straight, 1);
   EXPECT_GT(w.back().abs().sum().item<double>(), 0);
@@ -152,7 +161,9 @@ TEST(TinyPriorTraining, RefusesToResumeOnOtherDataAndBadOptions) {
   other.captions = &captions;
   EXPECT_EQ(TrainTinyPrior(other, o).code(), absl::StatusCode::kFailedPrecondition);
   o.steps = {1};
-  EXPECT_THAT(std::string(TrainTinyPrior(Training(), o).message()), HasSubstr("one positive number per stage"));
+  EXPECT_THAT(std::string(TrainTinyPrior(Training(), o).message()), HasSubstr("one number per stage"));
+  o.steps = {0, 1};  // a stage of 0 steps keeps warm-start weights, and there are none
+  EXPECT_THAT(std::string(TrainTinyPrior(Training(), o).message()), HasSubstr("init_from"));
   PriorTrainingData empty;
   EXPECT_FALSE(TrainTinyPrior(empty, MicroOptions(dir.path())).ok());
 }
@@ -199,9 +210,7 @@ TEST(TinyPriorArchitecture, V2AttendsToTokensAndRoundTrips) {
 
 TEST(TinyPriorTraining, V2TrainsAndResumesToTheSameWeights) {
   test_support::ScratchDir straight, stopped;
-  PriorTrainingOptions o = MicroOptions(straight.path());
-  o.architecture = "v2";
-  o.steps = {4, 4};
+  PriorTrainingOptions o = MicroV2Options(straight.path(), {4, 4});
   ASSERT_TRUE(TrainTinyPrior(Training(), o).ok());
   EXPECT_EQ(ReadTinyPriorConfig(straight.path()).value().text_encoder, "tokens");
   o.out = stopped.path();
@@ -209,11 +218,72 @@ TEST(TinyPriorTraining, V2TrainsAndResumesToTheSameWeights) {
   ASSERT_EQ(TrainTinyPrior(Training(), o, [&] { return ++asked > 5; }).code(), absl::StatusCode::kCancelled);
   o.architecture = "v1";  // a resume keeps the checkpoint's architecture
   ASSERT_TRUE(TrainTinyPrior(Training(), o).ok());
-  for (int stage : {1, 2}) {
-    const auto x = Weights(straight.path(), stage), y = Weights(stopped.path(), stage);
-    ASSERT_EQ(x.size(), y.size());
-    for (size_t i = 0; i < x.size(); ++i) EXPECT_TRUE(torch::equal(x[i], y[i])) << "stage " << stage << " tensor " << i;
-  }
+  for (int stage : {1, 2}) ExpectSameWeights(straight.path(), stopped.path(), stage);
+}
+
+// Warm start: v3 is v2 plus stage-2 attention at 16^2, whose output starts at zero, so a v3 net
+// loaded from v2 weights is the v2 net; training then moves only what it trains.
+TEST(TinyPriorTraining, V3WarmStartsFromV2WeightsAsTheSameNetwork) {
+  test_support::ScratchDir v2, v3;
+  ASSERT_TRUE(TrainTinyPrior(Training(), MicroV2Options(v2.path(), {3, 3})).ok());
+  const TinyPriorConfig old_config = ReadTinyPriorConfig(v2.path()).value();
+  TinyPriorConfig new_config = old_config;
+  new_config.stages = DefaultTinyPriorConfig(old_config.vocabulary, "v3").stages;
+  EXPECT_EQ(new_config.stages[1].attention_resolution, 16);
+  EXPECT_EQ(new_config.stages[0].attention_resolution, old_config.stages[0].attention_resolution);
+
+  torch::manual_seed(5);
+  TinyStageNet wide(new_config, 2);
+  const auto fresh = LoadMatchingWeights(wide, (fs::path(v2.path()) / "stage2.pt").string());
+  ASSERT_TRUE(fresh.ok()) << fresh.status();
+  ASSERT_FALSE(fresh->empty());
+  for (const std::string& name : *fresh) EXPECT_THAT(name, HasSubstr("attend")) << name;
+  TinyStageNet narrow = LoadTinyStage(v2.path(), old_config, 2).value();
+  for (const auto& p : narrow->named_parameters())
+    EXPECT_TRUE(torch::equal(p.value(), wide->named_parameters()[p.key()])) << p.key();
+  wide->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor z = torch::randn({2, 3, 64, 64}), low = torch::randn({2, 3, 16, 16});
+  const torch::Tensor t = torch::tensor({100, 700}, torch::kInt64), s = torch::tensor({20, 300}, torch::kInt64);
+  const torch::Tensor tokens = torch::stack({torch::tensor(TokenizePrompt(old_config, "a 3d render of a gray creature with red tail")),
+                                             torch::tensor(TokenizePrompt(old_config, ""))});
+  EXPECT_TRUE(torch::allclose(wide(z, t, tokens, low, s), narrow(z, t, tokens, low, s), 1e-5, 1e-6));
+
+  // A file that is not a subset of the net is named, not half-loaded: v3 weights into v2.
+  TinyStageNet v3_net(new_config, 2);
+  ASSERT_TRUE(SaveStageWeights(v3_net, (fs::path(v3.path()) / "wide.pt").string()).ok());
+  TinyStageNet v2_net(old_config, 2);
+  const auto refused = LoadMatchingWeights(v2_net, (fs::path(v3.path()) / "wide.pt").string());
+  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("attend"));
+  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("does not have"));
+
+  // train-prior --init: stage 1 kept (0 steps), stage 2 trained from the v2 weights.
+  PriorTrainingOptions w = MicroOptions(v3.path());
+  w.architecture = "v3";
+  w.init_from = v2.path();
+  w.steps = {0, 2};
+  w.command = "train-prior --init";
+  ASSERT_TRUE(TrainTinyPrior(Training(), w).ok());
+  const TinyPriorConfig written = ReadTinyPriorConfig(v3.path()).value();
+  EXPECT_EQ(written.stages[1].attention_resolution, 16);
+  EXPECT_THAT(written.command, HasSubstr("warm-started from those weights as: train-prior --init"));
+  ExpectSameWeights(v2.path(), v3.path(), 1);
+  TinyStageNet trained = LoadTinyStage(v3.path(), written, 2).value();
+  double moved = 0;
+  for (const auto& p : trained->named_parameters())
+    if (p.key().find("attend") == std::string::npos) {
+      torch::Tensor before;
+      for (const auto& q : narrow->named_parameters())
+        if (q.key() == p.key()) before = q.value();
+      ASSERT_TRUE(before.defined()) << p.key();
+      moved += (p.value() - before).abs().sum().item<double>();
+    }
+  EXPECT_GT(moved, 0);
+  // A stage of 0 steps must be all of the init's: v2's stage 2 lacks v3's attention.
+  test_support::ScratchDir bad;
+  w.out = bad.path();
+  w.steps = {1, 0};
+  EXPECT_THAT(std::string(TrainTinyPrior(Training(), w).message()), HasSubstr("has 0 steps"));
 }
 
 StageConfig TinyConfig(int stage, const std::string& folder) {

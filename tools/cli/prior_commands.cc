@@ -83,11 +83,12 @@ int TrainPriorCommand(int argc, char** argv) {
             "Writes OUT/prior.json, stage1.pt, stage2.pt, log.csv and samples.png.");
   args.Value("out", "DIR", "output folder (the weights folder of scorer type tiny)")
       .Value("seed", "S", "seed of the data, the initial weights and every draw", "0")
-      .Value("arch", "NAME", "architecture: v1 (FiLM from the averaged prompt) or v2 (per-token cross-attention, v in both stages)", "v1")
+      .Value("arch", "NAME", "architecture: v1 (FiLM from the averaged prompt), v2 (per-token cross-attention, v in both stages) or v3 (v2, stage 2 attending at 16x16 too)", "v1")
+      .Value("init", "DIR", "warm start (first run only): a prior folder whose weights initialize the same-named ones")
       .Value("examples", "N", "training renders", "40000")
       .Value("mesh-seeds", "N", "creatures: builtin:creature seeds [0, N)", "400")
-      .Value("steps1", "N", "base-stage optimizer steps", "6000")
-      .Value("steps2", "N", "super-resolution-stage optimizer steps", "7000")
+      .Value("steps1", "N", "base-stage optimizer steps (0 with --init: keep its stage 1)", "6000")
+      .Value("steps2", "N", "super-resolution-stage optimizer steps (0 with --init: keep its stage 2)", "7000")
       .Value("batch1", "N", "base-stage batch", "64")
       .Value("batch2", "N", "super-resolution-stage batch", "32")
       .Value("lr", "X", "peak learning rate (AdamW, warmup then cosine)", "0.001")
@@ -106,12 +107,13 @@ int TrainPriorCommand(int argc, char** argv) {
   PriorTrainingOptions options;
   options.out = args.Get("out");
   options.architecture = args.Get("arch");
-  if (options.architecture != "v1" && options.architecture != "v2")
-    return Fail(2, absl::InvalidArgumentError(absl::StrCat("--arch: \"", options.architecture, "\" is not v1 or v2")), "train-prior");
+  if (options.architecture != "v1" && options.architecture != "v2" && options.architecture != "v3")
+    return Fail(2, absl::InvalidArgumentError(absl::StrCat("--arch: \"", options.architecture, "\" is not v1, v2 or v3")), "train-prior");
+  options.init_from = args.Get("init");
   auto seed = args.GetInt("seed", 0, 1 << 30);
   auto examples = args.GetInt("examples", 16, 1 << 22);
   auto mesh_seeds = args.GetInt("mesh-seeds", 1, 100000);
-  auto steps1 = args.GetInt("steps1", 1, 1 << 24), steps2 = args.GetInt("steps2", 1, 1 << 24);
+  auto steps1 = args.GetInt("steps1", 0, 1 << 24), steps2 = args.GetInt("steps2", 0, 1 << 24);
   auto batch1 = args.GetInt("batch1", 1, 4096), batch2 = args.GetInt("batch2", 1, 4096);
   auto every = args.GetInt("checkpoint-every", 1, 1 << 24);
   auto threads = args.GetInt("threads-per-stage", 1, 256);
