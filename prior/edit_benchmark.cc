@@ -184,7 +184,7 @@ EditConfig TaskEditConfig(const EditConfig& base, const BenchTask& task) {
   return config;
 }
 
-absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, const BenchTask& task) {
+absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, const BenchTask& task, int phases) {
   config.scorer = kOraclePrior;
   config.stage_types.clear();
   config.stage_params.clear();
@@ -207,6 +207,7 @@ absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, cons
     sc.resolution = config.stage_resolutions[i];
     sc.lower_resolution = i > 0 ? config.stage_resolutions[i - 1] : 0;
     sc.schedule = config.schedule;
+    if (phases != 1) sc.params[kOraclePhasesParam] = absl::StrCat(phases);
     ASSIGN_OR_RETURN(auto stage, CreateOracleStage(sc, truth, cameras));
     stages.push_back(std::move(stage));
   }
@@ -349,6 +350,8 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
   if (o.prior != kTinyPrior && o.prior != kOraclePrior)
     return absl::InvalidArgumentError(
         absl::StrCat("bench-edits: unknown prior \"", o.prior, "\" (valid: ", kTinyPrior, ", ", kOraclePrior, ")"));
+  if (o.oracle_phases != 1 && o.prior != kOraclePrior)
+    return absl::InvalidArgumentError("bench-edits: oracle phases are for the oracle prior only");
   std::vector<BenchMethod> methods;
   for (const BenchMethod& m : DefaultBenchMethods())
     if (o.methods.empty() || std::find(o.methods.begin(), o.methods.end(), m.name) != o.methods.end())
@@ -400,7 +403,7 @@ absl::StatusOr<std::string> RunEditBenchmark(const BenchOptions& o) {
     const auto t0 = std::chrono::steady_clock::now();
     absl::Status status = [&]() -> absl::Status {
       RETURN_IF_ERROR(ValidateEditConfig(config));
-      ASSIGN_OR_RETURN(auto loop, o.prior == kOraclePrior ? OracleEditLoop(config, task) : ConfiguredEditLoop(config));
+      ASSIGN_OR_RETURN(auto loop, o.prior == kOraclePrior ? OracleEditLoop(config, task, o.oracle_phases) : ConfiguredEditLoop(config));
       const bool bar = !o.quiet && o.jobs == 1;
       if (o.keep_outputs) {
         RunOptions run;

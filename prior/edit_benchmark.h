@@ -74,8 +74,9 @@ EditConfig TaskEditConfig(const EditConfig& base, const BenchTask& task);
 
 class EditLoop;
 /// The edit of `config` (its mesh and prompt set for `task`) against `task`'s oracle: its
-/// stages see the cameras of each step's render (prior/oracle_stage.h).
-absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, const BenchTask& task);
+/// stages see the cameras of each step's render (prior/oracle_stage.h). `phases` > 1: the
+/// oracle that knows the pattern but not its phase (a mixture of that many shifts).
+absl::StatusOr<std::unique_ptr<EditLoop>> OracleEditLoop(EditConfig config, const BenchTask& task, int phases = 1);
 
 struct BenchOptions {
   std::string out;                 // table.md, table.csv, and one folder per (task, method)
@@ -84,6 +85,7 @@ struct BenchOptions {
   std::vector<uint64_t> seeds;     // every (task, method) runs once per seed; empty = base.seed
   EditConfig base;                 // the edit settings every run starts from
   std::string prior = kTinyPrior;  // kTinyPrior (base's stages) or kOraclePrior
+  int oracle_phases = 1;           // kOraclePrior: OracleEditLoop's phases
   bool keep_outputs = true;        // write each edit's files (result.glb, progress.png, ...)
   int jobs = 1;                    // edits run side by side, each with base.model.threads threads
   bool quiet = false;

@@ -47,11 +47,18 @@ struct OracleTask {
   int render_resolution = 64;  // the edit's top stage resolution times its supersampling
 };
 
-/// Stage `config.stage` of the oracle (config.params must be empty). For each view: the truth
-/// x0* of the request's branch (RenderPainted's look, rendered at render_resolution from the
-/// camera and area-downsampled to the stage's resolution, as the edit renders), z_t from the
-/// request's seed, eps_pred = (z_t - sqrt(abar_t) x0*) / sqrt(1 - abar_t), residual eps_pred - eps.
+/// Stage `config.stage` of the oracle. For each view: the truth x0* of the request's branch
+/// (RenderPainted's look, rendered at render_resolution from the camera and area-downsampled to
+/// the stage's resolution, as the edit renders), z_t from the request's seed,
+/// eps_pred = (z_t - sqrt(abar_t) x0*) / sqrt(1 - abar_t), residual eps_pred - eps.
 /// The lower-resolution image is ignored: it tells nothing about a point mass.
+///
+/// config.params {"phases": K} (K > 1, a patterned task) makes the data distribution instead
+/// the uniform mixture of K truths whose pattern is shifted by K fixed phases (stripes evenly
+/// over a period, lattices drawn from a fixed seed), and x0* its posterior mean given z_t:
+/// a prior that knows the pattern perfectly but not where it starts, as a learned one would.
+/// Whether an edit then paints the pattern tells whether its symmetry can be broken at all.
+inline constexpr char kOraclePhasesParam[] = "phases";
 absl::StatusOr<std::unique_ptr<CascadeStage>> CreateOracleStage(const StageConfig& config,
                                                               std::shared_ptr<const OracleTask> task,
                                                               std::shared_ptr<const CameraLog> cameras);

@@ -213,7 +213,7 @@ absl::StatusOr<Image> RenderPainted(const Mesh& mesh, uint64_t mesh_seed, const 
     Vec3 c;
     switch (spec.look) {
       case Look::kTexture: {
-        const float v = in_part ? PatternValue(spec.pattern, part, rb.point[i]) : 0.f;
+        const float v = in_part ? PatternValue(spec.pattern, part, rb.point[i], spec.phase) : 0.f;
         c = in_part ? style * v + kPatternSecondColour * (1 - v) : kGray;
         break;
       }

@@ -51,6 +51,7 @@ struct PaintSpec {
   std::string part = "tail";     // a SemanticPartNames() entry
   std::string colour = "blue";   // a StyleColourNames() entry (texture look only)
   Pattern pattern = Pattern::kSolid;
+  Vec3 phase{0, 0, 0};           // PatternValue's: the training renders' is 0
 };
 
 /// The caption of `spec` in the edit's templates (coordinator/prompts.cc with object

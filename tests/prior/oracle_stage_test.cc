@@ -5,7 +5,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "prior/prior_dataset.h"
 
@@ -34,17 +36,18 @@ struct Fixture {
     cameras->Set(views);
   }
 
-  std::unique_ptr<CascadeStage> Stage(int stage, int resolution) {
+  std::unique_ptr<CascadeStage> Stage(int stage, int resolution, int phases = 1) {
     StageConfig sc;
     sc.stage = stage;
     sc.resolution = resolution;
     sc.lower_resolution = stage > 1 ? 8 : 0;
+    if (phases > 1) sc.params[kOraclePhasesParam] = std::to_string(phases);
     return CreateOracleStage(sc, task, cameras).value();
   }
 
   // The look of `spec` from every view, box-averaged from render_resolution to `resolution`.
-  ImageBatch Truth(Look look, int resolution) const {
-    PaintSpec spec{look, "tail", "red", Pattern::kStriped};
+  ImageBatch Truth(Look look, int resolution, float phase = 0) const {
+    PaintSpec spec{look, "tail", "red", Pattern::kStriped, Vec3{phase, 0, 0}};
     const int f = task->render_resolution / resolution;
     ImageBatch out(int(views.size()), 3, resolution, resolution);
     for (size_t b = 0; b < views.size(); ++b) {
@@ -115,6 +118,54 @@ TEST(OracleStage, ResidualIsThePointMassDenoisersError) {
   }
 }
 
+// phases K: the posterior mean of the mixture of the K stripe shifts k/K, checked against the
+// mixture computed here from the same noise.
+TEST(OracleStage, PhasesIsTheMixtureOfShiftedTruthsPosteriorMean) {
+  Fixture fx;
+  constexpr int K = 4, R = 32;
+  auto stage = fx.Stage(2, R, K);
+  EXPECT_THAT(stage->info().model_id, HasSubstr("phases=4"));
+  std::vector<ImageBatch> shifted;
+  for (int k = 0; k < K; ++k) shifted.push_back(fx.Truth(Look::kTexture, R, float(k) / K));
+  const NoiseSchedule schedule = CosineSchedule();
+  const size_t n = 3 * R * R;
+  const ImageBatch gray(2, 3, R, R, 0.6f);
+  for (int t : {50, 400, 900}) {
+    const ScoreRequest request = fx.Request(gray, fx.task->prompts.texture, t, 2);
+    const ImageBatch r = stage->Score(request).value();
+    const double a = schedule.SqrtAlpha(t), s = schedule.SqrtSigma(t);
+    for (int b = 0; b < 2; ++b) {
+      std::vector<float> x(n), eps(n), z(n);
+      NoiseView(schedule, request.images.image(b), t, request.noise_seeds[b], kNoiseT, n, x.data(), eps.data(), z.data());
+      std::vector<double> w(K);
+      for (int k = 0; k < K; ++k)
+        for (size_t i = 0; i < n; ++i) {
+          const double d = z[i] - a * (2.0 * shifted[k].image(b)[i] - 1);
+          w[k] -= d * d / (2 * s * s);
+        }
+      const double top = *std::max_element(w.begin(), w.end());
+      double sum = 0;
+      for (double& v : w) sum += (v = std::exp(v - top));
+      double worst = 0;
+      for (size_t i = 0; i < n; ++i) {
+        double mean = 0;
+        for (int k = 0; k < K; ++k) mean += w[k] / sum * (2.0 * shifted[k].image(b)[i] - 1);
+        worst = std::max(worst, std::fabs(r.image(b)[i] - ((z[i] - a * mean) / s - eps[i])));
+      }
+      EXPECT_LT(worst, 1e-3 * std::max(1.0, a / s)) << "t = " << t << " view " << b;
+    }
+  }
+  // Each shift is the data, so each is denoised to itself at low noise; the localization look
+  // shows no pattern and stays the point mass.
+  for (int k = 0; k < K; ++k)
+    EXPECT_LT(MaxAbs(stage->Score(fx.Request(shifted[k], fx.task->prompts.texture, 20, 2)).value()), 1e-2) << k;
+  EXPECT_LT(MaxAbs(stage->Score(fx.Request(fx.Truth(Look::kLocalization, R), fx.task->prompts.localization, 500, 2))
+                       .value()),
+            1e-4);
+  // Between two shifts, neither: the point-mass oracle pulls shift 2/4 back to phase 0.
+  EXPECT_GT(MaxAbs(fx.Stage(2, R)->Score(fx.Request(shifted[2], fx.task->prompts.texture, 20, 2)).value()), 0.5);
+}
+
 TEST(OracleStage, FollowsTheRecordedCameras) {
   Fixture fx;
   auto stage = fx.Stage(1, 16);
@@ -138,7 +189,9 @@ TEST(OracleStage, RefusesWhatItCannotKnow) {
               HasSubstr("does not divide the render resolution 32"));
   sc.resolution = 16;
   sc.params["guidance_scale"] = "7";
-  EXPECT_FALSE(CreateOracleStage(sc, fx.task, fx.cameras).ok());
+  EXPECT_THAT(std::string(CreateOracleStage(sc, fx.task, fx.cameras).status().message()), HasSubstr("only 'phases'"));
+  sc.params = {{"phases", "0"}};
+  EXPECT_THAT(std::string(CreateOracleStage(sc, fx.task, fx.cameras).status().message()), HasSubstr("[1, 64]"));
 }
 
 }  // namespace

@@ -35,6 +35,7 @@ int BenchEditsCommand(int argc, char** argv) {
       .Value("steps", "N", "optimization steps per edit (default: preset tiny's)")
       .Value("seeds", "LIST", "comma-separated seeds; every (task, method) runs once per seed", "0,1,2")
       .Value("prior", "NAME", "tiny (the committed prior) or oracle (the pipeline's ceiling: a prior that knows each task's ground truth)", "tiny")
+      .Value("oracle-phases", "K", "with --prior oracle: K > 1 knows the pattern but not its phase (a mixture of K shifts)", "1")
       .Value("weights", "DIR", "tiny prior folder", DefaultTinyPriorFolder())
       .Value("guidance", "G", "classifier-free guidance scale (default: preset tiny's, 30)")
       .Value("jobs", "N", "edits run side by side (each with --threads threads)", "1")
@@ -102,6 +103,9 @@ int BenchEditsCommand(int argc, char** argv) {
     options.base.model.threads = *threads;
   }
   options.prior = args.Get("prior");
+  auto phases = args.GetInt("oracle-phases", 1, 64);
+  if (!phases.ok()) return Fail(2, phases.status());
+  options.oracle_phases = *phases;
   options.keep_outputs = !args.On("no-outputs");
   options.quiet = args.On("quiet");
   absl::StatusOr<std::string> table = RunEditBenchmark(options);
