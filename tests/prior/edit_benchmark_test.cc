@@ -274,7 +274,12 @@ TEST(PriorCommands, TrainPriorThenSamplePrior) {
   EXPECT_THAT(text.str(), HasSubstr("rows 3-4 (stage 1, stage 2): a 3d render of a creature with yellow head"));
 
   EXPECT_NE((Paintbrush("train-prior --examples 32", &status), status), 0);
-  EXPECT_THAT(Paintbrush("train-prior --out " + dir.path() + " --steps1 0", &status), HasSubstr("--steps1"));
+  EXPECT_THAT(Paintbrush("train-prior --out " + dir.path() + " --steps1 -1", &status), HasSubstr("--steps1"));
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(Paintbrush("train-prior --out " + dir.path() + " --steps2 0", &status), HasSubstr("--steps2 0 keeps a warm start's stage: it needs --init"));
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(Paintbrush("train-prior --out " + dir.path() + " --init /nonexistent --steps1 0", &status),
+              HasSubstr("/nonexistent/prior.json"));
   EXPECT_EQ(status, 2);
   EXPECT_THAT(Paintbrush("sample-prior --weights /nonexistent --out " + png, &status), HasSubstr("/nonexistent/prior.json"));
   EXPECT_NE(status, 0);
@@ -348,6 +353,30 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
   EXPECT_THAT(Paintbrush("bench-edits --out " + (dir / "x") + " --tasks " + (dir / "none.json"), &status), HasSubstr("none.json"));
   EXPECT_EQ(status, 2);
   EXPECT_THAT(Paintbrush("bench-edits --print-tasks", &status), HasSubstr("\"mesh_seed\": 1000001"));
+}
+
+// --prior oracle, the point mass and the phase-free mixture, end to end; phases are the
+// oracle's only.
+TEST(BenchEditsCommand, RunsAgainstTheOracleWithAndWithoutPhases) {
+  test_support::ScratchDir dir;
+  const std::string tasks = dir.Write("tasks.json", R"({"tasks": [
+    {"name": "body-red-stripes", "mesh_seed": 1000012, "part": "body", "style": "red striped"}]})");
+  int status = -1;
+  for (const char* phases : {"1", "4"}) {
+    const std::string out = Paintbrush("bench-edits --prior oracle --oracle-phases " + std::string(phases) + " --out " +
+                                           (dir / phases) + " --tasks " + tasks +
+                                           " --steps 3 --methods csd --seeds 0 --no-outputs --quiet",
+                                       &status);
+    ASSERT_EQ(status, 0) << out;
+    EXPECT_THAT(out, HasSubstr("| body-red-stripes | csd | ")) << phases;
+    EXPECT_THAT(out, Not(HasSubstr("failed"))) << phases;
+  }
+  EXPECT_THAT(Paintbrush("bench-edits --oracle-phases 4 --out " + (dir / "x") + " --tasks " + tasks, &status),
+              HasSubstr("for the oracle prior only"));
+  EXPECT_NE(status, 0);
+  EXPECT_THAT(Paintbrush("bench-edits --prior oracle --oracle-phases 0 --out " + (dir / "x") + " --tasks " + tasks, &status),
+              HasSubstr("--oracle-phases"));
+  EXPECT_EQ(status, 2);
 }
 
 // A --config file's per-stage settings reach the stages (the harness adds the weights folder

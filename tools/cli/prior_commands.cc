@@ -124,6 +124,13 @@ int TrainPriorCommand(int argc, char** argv) {
                                  threads.status(), lr.status(), augment_max.status()})
     if (!st.ok()) return Fail(2, st, "train-prior");
   if (!(*lr > 0 && *lr < 1)) return Fail(2, absl::InvalidArgumentError("--lr must be in (0, 1)"), "train-prior");
+  if ((*steps1 == 0 || *steps2 == 0) && options.init_from.empty())
+    return Fail(2, absl::InvalidArgumentError(absl::StrCat("--steps", *steps1 == 0 ? 1 : 2,
+                                                           " 0 keeps a warm start's stage: it needs --init DIR")),
+                "train-prior");
+  // Before the renders (minutes): a warm start's folder must be a prior.
+  if (!options.init_from.empty())
+    if (absl::Status st = ReadTinyPriorConfig(options.init_from).status(); !st.ok()) return Fail(2, st, "train-prior");
   absl::StatusOr<std::vector<BenchTask>> tasks = ParseBenchTasks(DefaultBenchTasksJson(), "default tasks");
   if (!tasks.ok()) return Fail(1, tasks.status(), "train-prior");
   if (args.Has("held-out")) {
