@@ -111,6 +111,16 @@ double LearningRate(const PriorTrainingOptions& o, int stage, int step) {
   return o.learning_rate * (0.1 + 0.9 * 0.5 * (1 + std::cos(M_PI * std::min(1.0, progress))));
 }
 
+// Loads init_from's stage into `net`; the names of the tensors it did not have.
+absl::StatusOr<std::vector<std::string>> WarmStart(TinyStageNet& net, const PriorTrainingOptions& o, int stage) {
+  const std::string from = (fs::path(o.init_from) / absl::StrCat("stage", stage, ".pt")).string();
+  ASSIGN_OR_RETURN(std::vector<std::string> fresh, LoadMatchingWeights(net, from));
+  if (o.steps.at(stage - 1) == 0 && !fresh.empty())
+    return absl::InvalidArgumentError(absl::StrCat("stage ", stage, " has 0 steps, but ", from, " lacks ",
+                                                   fresh.size(), " of its tensors (", fresh.front(), ", ...)"));
+  return fresh;
+}
+
 absl::Status TrainStage(Shared& sh, int stage) {
   const PriorTrainingOptions& o = *sh.options;
   const TinyPriorConfig& prior = *sh.prior;
@@ -127,14 +137,10 @@ absl::Status TrainStage(Shared& sh, int stage) {
   const std::string ckpt = CheckpointPath(o, stage);
   const int total = o.steps[stage - 1], batch = o.batch[stage - 1];
   if (!fs::exists(ckpt) && !o.init_from.empty()) {
-    const std::string from = (fs::path(o.init_from) / absl::StrCat("stage", stage, ".pt")).string();
-    ASSIGN_OR_RETURN(const std::vector<std::string> fresh, LoadMatchingWeights(net, from));
-    if (total == 0 && !fresh.empty())
-      return absl::InvalidArgumentError(absl::StrCat("stage ", stage, " has 0 steps, but ", from, " lacks ",
-                                                     fresh.size(), " of its tensors (", fresh.front(), ", ...)"));
+    ASSIGN_OR_RETURN(const std::vector<std::string> fresh, WarmStart(net, o, stage));
     if (!o.quiet)
-      std::fprintf(stderr, "stage %d: warm start from %s (%zu new tensors%s%s)\n", stage, from.c_str(), fresh.size(),
-                   fresh.empty() ? "" : ", e.g. ", fresh.empty() ? "" : fresh.front().c_str());
+      std::fprintf(stderr, "stage %d: warm start from %s (%zu new tensors%s%s)\n", stage, o.init_from.c_str(),
+                   fresh.size(), fresh.empty() ? "" : ", e.g. ", fresh.empty() ? "" : fresh.front().c_str());
   }
   CopyInto(ema, net);
   for (auto& p : ema->parameters()) p.set_requires_grad(false);
@@ -216,6 +222,20 @@ absl::Status TrainStage(Shared& sh, int stage) {
 }
 
 }  // namespace
+
+absl::Status CheckWarmStart(const PriorTrainingOptions& o) {
+  if (o.init_from.empty()) return absl::OkStatus();
+  if (o.steps.size() != 2) return absl::InvalidArgumentError("steps: one number per stage");
+  ASSIGN_OR_RETURN(const TinyPriorConfig init, ReadTinyPriorConfig(o.init_from));
+  // A resume keeps its checkpoint's architecture and weights; the folder is not loaded then.
+  if (fs::exists(fs::path(o.out) / "checkpoint" / "prior.json")) return absl::OkStatus();
+  const TinyPriorConfig target = DefaultTinyPriorConfig(init.vocabulary, o.architecture);
+  for (int stage = 1; stage <= 2; ++stage) {
+    TinyStageNet net(target, stage);
+    RETURN_IF_ERROR(WarmStart(net, o, stage).status());
+  }
+  return absl::OkStatus();
+}
 
 absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOptions& o,
                             const std::function<bool()>& should_stop) {

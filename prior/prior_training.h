@@ -42,6 +42,11 @@ struct PriorTrainingData {
   std::vector<std::string> held_out_captions;
 };
 
+/// Whether `options.init_from` can warm-start `options.architecture` (every stage's file a subset
+/// of the net, all of it for a 0-step stage), checked before the minutes of rendering data. When
+/// out/ holds a run to resume, only that init_from is a prior folder.
+absl::Status CheckWarmStart(const PriorTrainingOptions& options);
+
 /// Trains both stages from scratch or from init_from (or resumes from out/checkpoint), writes the EMA weights and
 /// prior.json. Progress bars and a loss log; stops early (resumable) when `should_stop` says so.
 absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOptions& options,

@@ -263,6 +263,7 @@ TEST(TinyPriorTraining, V3WarmStartsFromV2WeightsAsTheSameNetwork) {
   w.init_from = v2.path();
   w.steps = {0, 2};
   w.command = "train-prior --init";
+  EXPECT_TRUE(CheckWarmStart(w).ok()) << CheckWarmStart(w);
   ASSERT_TRUE(TrainTinyPrior(Training(), w).ok());
   const TinyPriorConfig written = ReadTinyPriorConfig(v3.path()).value();
   EXPECT_EQ(written.stages[1].attention_resolution, 16);
@@ -283,7 +284,19 @@ TEST(TinyPriorTraining, V3WarmStartsFromV2WeightsAsTheSameNetwork) {
   test_support::ScratchDir bad;
   w.out = bad.path();
   w.steps = {1, 0};
+  EXPECT_THAT(std::string(CheckWarmStart(w).message()), HasSubstr("has 0 steps"));  // before any data
   EXPECT_THAT(std::string(TrainTinyPrior(Training(), w).message()), HasSubstr("has 0 steps"));
+  // A folder without a stage's weights, and a stage file of another shape, named up front.
+  test_support::ScratchDir partial;
+  fs::copy(fs::path(v2.path()) / "prior.json", partial / "prior.json");
+  fs::copy(fs::path(v2.path()) / "stage1.pt", partial / "stage1.pt");
+  test_support::ScratchDir fresh_out;
+  w.out = fresh_out.path();
+  w.init_from = partial.path();
+  w.steps = {0, 1};
+  EXPECT_THAT(std::string(CheckWarmStart(w).message()), HasSubstr("stage2.pt: no such file"));
+  fs::copy(fs::path(v2.path()) / "stage1.pt", partial / "stage2.pt");
+  EXPECT_THAT(std::string(CheckWarmStart(w).message()), HasSubstr("there and"));
 }
 
 StageConfig TinyConfig(int stage, const std::string& folder) {

@@ -128,9 +128,9 @@ int TrainPriorCommand(int argc, char** argv) {
     return Fail(2, absl::InvalidArgumentError(absl::StrCat("--steps", *steps1 == 0 ? 1 : 2,
                                                            " 0 keeps a warm start's stage: it needs --init DIR")),
                 "train-prior");
-  // Before the renders (minutes): a warm start's folder must be a prior.
-  if (!options.init_from.empty())
-    if (absl::Status st = ReadTinyPriorConfig(options.init_from).status(); !st.ok()) return Fail(2, st, "train-prior");
+  options.steps = {*steps1, *steps2};
+  // Before the renders (minutes): the warm start's folder must fit the architecture.
+  if (absl::Status st = CheckWarmStart(options); !st.ok()) return Fail(2, st, "train-prior");
   absl::StatusOr<std::vector<BenchTask>> tasks = ParseBenchTasks(DefaultBenchTasksJson(), "default tasks");
   if (!tasks.ok()) return Fail(1, tasks.status(), "train-prior");
   if (args.Has("held-out")) {
@@ -145,7 +145,6 @@ int TrainPriorCommand(int argc, char** argv) {
   data_options.seed = uint64_t(*seed);
   data_options.held_out_captions = HeldOutCaptions(*tasks);
   options.seed = uint64_t(*seed);
-  options.steps = {*steps1, *steps2};
   options.batch = {*batch1, *batch2};
   options.learning_rate = *lr;
   options.augment_max = *augment_max;
