@@ -231,6 +231,20 @@ absl::StatusOr<Image> RenderPainted(const Mesh& mesh, uint64_t mesh_seed, const 
   return image;
 }
 
+ImageBatch BoxDownsampled(const Image& hwc, int factor, int copies) {
+  const int r = hwc.width / factor;
+  ImageBatch out(copies, 3, r, r);
+  for (int c = 0; c < 3; ++c)
+    for (int y = 0; y < r; ++y)
+      for (int x = 0; x < r; ++x) {
+        float sum = 0;
+        for (int k = 0; k < factor * factor; ++k) sum += hwc.at(x * factor + k % factor, y * factor + k / factor, c);
+        out.data[(size_t(c) * r + y) * r + x] = sum / float(factor * factor);
+      }
+  for (int v = 1; v < copies; ++v) std::copy_n(out.image(0), out.image_size(), out.image(v));
+  return out;
+}
+
 absl::StatusOr<PriorDataset> MakePriorDataset(const PriorDatasetOptions& o) {
   if (o.examples < 1 || o.resolution < 4 || o.mesh_seeds < 1)
     return absl::InvalidArgumentError("prior dataset: examples, resolution and mesh_seeds must be positive");

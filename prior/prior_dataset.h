@@ -87,6 +87,10 @@ absl::StatusOr<Mesh> NormalizedCreature(uint64_t mesh_seed);
 absl::StatusOr<Image> RenderPainted(const Mesh& mesh, uint64_t mesh_seed, const Camera& camera,
                                     const PaintSpec& spec, int resolution);
 
+/// `copies` copies of an HWC render, box-downsampled by `factor` (the base stage's view of a
+/// training image, and the low-resolution image stage 2 is given), as an NCHW batch.
+ImageBatch BoxDownsampled(const Image& hwc, int factor, int copies);
+
 struct PriorDatasetOptions {
   int examples = 24000;
   int resolution = 64;

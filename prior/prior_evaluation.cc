@@ -12,21 +12,6 @@ namespace {
 
 constexpr uint64_t kEvalStream = 0xE7A1;
 
-// `views` copies of an HWC render, box-downsampled by `factor`, as an NCHW batch.
-ImageBatch Repeated(const Image& hwc, int factor, int views) {
-  const int r = hwc.width / factor;
-  ImageBatch out(views, 3, r, r);
-  for (int c = 0; c < 3; ++c)
-    for (int y = 0; y < r; ++y)
-      for (int x = 0; x < r; ++x) {
-        float sum = 0;
-        for (int k = 0; k < factor * factor; ++k) sum += hwc.at(x * factor + k % factor, y * factor + k / factor, c);
-        out.data[(size_t(c) * r + y) * r + x] = sum / float(factor * factor);
-      }
-  for (int v = 1; v < views; ++v) std::copy_n(out.image(0), out.image_size(), out.image(v));
-  return out;
-}
-
 double MeanSquare(const ImageBatch& b) {
   double s = 0;
   for (float v : b.data) s += double(v) * v;
@@ -79,6 +64,7 @@ absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage
   std::vector<AttributeAccuracy> results;
   const auto& parts = SemanticPartNames();
   const auto& colours = StyleColourNames();
+  int done = 0;
   for (Look look : {Look::kTexture, Look::kLocalization, Look::kBackground}) {
     std::vector<std::string> attributes = {"part"};
     if (look == Look::kTexture) attributes = {"part", "colour", "pattern"};
@@ -93,7 +79,8 @@ absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage
       acc.by_part.assign(parts.size(), {0, 0, 0});
       results.push_back(std::move(acc));
     }
-    for (int i = 0; i < o.renders_per_look; ++i) {
+    for (int i = 0; i < o.renders_per_look; ++i, ++done) {
+      if (o.progress) o.progress(done, 3 * o.renders_per_look);
       Rng rng(NoiseKey(o.seed, i, int(look), kEvalStream));
       const uint64_t mesh_seed = o.mesh_seed_base + uint64_t(i);
       ASSIGN_OR_RETURN(const Mesh mesh, NormalizedCreature(mesh_seed));
@@ -111,7 +98,7 @@ absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage
         base.s.push_back(rng.UniformInt(o.s_min, o.s_max));
         base.noise_seeds.push_back(rng.Next());
       }
-      const ImageBatch high_images = Repeated(render, 1, o.draws), low_images = Repeated(render, high / low, o.draws);
+      const ImageBatch high_images = BoxDownsampled(render, 1, o.draws), low_images = BoxDownsampled(render, high / low, o.draws);
       for (size_t k = 0; k < attributes.size(); ++k) {
         AttributeAccuracy& acc = results[first + k];
         int truth_index = -1;
@@ -149,6 +136,7 @@ absl::StatusOr<std::vector<AttributeAccuracy>> EvaluatePrior(CascadeStage& stage
       }
     }
   }
+  if (o.progress) o.progress(done, done);
   return results;
 }
 

@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,7 @@ struct PriorEvalOptions {
   /// Creatures from this seed on: unseen by the prior (training 0..399), the benchmark
   /// (1,000,000..) and its validation tasks (2,000,000..).
   uint64_t mesh_seed_base = 3'000'000;
+  std::function<void(int done, int total)> progress;  // after each render, when set
 };
 
 /// Accuracy of one attribute of one look: the true caption against every caption that differs

@@ -25,4 +25,9 @@ struct PriorSampleOptions {
 absl::StatusOr<std::vector<ImageBatch>> SampleTinyPrior(const std::string& folder, const std::string& prompt,
                                                         int count, const PriorSampleOptions& options);
 
+/// Stage 2 alone, over given low-resolution images ([count,3,r,r] in [0,1] at stage 1's resolution,
+/// noised at `augment_level` as CSD's z_s is): one stage-2 sample of `prompt` per image.
+absl::StatusOr<ImageBatch> SampleTinyStage2(const std::string& folder, const std::string& prompt,
+                                            const ImageBatch& low, const PriorSampleOptions& options);
+
 }  // namespace pb

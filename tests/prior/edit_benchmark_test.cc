@@ -244,6 +244,24 @@ TEST(PriorCommands, ScorerRefusesACudaDeviceOnACpuOnlyLibTorch) {
   EXPECT_THAT(out, HasSubstr("params.dtype=fp16 needs device=cuda:N"));
 }
 
+TEST(PriorCommands, EvalPriorNamesAndDrawsAndRefusesNothingToMeasure) {
+  int status = -1;
+  std::string out = Paintbrush("eval-prior --renders 1 --draws 1 --drawings 1 --drawing-samples 1 --threads 1", &status);
+  ASSERT_EQ(status, 0) << out;
+  EXPECT_THAT(out, HasSubstr("| texture | colour | 6 (0.17) | 1 |"));
+  EXPECT_THAT(out, HasSubstr("| striped | 1 | 1.000 |")) << "the true render scores its own pattern";
+  EXPECT_THAT(out, HasSubstr("Drawn / given image by part (renders):"));
+  out = Paintbrush("eval-prior --renders 0 --drawings 0", &status);
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(out, HasSubstr("--renders 0 and --drawings 0 leave nothing to measure"));
+  out = Paintbrush("eval-prior --renders 0 --drawings 1 --drawing-augment 500", &status);
+  EXPECT_EQ(status, 1);
+  EXPECT_THAT(out, HasSubstr("augment level must be in [0, 400), the range stage 2 was trained on"));
+  out = Paintbrush("eval-prior --renders 0 --drawings 1 --drawing-guidance -1", &status);
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(out, HasSubstr("--drawing-guidance must be >= 0"));
+}
+
 TEST(PriorCommands, TrainPriorThenSamplePrior) {
   test_support::ScratchDir dir;
   int status = -1;

@@ -10,7 +10,9 @@
 #include "absl/strings/str_split.h"
 #include "common/atomic_file.h"
 #include "common/image_io.h"
+#include "common/progress.h"
 #include "prior/edit_benchmark.h"
+#include "prior/pattern_drawing.h"
 #include "prior/prior_dataset.h"
 #include "prior/prior_evaluation.h"
 #include "prior/prior_sampler.h"
@@ -235,44 +237,80 @@ int EvalPriorCommand(int argc, char** argv) {
             "denoising error over fixed (t, noise) draws is lowest wins, among the captions that differ\n"
             "from the true one in one attribute (part, colour or pattern). Stage 2 is given the true\n"
             "low-resolution image. Prints a Markdown table of accuracies, then the accuracy by the\n"
-            "painted part and each attribute's confusion matrix per stage (docs/tiny-prior.md).");
+            "painted part and each attribute's confusion matrix per stage; then whether stage 2 draws\n"
+            "the patterns: the pattern score of its samples over the true low-resolution image of\n"
+            "held-out patterned renders (docs/tiny-prior.md).");
   args.Value("weights", "DIR", "prior folder", DefaultTinyPriorFolder())
       .Value("renders", "N", "renders per look (texture, localization, background)", "20")
       .Value("draws", "N", "(t, noise) draws per render", "8")
       .Value("seed", "S", "seed of the renders and draws", "0")
+      .Value("drawings", "N", "renders per pattern whose stage-2 samples are scored (0: none)", "20")
+      .Value("drawing-samples", "N", "stage-2 samples per drawing render", "4")
+      .Value("drawing-guidance", "G", "the drawings' guidance scale (default prior.json's)")
+      .Value("drawing-augment", "S", "noise level of the low-resolution image the drawings are given", "100")
       .Value("threads", "N", "CPU threads (0 = all cores)", "0");
   if (absl::Status st = args.Parse(argc, argv); !st.ok()) return Fail(2, st, "eval-prior");
   if (args.help()) {
     std::printf("%s", args.Usage().c_str());
     return 0;
   }
-  auto renders = args.GetInt("renders", 1, 100000), draws = args.GetInt("draws", 1, 64),
-       seed = args.GetInt("seed", 0, 1 << 30), threads = args.GetInt("threads", 0, 256);
-  for (const absl::Status& st : {renders.status(), draws.status(), seed.status(), threads.status()})
+  auto renders = args.GetInt("renders", 0, 100000), draws = args.GetInt("draws", 1, 64),
+       seed = args.GetInt("seed", 0, 1 << 30), threads = args.GetInt("threads", 0, 256),
+       drawings = args.GetInt("drawings", 0, 100000), drawing_samples = args.GetInt("drawing-samples", 1, 256),
+       drawing_augment = args.GetInt("drawing-augment", 0, 999);
+  for (const absl::Status& st : {renders.status(), draws.status(), seed.status(), threads.status(), drawings.status(),
+                                 drawing_samples.status(), drawing_augment.status()})
     if (!st.ok()) return Fail(2, st, "eval-prior");
+  if (*renders == 0 && *drawings == 0)
+    return Fail(2, absl::InvalidArgumentError("--renders 0 and --drawings 0 leave nothing to measure"), "eval-prior");
   absl::StatusOr<TinyPriorConfig> prior = ReadTinyPriorConfig(args.Get("weights"));
   if (!prior.ok()) return Fail(2, prior.status(), "eval-prior");
-  std::vector<std::unique_ptr<CascadeStage>> stages;
-  for (int s = 1; s <= 2; ++s) {
-    StageConfig c;
-    c.type = "tiny";
-    c.stage = s;
-    c.resolution = prior->stages[s - 1].resolution;
-    c.lower_resolution = prior->stages[s - 1].lower_resolution;
-    c.schedule = prior->schedule;
-    // Guidance 0: the residual is the conditional prediction's error, what a classifier compares.
-    c.params = {{"weights", args.Get("weights")}, {"guidance_scale", "0"}, {"num_threads", args.Get("threads")}};
-    absl::StatusOr<std::unique_ptr<CascadeStage>> stage = CreateStage(c);
-    if (!stage.ok()) return Fail(1, stage.status(), "eval-prior");
-    stages.push_back(std::move(stage).value());
+  if (*renders > 0) {
+    std::vector<std::unique_ptr<CascadeStage>> stages;
+    for (int s = 1; s <= 2; ++s) {
+      StageConfig c;
+      c.type = "tiny";
+      c.stage = s;
+      c.resolution = prior->stages[s - 1].resolution;
+      c.lower_resolution = prior->stages[s - 1].lower_resolution;
+      c.schedule = prior->schedule;
+      // Guidance 0: the residual is the conditional prediction's error, what a classifier compares.
+      c.params = {{"weights", args.Get("weights")}, {"guidance_scale", "0"}, {"num_threads", args.Get("threads")}};
+      absl::StatusOr<std::unique_ptr<CascadeStage>> stage = CreateStage(c);
+      if (!stage.ok()) return Fail(1, stage.status(), "eval-prior");
+      stages.push_back(std::move(stage).value());
+    }
+    PriorEvalOptions o;
+    o.renders_per_look = *renders;
+    o.draws = *draws;
+    o.seed = uint64_t(*seed);
+    ProgressBar bar("eval-prior classify", 3 * o.renders_per_look);
+    o.progress = [&](int done, int) { bar.Update(done); };
+    absl::StatusOr<std::vector<AttributeAccuracy>> results = EvaluatePrior(*stages[0], *stages[1], o);
+    if (!results.ok()) return Fail(1, results.status(), "eval-prior");
+    bar.Finish();
+    std::printf("%s\n%s\n", PriorEvalTable(*results).c_str(), PriorEvalDetails(*results).c_str());
   }
-  PriorEvalOptions o;
-  o.renders_per_look = *renders;
-  o.draws = *draws;
-  o.seed = uint64_t(*seed);
-  absl::StatusOr<std::vector<AttributeAccuracy>> results = EvaluatePrior(*stages[0], *stages[1], o);
-  if (!results.ok()) return Fail(1, results.status(), "eval-prior");
-  std::printf("%s\n%s", PriorEvalTable(*results).c_str(), PriorEvalDetails(*results).c_str());
+  if (*drawings > 0) {
+    DrawingEvalOptions d;
+    d.renders_per_pattern = *drawings;
+    d.samples = *drawing_samples;
+    d.seed = uint64_t(*seed);
+    d.sampling.threads = *threads;
+    d.sampling.augment_level = *drawing_augment;
+    if (args.Has("drawing-guidance")) {
+      absl::StatusOr<double> g = args.GetDouble("drawing-guidance");
+      if (!g.ok()) return Fail(2, g.status(), "eval-prior");
+      if (!(*g >= 0)) return Fail(2, absl::InvalidArgumentError("--drawing-guidance must be >= 0"), "eval-prior");
+      d.sampling.guidance_scale = *g;
+    }
+    ProgressBar bar("eval-prior draw", 3 * d.renders_per_pattern);
+    d.progress = [&](int done, int) { bar.Update(done); };
+    absl::StatusOr<std::vector<PatternDrawing>> drawn = EvaluatePatternDrawing(args.Get("weights"), d);
+    if (!drawn.ok()) return Fail(1, drawn.status(), "eval-prior");
+    bar.Finish();
+    std::printf("%s", PatternDrawingTable(*drawn).c_str());
+  }
   return 0;
 }
 

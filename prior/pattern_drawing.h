@@ -1,0 +1,48 @@
+/** @file pattern_drawing.h
+ *  @brief `eval-prior --drawings`: does the prior draw the pattern it names? For held-out
+ *  patterned renders, stage 2 samples over the true low-resolution image, each scored with the
+ *  benchmark's pattern score on the render's own surface points. Naming a pattern (the caption
+ *  classification) is not drawing it; an edit needs the drawing. */
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "common/status.h"
+#include "prior/prior_sampler.h"
+
+namespace pb {
+
+struct DrawingEvalOptions {
+  int renders_per_pattern = 20;  // striped, dotted, checkered
+  int samples = 4;               // stage-2 samples per render
+  int min_part_pixels = 24;      // a view showing less of the part at the top resolution is redrawn
+  PriorSampleOptions sampling;   // DDIM steps, guidance (prior.json's), z_s noise level, threads
+  uint64_t seed = 0;
+  uint64_t mesh_seed_base = 3'500'000;  // unseen by training, the benchmark and its validation tasks
+  std::function<void(int done, int total)> progress;  // after each render, when set
+};
+
+/// Mean trained-pose pattern scores (pattern_match.h; 1 = the training pattern, 0 = none of it) of
+/// one pattern's renders, over the painted part's pixels at the top resolution.
+struct PatternDrawing {
+  std::string pattern;
+  int renders = 0;
+  double truth = 0;     // the true render: what a perfect drawing scores at this resolution
+  double given = 0;     // the low-resolution image stage 2 is given, upsampled: no drawing at all
+  double drawn = 0;     // stage-2 samples of the true caption
+  double unworded = 0;  // stage-2 samples of the caption less its pattern word, on the same noise
+  /// Per part (SemanticPartNames order): {renders, sum of drawn, sum of given}.
+  std::vector<std::array<double, 3>> by_part;
+};
+
+/// Runs the tiny prior in `folder`; one entry per pattern.
+absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::string& folder,
+                                                                   const DrawingEvalOptions& options);
+/// Markdown: the scores per pattern, then drawn / given per part.
+std::string PatternDrawingTable(const std::vector<PatternDrawing>& results);
+
+}  // namespace pb
