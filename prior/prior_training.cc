@@ -187,7 +187,13 @@ absl::Status TrainStage(Shared& sh, int stage) {
       pred = net->Raw(z_t, t, tokens, z_s, s);
     }
     const torch::Tensor target = net->predicts_v ? a.sqrt() * eps - (1 - a).sqrt() * x0 : eps;
-    const torch::Tensor loss = torch::mse_loss(pred, target);
+    torch::Tensor loss = torch::mse_loss(pred, target);
+    if (stage == 2 && o.detail_weight > 0) {
+      const torch::Tensor error = pred - target;
+      const int64_t r = error.size(2), f = r / low_all.size(2);
+      const torch::Tensor detail = error - torch::upsample_nearest2d(torch::avg_pool2d(error, f), {r, r});
+      loss = loss + o.detail_weight * detail.pow(2).mean();
+    }
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(LearningRate(o, stage, step));
     opt.zero_grad();
@@ -270,6 +276,7 @@ absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOp
   if (prior.stages[1].resolution != R)
     return absl::InvalidArgumentError(absl::StrCat("training data are ", R, "x", R, "; stage 2 is ",
                                                    prior.stages[1].resolution));
+  if (!(o.detail_weight >= 0)) return absl::InvalidArgumentError("detail_weight must be >= 0");
   if (o.augment_max < 1 || o.augment_max > prior.num_timesteps)
     return absl::InvalidArgumentError(absl::StrCat("augment_max must be in [1, ", prior.num_timesteps, "]"));
   prior.augment_max = o.augment_max;

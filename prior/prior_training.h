@@ -26,6 +26,9 @@ struct PriorTrainingOptions {
   int warmup = 200;
   double cfg_dropout = 0.1;        // captions replaced by the empty prompt
   int augment_max = 400;           // stage 2: s drawn in [0, augment_max)
+  /// Stage 2: extra weight of the loss on the error's detail band (the error less its means over
+  /// the low-resolution image's pixels): what the low-resolution image lacks, where patterns live.
+  double detail_weight = 0;
   double ema_decay = 0.999;
   int checkpoint_every = 500;      // steps per stage (the defaults are the committed weights' run)
   int threads_per_stage = 1;       // the stages train side by side, one thread pool each

@@ -293,6 +293,10 @@ TEST(PriorCommands, TrainPriorThenSamplePrior) {
 
   EXPECT_NE((Paintbrush("train-prior --examples 32", &status), status), 0);
   EXPECT_THAT(Paintbrush("train-prior --out " + dir.path() + " --steps1 -1", &status), HasSubstr("--steps1"));
+  EXPECT_THAT(Paintbrush("train-prior --out " + dir.path() + " --texture-fraction 1", &status),
+              HasSubstr("--texture-fraction must be in (0, 1)"));
+  EXPECT_THAT(Paintbrush("train-prior --out " + dir.path() + " --detail-weight -2", &status),
+              HasSubstr("--detail-weight must be >= 0"));
   EXPECT_EQ(status, 2);
   EXPECT_THAT(Paintbrush("train-prior --out " + dir.path() + " --steps2 0", &status), HasSubstr("--steps2 0 keeps a warm start's stage: it needs --init"));
   EXPECT_EQ(status, 2);

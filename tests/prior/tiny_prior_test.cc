@@ -221,6 +221,25 @@ TEST(TinyPriorTraining, V2TrainsAndResumesToTheSameWeights) {
   for (int stage : {1, 2}) ExpectSameWeights(straight.path(), stopped.path(), stage);
 }
 
+// The detail weight is a stage-2 loss term: stage 1 trains as before, byte for byte; stage 2
+// moves; a negative weight is refused.
+TEST(TinyPriorTraining, DetailWeightTrainsOnlyStageTwoOtherwise) {
+  test_support::ScratchDir plain, detail;
+  ASSERT_TRUE(TrainTinyPrior(Training(), MicroV2Options(plain.path(), {3, 3})).ok());
+  PriorTrainingOptions o = MicroV2Options(detail.path(), {3, 3});
+  o.detail_weight = 4;
+  ASSERT_TRUE(TrainTinyPrior(Training(), o).ok());
+  ExpectSameWeights(plain.path(), detail.path(), 1);
+  const auto x = Weights(plain.path(), 2), y = Weights(detail.path(), 2);
+  ASSERT_EQ(x.size(), y.size());
+  bool moved = false;
+  for (size_t i = 0; i < x.size(); ++i) moved = moved || !torch::equal(x[i], y[i]);
+  EXPECT_TRUE(moved) << "the detail band changes stage 2's gradient";
+  o.detail_weight = -1;
+  o.out = (fs::path(detail.path()) / "bad").string();
+  EXPECT_THAT(std::string(TrainTinyPrior(Training(), o).message()), HasSubstr("detail_weight must be >= 0"));
+}
+
 // Warm start: v3 is v2 plus stage-2 attention at 16^2, whose output starts at zero, so a v3 net
 // loaded from v2 weights is the v2 net; training then moves only what it trains.
 TEST(TinyPriorTraining, V3WarmStartsFromV2WeightsAsTheSameNetwork) {

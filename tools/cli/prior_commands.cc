@@ -95,6 +95,8 @@ int TrainPriorCommand(int argc, char** argv) {
       .Value("batch2", "N", "super-resolution-stage batch", "32")
       .Value("lr", "X", "peak learning rate (AdamW, warmup then cosine)", "0.001")
       .Value("augment-max", "S", "stage 2 sees its low-resolution image noised at s < S", "400")
+      .Value("detail-weight", "X", "stage 2: extra loss weight on the error's detail band (what the low-resolution image lacks)", "0")
+      .Value("texture-fraction", "F", "share of texture-look renders (the localization and background looks split the rest)", "0.5")
       .Value("checkpoint-every", "N", "steps between checkpoints", "500")
       .Value("threads-per-stage", "N", "intra-op threads of each stage's trainer", "1")
       .Value("held-out", "FILE", "another bench-edits task list whose prompts are kept out of training")
@@ -120,11 +122,16 @@ int TrainPriorCommand(int argc, char** argv) {
   auto every = args.GetInt("checkpoint-every", 1, 1 << 24);
   auto threads = args.GetInt("threads-per-stage", 1, 256);
   auto lr = args.GetDouble("lr");
+  auto detail_weight = args.GetDouble("detail-weight"), texture_fraction = args.GetDouble("texture-fraction");
   auto augment_max = args.GetInt("augment-max", 1, 1000);
   for (const absl::Status& st : {seed.status(), examples.status(), mesh_seeds.status(), steps1.status(),
                                  steps2.status(), batch1.status(), batch2.status(), every.status(),
-                                 threads.status(), lr.status(), augment_max.status()})
+                                 threads.status(), lr.status(), augment_max.status(), detail_weight.status(),
+                                 texture_fraction.status()})
     if (!st.ok()) return Fail(2, st, "train-prior");
+  if (!(*detail_weight >= 0)) return Fail(2, absl::InvalidArgumentError("--detail-weight must be >= 0"), "train-prior");
+  if (!(*texture_fraction > 0 && *texture_fraction < 1))
+    return Fail(2, absl::InvalidArgumentError("--texture-fraction must be in (0, 1)"), "train-prior");
   if (!(*lr > 0 && *lr < 1)) return Fail(2, absl::InvalidArgumentError("--lr must be in (0, 1)"), "train-prior");
   if ((*steps1 == 0 || *steps2 == 0) && options.init_from.empty())
     return Fail(2, absl::InvalidArgumentError(absl::StrCat("--steps", *steps1 == 0 ? 1 : 2,
@@ -145,11 +152,14 @@ int TrainPriorCommand(int argc, char** argv) {
   data_options.examples = *examples;
   data_options.mesh_seeds = *mesh_seeds;
   data_options.seed = uint64_t(*seed);
+  data_options.texture_fraction = *texture_fraction;
+  data_options.localization_fraction = (1 - *texture_fraction) / 2;
   data_options.held_out_captions = HeldOutCaptions(*tasks);
   options.seed = uint64_t(*seed);
   options.batch = {*batch1, *batch2};
   options.learning_rate = *lr;
   options.augment_max = *augment_max;
+  options.detail_weight = *detail_weight;
   options.checkpoint_every = *every;
   options.threads_per_stage = *threads;
   options.quiet = args.On("quiet");
