@@ -284,7 +284,8 @@ absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOp
   if (prior.command.empty()) {
     prior.command = o.command;
   } else if (!o.command.empty() && prior.command != o.command &&
-             !absl::EndsWith(prior.command, absl::StrCat("; resumed as: ", o.command))) {
+             !absl::EndsWith(prior.command, absl::StrCat("; resumed as: ", o.command)) &&
+             !absl::EndsWith(prior.command, absl::StrCat("; warm-started from those weights as: ", o.command))) {
     prior.command = absl::StrCat(prior.command, "; resumed as: ", o.command);
   }
   prior.seed = o.seed;

@@ -23,6 +23,7 @@ namespace pb {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 namespace fs = std::filesystem;
 
 const PriorDataset& MicroData() {
@@ -287,6 +288,7 @@ TEST(TinyPriorTraining, V3WarmStartsFromV2WeightsAsTheSameNetwork) {
   const TinyPriorConfig written = ReadTinyPriorConfig(v3.path()).value();
   EXPECT_EQ(written.stages[1].attention_resolution, 16);
   EXPECT_THAT(written.command, HasSubstr("warm-started from those weights as: train-prior --init"));
+  EXPECT_THAT(written.command, Not(HasSubstr("resumed as"))) << "a first run is not a resume";
   ExpectSameWeights(v2.path(), v3.path(), 1);
   TinyStageNet trained = LoadTinyStage(v3.path(), written, 2).value();
   double moved = 0;
