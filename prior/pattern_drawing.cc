@@ -78,8 +78,8 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
     PatternDrawing& result = results.emplace_back();
     result.pattern = PatternWords()[int(pattern)];
     result.by_part.assign(parts.size(), {0, 0, 0});
-    for (int i = 0, tries = 0; result.renders < o.renders_per_pattern; ++i) {
-      if (++tries > 20 * o.renders_per_pattern)
+    for (int i = 0; result.renders < o.renders_per_pattern; ++i) {
+      if (i >= 20 * o.renders_per_pattern)
         return absl::InternalError(absl::StrCat("eval-prior drawings: fewer than ", o.min_part_pixels,
                                                 " part pixels in nearly every view of the ", result.pattern, " renders"));
       Rng rng(NoiseKey(o.seed, uint64_t(i), uint64_t(pattern), kDrawingStream));

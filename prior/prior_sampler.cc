@@ -73,7 +73,7 @@ absl::StatusOr<std::vector<ImageBatch>> SampleCascade(const std::string& folder,
     return z.clamp(-1, 1);
   };
   const torch::Tensor low =
-      given_low ? torch::from_blob(const_cast<float*>(given_low->data.data()), {count, 3, r1, r1}).clone() * 2 - 1
+      given_low ? torch::from_blob(const_cast<float*>(given_low->data.data()), {count, 3, r1, r1}) * 2 - 1
                 : ddim(*base, r1, {}, 0);
   const float as = abar[o.augment_level].item<float>();
   // prior.json's z_s_order; in IF's the net's own upsampling of the 64^2 z_s changes nothing.
