@@ -23,7 +23,8 @@ Json StageToJson(const TinyStageConfig& s) {
           {"channels", s.channels},
           {"space_to_depth", s.space_to_depth},
           {"prediction", s.prediction},
-          {"attention_resolution", s.attention_resolution}};
+          {"attention_resolution", s.attention_resolution},
+          {"blocks", s.blocks}};
 }
 
 }  // namespace
@@ -33,9 +34,10 @@ TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary, cons
   c.vocabulary = {"<pad>", "<unk>"};
   for (std::string& w : vocabulary)
     if (w != "<pad>" && w != "<unk>") c.vocabulary.push_back(std::move(w));
-  if (architecture == "v2" || architecture == "v3") {
+  if (architecture == "v2" || architecture == "v3" || architecture == "v4") {
     c.text_encoder = "tokens";
     c.stages = {{1, 16, 0, {32, 64, 96}, 1, "v", 8}, {2, 64, 16, {32, 64, 96}, 2, "v", architecture == "v3" ? 16 : 8}};
+    if (architecture == "v4") c.stages[1].blocks = 2;
   } else {
     c.stages = {{1, 16, 0, {32, 64, 64}, 1, "epsilon"}, {2, 64, 16, {32, 64, 96}, 2, "v"}};
   }
@@ -100,6 +102,9 @@ absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder) {
       st.space_to_depth = s.at("space_to_depth").get<int>();
       st.prediction = s.value("prediction", "epsilon");
       st.attention_resolution = s.value("attention_resolution", 0);
+      st.blocks = s.value("blocks", 1);
+      if (st.blocks < 1 || st.blocks > 4)
+        return absl::InvalidArgumentError(absl::StrCat(path, ": stages[].blocks must be in [1, 4], got ", st.blocks));
       if (st.attention_resolution < 0 || st.attention_resolution > st.resolution)
         return absl::InvalidArgumentError(
             absl::StrCat(path, ": stages[].attention_resolution must be in [0, resolution]"));

@@ -26,6 +26,9 @@ struct TinyStageConfig {
   /// Cross-attention from the image to the prompt's tokens in every UNet block whose feature map
   /// is at most this many pixels wide (0: none; needs text_encoder "tokens").
   int attention_resolution = 0;
+  /// ResBlocks per UNet level, down and up. Those after the first start as the identity, so a
+  /// net with more blocks warm-starts from one with fewer as the same function.
+  int blocks = 1;
 };
 
 /// prior.json: the architecture, the vocabulary and how the weights were made.
@@ -61,7 +64,8 @@ struct TinyPriorConfig {
 /// The default architecture for `vocabulary` (16^2 -> 64^2). "v1": FiLM from the averaged
 /// prompt, stage 1 predicts eps (the first committed weights); "v2": per-token cross-attention
 /// at 8^2 and below, a wider middle in stage 1, v prediction in both stages; "v3": v2 with stage 2
-/// attending at 16^2 as well (v2 plus blocks that start at zero, so v2 weights warm-start it).
+/// attending at 16^2 as well; "v4": v2 with two blocks per level in stage 2 (both add blocks
+/// that start at zero, so v2 weights warm-start them).
 TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary, const std::string& architecture = "v1");
 absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder);
 absl::Status WriteTinyPriorConfig(const TinyPriorConfig& config, const std::string& folder);

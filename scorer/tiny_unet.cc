@@ -147,6 +147,16 @@ TinyUNetImpl::TinyUNetImpl(const TinyStageConfig& stage, int cond_dim) : config(
   }
   mid = register_module("mid", ResBlock(c[levels - 1], c[levels], cond_dim, attends(levels)));
   for (int l = levels - 1; l >= 0; --l) up->push_back(ResBlock(c[l + 1] + c[l], c[l], cond_dim, attends(l)));
+  // More blocks per level: same width in and out, so each starts as the identity. Separate lists
+  // keep the first blocks' names, which is what lets fewer-block weights warm-start these.
+  if (stage.blocks > 1) {
+    down_more = register_module("down_more", torch::nn::ModuleList());
+    up_more = register_module("up_more", torch::nn::ModuleList());
+    for (int l = 0; l < levels; ++l)
+      for (int b = 1; b < stage.blocks; ++b) down_more->push_back(ResBlock(c[l], c[l], cond_dim, attends(l)));
+    for (int l = levels - 1; l >= 0; --l)
+      for (int b = 1; b < stage.blocks; ++b) up_more->push_back(ResBlock(c[l], c[l], cond_dim, attends(l)));
+  }
   head_norm = register_module("head_norm", torch::nn::GroupNorm(kGroups, c[0]));
   head = register_module("head", Conv3(c[0], 3 * f * f));
   torch::NoGradGuard no_grad;
@@ -166,8 +176,10 @@ torch::Tensor TinyUNetImpl::forward(const torch::Tensor& z_t, const torch::Tenso
   if (f > 1) x = torch::pixel_unshuffle(x, f);
   torch::Tensor h = stem(x);
   std::vector<torch::Tensor> skips;
+  const int more = config.blocks - 1;
   for (size_t l = 0; l < down->size(); ++l) {
     h = down[l]->as<ResBlock>()->forward(h, c, text);
+    for (int b = 0; b < more; ++b) h = down_more[l * more + b]->as<ResBlock>()->forward(h, c, text);
     skips.push_back(h);
     h = downsample[l]->as<torch::nn::Conv2d>()->forward(h);
   }
@@ -176,6 +188,7 @@ torch::Tensor TinyUNetImpl::forward(const torch::Tensor& z_t, const torch::Tenso
     const torch::Tensor& skip = skips[skips.size() - 1 - k];
     h = torch::upsample_nearest2d(h, {skip.size(2), skip.size(3)});
     h = up[k]->as<ResBlock>()->forward(torch::cat({h, skip}, 1), c, text);
+    for (int b = 0; b < more; ++b) h = up_more[k * more + b]->as<ResBlock>()->forward(h, c, text);
   }
   h = head(torch::silu(head_norm(h)));
   return f > 1 ? torch::pixel_shuffle(h, f) : h;
@@ -212,11 +225,14 @@ absl::StatusOr<TinyStageNet> LoadTinyStage(const std::string& folder, const Tiny
     return absl::InvalidArgumentError(absl::StrCat(folder, ": prior.json has no stage ", stage));
   if (!std::filesystem::exists(path)) return absl::NotFoundError(absl::StrCat(path, ": no such file"));
   TinyStageNet net(prior, stage);
-  try {
-    torch::load(net, path);
-  } catch (const std::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": not weights of this prior.json: ", e.what()));
-  }
+  // Tensor for tensor both ways: torch::load would skip a block the file has and prior.json
+  // does not, and so run another network than the one trained.
+  const absl::StatusOr<std::vector<std::string>> missing = LoadMatchingWeights(net, path);
+  if (!missing.ok())
+    return absl::InvalidArgumentError(absl::StrCat("not weights of this prior.json: ", missing.status().message()));
+  if (!missing->empty())
+    return absl::InvalidArgumentError(absl::StrCat(path, ": not weights of this prior.json: lacks ", missing->size(),
+                                                   " of its tensors (", missing->front(), ", ...)"));
   net->eval();
   return net;
 }

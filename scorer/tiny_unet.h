@@ -72,6 +72,7 @@ struct TinyUNetImpl : torch::nn::Module {
   torch::nn::Conv2d stem{nullptr}, head{nullptr};
   torch::nn::GroupNorm head_norm{nullptr};
   torch::nn::ModuleList down{nullptr}, downsample{nullptr}, up{nullptr};
+  torch::nn::ModuleList down_more{nullptr}, up_more{nullptr};  // blocks > 1: the level's further blocks
   ResBlock mid{nullptr};
 };
 TORCH_MODULE(TinyUNet);

@@ -330,6 +330,63 @@ StageConfig TinyConfig(int stage, const std::string& folder) {
   return c;
 }
 
+// v4 is v2 with a second block per level in stage 2: same width in and out and a zero last
+// conv, so it starts as v2's function from v2's weights, the new blocks are the only new
+// tensors, they change the output once they move, and prior.json keeps the count.
+TEST(TinyPriorTraining, V4WarmStartsFromV2WeightsAsTheSameNetwork) {
+  test_support::ScratchDir v2, v4;
+  ASSERT_TRUE(TrainTinyPrior(Training(), MicroV2Options(v2.path(), {2, 2})).ok());
+  const TinyPriorConfig old_config = ReadTinyPriorConfig(v2.path()).value();
+  TinyPriorConfig deep_config = old_config;
+  deep_config.stages = DefaultTinyPriorConfig(old_config.vocabulary, "v4").stages;
+  EXPECT_EQ(deep_config.stages[1].blocks, 2);
+  EXPECT_EQ(deep_config.stages[0].blocks, 1);
+  EXPECT_EQ(old_config.stages[1].blocks, 1) << "v2's prior.json";
+
+  torch::manual_seed(3);
+  TinyStageNet deep(deep_config, 2);
+  const auto fresh = LoadMatchingWeights(deep, (fs::path(v2.path()) / "stage2.pt").string());
+  ASSERT_TRUE(fresh.ok()) << fresh.status();
+  ASSERT_FALSE(fresh->empty());
+  for (const std::string& name : *fresh) EXPECT_THAT(name, HasSubstr("_more.")) << name;
+  TinyStageNet shallow = LoadTinyStage(v2.path(), old_config, 2).value();
+  deep->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor z = torch::randn({2, 3, 64, 64}), low = torch::randn({2, 3, 16, 16});
+  const torch::Tensor t = torch::tensor({150, 650}, torch::kInt64), s = torch::tensor({40, 200}, torch::kInt64);
+  const torch::Tensor tokens = torch::stack({torch::tensor(TokenizePrompt(old_config, "a 3d render of a gray creature with blue striped body")),
+                                             torch::tensor(TokenizePrompt(old_config, ""))});
+  const torch::Tensor before = shallow(z, t, tokens, low, s);
+  EXPECT_TRUE(torch::allclose(deep(z, t, tokens, low, s), before, 1e-5, 1e-6));
+  for (const auto& p : deep->unet->up_more->named_parameters())
+    if (p.key().find("conv2.weight") != std::string::npos) p.value().normal_(0, 0.05);
+  EXPECT_GT((deep(z, t, tokens, low, s) - before).abs().max().item<double>(), 1e-3) << "the blocks are in the path";
+
+  // Through train-prior --init: the count is written and read back, stage 1 is the init's.
+  PriorTrainingOptions w = MicroOptions(v4.path());
+  w.architecture = "v4";
+  w.init_from = v2.path();
+  w.steps = {0, 2};
+  w.command = "train-prior --arch v4 --init";
+  ASSERT_TRUE(TrainTinyPrior(Training(), w).ok());
+  const TinyPriorConfig written = ReadTinyPriorConfig(v4.path()).value();
+  EXPECT_EQ(written.stages[1].blocks, 2);
+  ExpectSameWeights(v2.path(), v4.path(), 1);
+  EXPECT_TRUE(LoadTinyStage(v4.path(), written, 2).ok());
+  // Weights with more blocks than the config are named, not half-loaded.
+  EXPECT_THAT(std::string(LoadTinyStage(v4.path(), old_config, 2).status().message()), HasSubstr("_more"));
+
+  // A block count outside [1, 4] is refused by name.
+  std::string text = ReadFile((fs::path(v4.path()) / "prior.json").string()).value();
+  const size_t at = text.find("\"blocks\": 2");
+  ASSERT_NE(at, std::string::npos) << text;
+  text.replace(at, std::string("\"blocks\": 2").size(), "\"blocks\": 0");
+  test_support::ScratchDir bad;
+  bad.Write("prior.json", text);
+  EXPECT_THAT(std::string(ReadTinyPriorConfig(bad.path()).status().message()),
+              HasSubstr("stages[].blocks must be in [1, 4], got 0"));
+}
+
 TEST(TinyBackend, ChecksItsConfigAgainstTheWeights) {
   RegisterTinyBackend();
   EXPECT_TRUE(CreateStage(TinyConfig(1, MicroPrior())).ok());

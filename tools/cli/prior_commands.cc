@@ -85,7 +85,7 @@ int TrainPriorCommand(int argc, char** argv) {
             "Writes OUT/prior.json, stage1.pt, stage2.pt, log.csv and samples.png.");
   args.Value("out", "DIR", "output folder (the weights folder of scorer type tiny)")
       .Value("seed", "S", "seed of the data, the initial weights and every draw", "0")
-      .Value("arch", "NAME", "architecture: v1 (FiLM from the averaged prompt), v2 (per-token cross-attention, v in both stages) or v3 (v2, stage 2 attending at 16x16 too)", "v1")
+      .Value("arch", "NAME", "architecture: v1 (FiLM from the averaged prompt), v2 (per-token cross-attention, v in both stages), v3 (v2, stage 2 attending at 16x16 too) or v4 (v2, two blocks per level in stage 2)", "v1")
       .Value("init", "DIR", "warm start (first run only): a prior folder whose weights initialize the same-named ones")
       .Value("examples", "N", "training renders", "40000")
       .Value("mesh-seeds", "N", "creatures: builtin:creature seeds [0, N)", "400")
@@ -111,8 +111,9 @@ int TrainPriorCommand(int argc, char** argv) {
   PriorTrainingOptions options;
   options.out = args.Get("out");
   options.architecture = args.Get("arch");
-  if (options.architecture != "v1" && options.architecture != "v2" && options.architecture != "v3")
-    return Fail(2, absl::InvalidArgumentError(absl::StrCat("--arch: \"", options.architecture, "\" is not v1, v2 or v3")), "train-prior");
+  if (options.architecture != "v1" && options.architecture != "v2" && options.architecture != "v3" &&
+      options.architecture != "v4")
+    return Fail(2, absl::InvalidArgumentError(absl::StrCat("--arch: \"", options.architecture, "\" is not v1, v2, v3 or v4")), "train-prior");
   options.init_from = args.Get("init");
   auto seed = args.GetInt("seed", 0, 1 << 30);
   auto examples = args.GetInt("examples", 16, 1 << 22);
