@@ -38,7 +38,8 @@ PartPixels FindPartPixels(const Mesh& mesh, const PartFrame& part, const Camera&
 // How far each part pixel is from white towards the style colour, scored against the pattern.
 // `rgb(i, c)` reads channel c of pixel i.
 template <typename Rgb>
-double Score(Pattern pattern, const PartFrame& part, const PartPixels& pixels, Vec3 colour, Rgb rgb) {
+double Score(Pattern pattern, const PartFrame& part, const PartPixels& pixels, Vec3 colour, Rgb rgb,
+             bool any_pose = false) {
   const Vec3 white = kPatternSecondColour, axis = colour - white;
   const double axis2 = std::max(1e-6f, Dot(axis, axis));
   PaintedPart painted;
@@ -48,7 +49,7 @@ double Score(Pattern pattern, const PartFrame& part, const PartPixels& pixels, V
     painted.value.push_back(Dot(c - white, axis) / axis2);
     painted.weight.push_back(1.0);
   }
-  return TrainedPosePatternScore(pattern, part, painted);
+  return any_pose ? AnyPosePatternScore(pattern, part, painted) : TrainedPosePatternScore(pattern, part, painted);
 }
 
 // Bilinear (half-pixel centres, edges clamped) of image 0 of `low` at `size`, channel c of pixel i.
@@ -103,26 +104,31 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
       ASSIGN_OR_RETURN(const ImageBatch unworded, SampleTinyStage2(folder, Caption(plain), given, sampling));
       const Vec3 colour = StyleColourRgb(truth.colour);
       const size_t plane = size_t(high) * high;
-      auto mean_score = [&](const ImageBatch& b) {
+      auto mean_score = [&](const ImageBatch& b, bool any_pose = false) {
         double sum = 0;
         for (int k = 0; k < b.batch; ++k)
-          sum += Score(pattern, part, pixels, colour, [&](int p, int c) { return b.image(k)[c * plane + p]; });
+          sum += Score(pattern, part, pixels, colour, [&](int p, int c) { return b.image(k)[c * plane + p]; }, any_pose);
         return sum / b.batch;
       };
+      auto upsampled = [&](int p, int c) { return Upsampled(given, high, p, c); };
       const double t = Score(pattern, part, pixels, colour,
                              [&](int p, int c) { return render.at(p % high, p / high, c); });
       const double d = mean_score(drawn);
-      const double g = Score(pattern, part, pixels, colour, [&](int p, int c) { return Upsampled(given, high, p, c); });
+      const double g = Score(pattern, part, pixels, colour, upsampled);
       result.truth += t;
       result.given += g;
       result.drawn += d;
       result.unworded += mean_score(unworded);
+      result.given_any_pose += Score(pattern, part, pixels, colour, upsampled, true);
+      result.drawn_any_pose += mean_score(drawn, true);
       auto& cell = result.by_part[std::find(parts.begin(), parts.end(), truth.part) - parts.begin()];
       cell[0] += 1, cell[1] += d, cell[2] += g;
       ++result.renders;
       if (o.progress) o.progress(int(results.size() - 1) * o.renders_per_pattern + result.renders, 3 * o.renders_per_pattern);
     }
-    for (double* v : {&result.truth, &result.given, &result.drawn, &result.unworded}) *v /= result.renders;
+    for (double* v : {&result.truth, &result.given, &result.drawn, &result.unworded, &result.given_any_pose,
+                      &result.drawn_any_pose})
+      *v /= result.renders;
   }
   return results;
 }
@@ -132,11 +138,13 @@ std::string PatternDrawingTable(const std::vector<PatternDrawing>& results) {
   std::string md =
       "Drawing: the pattern score of stage-2 samples over the true low-resolution image (1 = the "
       "training pattern, 0 = none of it), on the painted part's pixels:\n\n"
-      "| pattern | renders | true render | given image, upsampled | drawn | drawn without the pattern word |\n"
-      "|---|---|---|---|---|---|\n";
+      "| pattern | renders | true render | given image, upsampled | drawn | drawn without the pattern word | "
+      "given, any pose | drawn, any pose |\n"
+      "|---|---|---|---|---|---|---|---|\n";
   for (const PatternDrawing& r : results)
-    absl::StrAppend(&md, absl::StrFormat("| %s | %d | %.3f | %.3f | %.3f | %.3f |\n", r.pattern, r.renders, r.truth,
-                                         r.given, r.drawn, r.unworded));
+    absl::StrAppend(&md, absl::StrFormat("| %s | %d | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f |\n", r.pattern,
+                                         r.renders, r.truth, r.given, r.drawn, r.unworded, r.given_any_pose,
+                                         r.drawn_any_pose));
   md += "\nDrawn / given image by part (renders):\n\n| pattern |";
   for (const std::string& p : parts) absl::StrAppend(&md, " ", p, " |");
   md += "\n|---|";

@@ -1,7 +1,7 @@
 /** @file pattern_drawing.h
  *  @brief `eval-prior --drawings`: does the prior draw the pattern it names? For held-out
  *  patterned renders, stage 2 samples over the true low-resolution image, each scored with the
- *  benchmark's pattern score on the render's own surface points. Naming a pattern (the caption
+ *  benchmark's pattern scores (trained pose and any pose) on the render's own surface points. Naming a pattern (the caption
  *  classification) is not drawing it; an edit needs the drawing. */
 #pragma once
 
@@ -35,6 +35,9 @@ struct PatternDrawing {
   double given = 0;     // the low-resolution image stage 2 is given, upsampled: no drawing at all
   double drawn = 0;     // stage-2 samples of the true caption
   double unworded = 0;  // stage-2 samples of the caption less its pattern word, on the same noise
+  /// The same in the best pose (AnyPosePatternScore): drawn well above trained-pose drawn means
+  /// the pattern is drawn, but turned from the pose the training renders paint it in.
+  double given_any_pose = 0, drawn_any_pose = 0;
   /// Per part (SemanticPartNames order): {renders, sum of drawn, sum of given}.
   std::vector<std::array<double, 3>> by_part;
 };

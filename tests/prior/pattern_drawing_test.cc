@@ -38,6 +38,10 @@ TEST(PatternDrawing, TheTrueRenderScoresItsPatternAndTheGivenImageFarLess) {
     // The 16x16 image is about a pixel a period: upsampled it has lost most of the pattern.
     EXPECT_LT(r[i].given, r[i].truth - 0.3);
     for (double v : {r[i].drawn, r[i].unworded}) EXPECT_TRUE(v >= -1 && v <= 1) << v;
+    // The best pose includes the trained one, so it never scores less.
+    EXPECT_GE(r[i].given_any_pose, r[i].given - 1e-9);
+    EXPECT_GE(r[i].drawn_any_pose, r[i].drawn - 1e-9);
+    EXPECT_LE(r[i].drawn_any_pose, 1 + 1e-9);
     double renders = 0, drawn = 0, given = 0;
     for (const auto& [n, d, g] : r[i].by_part) renders += n, drawn += d, given += g;
     EXPECT_EQ(renders, 3);
@@ -49,6 +53,7 @@ TEST(PatternDrawing, TheTrueRenderScoresItsPatternAndTheGivenImageFarLess) {
   for (size_t i = 0; i < r.size(); ++i) EXPECT_EQ(again[i].drawn, r[i].drawn);
   const std::string md = PatternDrawingTable(r);
   EXPECT_THAT(md, HasSubstr("| pattern | renders | true render | given image, upsampled | drawn |"));
+  EXPECT_THAT(md, HasSubstr("| given, any pose | drawn, any pose |"));
   EXPECT_THAT(md, HasSubstr("| striped | 3 |"));
 }
 
