@@ -138,6 +138,7 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   if (pattern != Pattern::kSolid) {
     s.pattern_score = TrainedPosePatternScore(pattern, part, part_paint);
     s.pattern_any_pose = AnyPosePatternScore(pattern, part, part_paint);
+    s.pattern_any_scale = AnyScalePatternScore(pattern, part, part_paint);
     part_paint.weight = std::move(seen_weight);
     s.pattern_seen = TrainedPosePatternScore(pattern, part, part_paint);
   }
@@ -239,6 +240,7 @@ constexpr Metric kMetrics[] = {{"IoU", "iou", &EditScores::iou, false, 3},
                                {"pattern score", "pattern_score", &EditScores::pattern_score, true, 3},
                                {"pattern (seen)", "pattern_seen", &EditScores::pattern_seen, true, 3},
                                {"pattern (any pose)", "pattern_any_pose", &EditScores::pattern_any_pose, true, 3},
+                               {"pattern (any scale)", "pattern_any_scale", &EditScores::pattern_any_scale, true, 3},
                                {"precision", "precision", &EditScores::precision, false, 3},
                                {"recall", "recall", &EditScores::recall, false, 3},
                                {"seconds", "seconds", &EditScores::seconds, false, 0}};

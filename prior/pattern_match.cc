@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 
 #include "common/rng.h"
 
@@ -70,10 +71,11 @@ class Correlator {
   }
 
   // 0 where either side is constant.
-  double operator()(Pattern pattern, const Rotation& r, Vec3 phase) const {
+  // `scale` stretches the offsets: the pattern's period, read on the painting, is 1 / scale.
+  double operator()(Pattern pattern, const Rotation& r, Vec3 phase, float scale = 1) const {
     double swf = 0, swaf = 0;
     for (size_t i = 0; i < d_.size(); ++i) {
-      const float f = PatternValue(pattern, part_, part_.centre + r.TransformDir(d_[i]), phase);
+      const float f = PatternValue(pattern, part_, part_.centre + r.TransformDir(d_[i]) * scale, phase);
       swf += w_[i] * f;
       swaf += wa_[i] * f;
     }
@@ -84,9 +86,9 @@ class Correlator {
     return swaf / std::sqrt(caa_ * cff);
   }
 
-  double BestPhase(Pattern pattern, const Rotation& r, const std::vector<Vec3>& phases) const {
+  double BestPhase(Pattern pattern, const Rotation& r, const std::vector<Vec3>& phases, float scale = 1) const {
     double best = -1;
-    for (const Vec3& phase : phases) best = std::max(best, (*this)(pattern, r, phase));
+    for (const Vec3& phase : phases) best = std::max(best, (*this)(pattern, r, phase, scale));
     return best;
   }
 
@@ -149,6 +151,7 @@ class PoseFit {
 };
 
 constexpr int kPoseDraws = 512;
+constexpr double kScaleStep = 1.04, kMaxScale = 1.6;
 constexpr int kSearchStarts = 6;
 constexpr int kFinalists = 3;
 
@@ -192,6 +195,36 @@ double AnyPosePatternScore(Pattern pattern, const PartFrame& part, const Painted
   // The trained pose on its own grid too, so this never scores below TrainedPosePatternScore.
   double best = correlate.BestPhase(pattern, kIdentity, TrainedPoseGrid(pattern));
   for (int i = 0; i < kFinalists; ++i) best = std::max(best, correlate.BestPhase(pattern, scored[i].second, phases));
+  return best;
+}
+
+double AnyScalePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted) {
+  if (pattern == Pattern::kSolid) return 0;
+  const Correlator correlate(part, painted);
+  if (correlate.empty()) return 0;
+  // Geometric steps of 4% from 1/kMaxScale to kMaxScale times the period (1 is one of them),
+  // then the best few climbed in finer steps: a lattice decorrelates within a step's error.
+  const std::vector<Vec3> phases = TrainedPoseGrid(pattern);
+  const double trained = correlate.BestPhase(pattern, kIdentity, phases);
+  std::vector<std::pair<double, double>> scored = {{trained, 0.0}};  // (score, log scale)
+  const double step = std::log(kScaleStep);
+  for (int k = 1; k * step <= std::log(kMaxScale) + 1e-9; ++k)
+    for (double ls : {k * step, -k * step}) scored.push_back({correlate.BestPhase(pattern, kIdentity, phases, float(std::exp(ls))), ls});
+  std::partial_sort(scored.begin(), scored.begin() + kFinalists, scored.end(), std::greater<>());
+  // The climbed scales at the any-pose score's finer phase grid: the coarse one misses a
+  // lattice's phase by up to a twelfth of a cell per axis.
+  const std::vector<Vec3> fine = Phases(pattern, pattern == Pattern::kStriped ? 32 : 10);
+  double best = trained;
+  for (int i = 0; i < kFinalists; ++i) {
+    auto [score, ls] = scored[i];
+    for (double h : {step / 2, step / 4, step / 8})
+      for (double next : {ls - h, ls + h})
+        if (std::abs(next) <= std::log(kMaxScale) + 1e-9) {
+          const double v = correlate.BestPhase(pattern, kIdentity, phases, float(std::exp(next)));
+          if (v > score) score = v, ls = next;
+        }
+    best = std::max(best, correlate.BestPhase(pattern, kIdentity, fine, float(std::exp(ls))));
+  }
   return best;
 }
 

@@ -1,7 +1,7 @@
 /** @file pattern_match.h
  *  @brief How much of the prompted pattern a painted part shows: the weighted correlation of its
- *  painted colour with the pattern, in the pose the prior was trained on (best phase) or in the
- *  best pose about the part's centre (best rotation and phase). */
+ *  painted colour with the pattern, in the pose the prior was trained on (best phase), in the
+ *  best pose about the part's centre (best rotation and phase), or at the best period. */
 #pragma once
 
 #include <vector>
@@ -28,5 +28,12 @@ double TrainedPosePatternScore(Pattern pattern, const PartFrame& part, const Pai
 /// TrainedPosePatternScore; with more poses to choose from, a texture without the pattern scores
 /// higher here than there (docs/benchmark.md has the controls).
 double AnyPosePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted);
+
+/// The correlation with `pattern` in the trained pose at the best period: from 1/1.6 to 1.6
+/// times the trained one (4% steps) and the best phase. A 2D prior reads the pattern's size
+/// from how big the creature looks, so stripes can come out right but a fifth too fine, which
+/// the trained-pose score (one period) rates like no stripes. Never below
+/// TrainedPosePatternScore; like the any-pose score, more freedom lifts a pattern-less texture too.
+double AnyScalePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted);
 
 }  // namespace pb

@@ -324,7 +324,7 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
   ASSERT_EQ(rows.size(), 1u + 4 + 2 * 2) << "header, 2 tasks x 2 methods, a mean and an sd per method";
   EXPECT_THAT(rows[0], ::testing::ElementsAre("task", "method", "seed", "iou", "iou_seen", "iou_all_faces",
                                               "colour_error", "leakage", "pattern_score", "pattern_seen",
-                                              "pattern_any_pose", "precision", "recall", "seconds",
+                                              "pattern_any_pose", "pattern_any_scale", "precision", "recall", "seconds",
                                               "error"));
   for (size_t i = 1; i <= 4; ++i) {
     EXPECT_EQ(rows[i][2], "0") << "the seed";

@@ -1,4 +1,4 @@
-// The two pattern scores of bench-edits against paintings whose pattern and pose are known.
+// The three pattern scores of bench-edits against paintings whose pattern and pose are known.
 #include "prior/pattern_match.h"
 
 #include <gtest/gtest.h>
@@ -53,6 +53,20 @@ PaintedPart Patterned(const Part& part, Pattern pattern, Vec3 axis, double degre
   });
 }
 
+// Blotches: a smooth random field, thresholded (what plain SDS paints at 16^2).
+PaintedPart Blotches(const Part& part, Rng& rng) {
+  std::vector<std::pair<Vec3, float>> waves;
+  for (int i = 0; i < 6; ++i)
+    waves.push_back({Normalize({float(rng.Uniform(-1, 1)), float(rng.Uniform(-1, 1)), float(rng.Uniform(-1, 1))}) *
+                         float(2 * kPi / rng.Uniform(0.3, 0.6)),
+                     float(rng.Uniform(0, 2 * kPi))});
+  return Paint(part, [&](Vec3 p) {
+    double v = 0;
+    for (const auto& [k, phase] : waves) v += std::sin(Dot(k, p) + phase);
+    return v > 0 ? 1.0 : 0.0;
+  });
+}
+
 TEST(PatternMatch, TheTrainingPatternScoresOneInBothPoses) {
   const Part body = BodyOf(1000004, "body"), legs = BodyOf(1000004, "legs");
   for (const auto& [part, pattern] : {std::pair{&body, Pattern::kStriped}, std::pair{&legs, Pattern::kDotted},
@@ -85,17 +99,7 @@ TEST(PatternMatch, PaintingsWithoutThePatternStayLow) {
   const PaintedPart noise = Paint(body, [&](Vec3) { return rng.Uniform(); });
   EXPECT_LT(AnyPosePatternScore(Pattern::kStriped, body.frame, noise), 0.2);
   EXPECT_LT(AnyPosePatternScore(Pattern::kCheckered, body.frame, noise), 0.2);
-  // Blotches: a smooth random field, thresholded (what plain SDS paints at 16^2).
-  std::vector<std::pair<Vec3, float>> waves;
-  for (int i = 0; i < 6; ++i)
-    waves.push_back({Normalize({float(rng.Uniform(-1, 1)), float(rng.Uniform(-1, 1)), float(rng.Uniform(-1, 1))}) *
-                         float(2 * kPi / rng.Uniform(0.3, 0.6)),
-                     float(rng.Uniform(0, 2 * kPi))});
-  const PaintedPart blotches = Paint(body, [&](Vec3 p) {
-    double v = 0;
-    for (const auto& [k, phase] : waves) v += std::sin(Dot(k, p) + phase);
-    return v > 0 ? 1.0 : 0.0;
-  });
+  const PaintedPart blotches = Blotches(body, rng);
   for (Pattern pattern : {Pattern::kStriped, Pattern::kDotted, Pattern::kCheckered})
     EXPECT_LT(AnyPosePatternScore(pattern, body.frame, blotches), 0.35) << int(pattern);
   // Another pattern than the prompted one.
@@ -117,6 +121,43 @@ TEST(PatternMatch, ATurnedPatternUnderNoiseIsStillFound) {
     EXPECT_GT(any, 0.6) << int(pattern);
     EXPECT_GT(any, trained + 0.3) << int(pattern);
   }
+}
+
+// The pattern at another period: scale k reads PatternValue at k times the offset, so the
+// painted period is 1/k of the trained one.
+PaintedPart Scaled(const Part& part, Pattern pattern, double k, Vec3 phase) {
+  return Paint(part, [&](Vec3 p) {
+    return PatternValue(pattern, part.frame, part.frame.centre + (p - part.frame.centre) * float(k), phase);
+  });
+}
+
+TEST(PatternMatch, APatternAFifthTooFineScoresOnlyAtTheBestPeriod) {
+  const Part body = BodyOf(1000004, "body");
+  for (Pattern pattern : {Pattern::kStriped, Pattern::kDotted, Pattern::kCheckered}) {
+    SCOPED_TRACE(int(pattern));
+    const PaintedPart trained_size = Patterned(body, pattern, {0, 0, 1}, 0, {0, 0, 0});
+    EXPECT_GT(AnyScalePatternScore(pattern, body.frame, trained_size), 0.99);
+    for (double k : {1.25, 0.8}) {
+      const PaintedPart painted = Scaled(body, pattern, k, {0.3f, 0.1f, 0.6f});
+      const double trained = TrainedPosePatternScore(pattern, body.frame, painted);
+      const double any_scale = AnyScalePatternScore(pattern, body.frame, painted);
+      EXPECT_LT(trained, 0.35) << k;
+      EXPECT_GT(any_scale, 0.8) << k;
+      EXPECT_GE(any_scale, trained);
+    }
+    // Outside the searched range (1/1.6 to 1.6) it is not found.
+    EXPECT_LT(AnyScalePatternScore(pattern, body.frame, Scaled(body, pattern, 2.5, {0, 0, 0})), 0.5);
+  }
+  // The controls of the any-pose score hold here too: noise and another pattern stay low.
+  Rng rng(3);
+  const PaintedPart noise = Paint(body, [&](Vec3) { return rng.Uniform(); });
+  EXPECT_LT(AnyScalePatternScore(Pattern::kStriped, body.frame, noise), 0.2);
+  const PaintedPart blotches = Blotches(body, rng);
+  for (Pattern pattern : {Pattern::kStriped, Pattern::kDotted, Pattern::kCheckered})
+    EXPECT_LT(AnyScalePatternScore(pattern, body.frame, blotches), 0.35) << int(pattern);
+  EXPECT_EQ(AnyScalePatternScore(Pattern::kStriped, body.frame, Paint(body, [](Vec3) { return 1.0; })), 0);
+  const PaintedPart dots = Patterned(body, Pattern::kDotted, {0, 0, 1}, 0, {0, 0, 0});
+  EXPECT_LT(AnyScalePatternScore(Pattern::kStriped, body.frame, dots), 0.5);
 }
 
 }  // namespace
