@@ -375,6 +375,8 @@ TEST(TinyPriorTraining, V4WarmStartsFromV2WeightsAsTheSameNetwork) {
   EXPECT_TRUE(LoadTinyStage(v4.path(), written, 2).ok());
   // Weights with more blocks than the config are named, not half-loaded.
   EXPECT_THAT(std::string(LoadTinyStage(v4.path(), old_config, 2).status().message()), HasSubstr("_more"));
+  // And weights without the blocks prior.json describes: named, not left at their initialization.
+  EXPECT_THAT(std::string(LoadTinyStage(v2.path(), written, 2).status().message()), HasSubstr("lacks 40 of its tensors"));
 
   // A block count outside [1, 4] is refused by name.
   std::string text = ReadFile((fs::path(v4.path()) / "prior.json").string()).value();
