@@ -35,11 +35,10 @@ PartPixels FindPartPixels(const Mesh& mesh, const PartFrame& part, const Camera&
   return out;
 }
 
-// How far each part pixel is from white towards the style colour, scored against the pattern.
+// The part's pixels as a painting: how far each is from white towards the style colour.
 // `rgb(i, c)` reads channel c of pixel i.
 template <typename Rgb>
-double Score(Pattern pattern, const PartFrame& part, const PartPixels& pixels, Vec3 colour, Rgb rgb,
-             bool any_pose = false) {
+PaintedPart Painted(const PartPixels& pixels, Vec3 colour, Rgb rgb) {
   const Vec3 white = kPatternSecondColour, axis = colour - white;
   const double axis2 = std::max(1e-6f, Dot(axis, axis));
   PaintedPart painted;
@@ -49,7 +48,7 @@ double Score(Pattern pattern, const PartFrame& part, const PartPixels& pixels, V
     painted.value.push_back(Dot(c - white, axis) / axis2);
     painted.weight.push_back(1.0);
   }
-  return any_pose ? AnyPosePatternScore(pattern, part, painted) : TrainedPosePatternScore(pattern, part, painted);
+  return painted;
 }
 
 // Bilinear (half-pixel centres, edges clamped) of image 0 of `low` at `size`, channel c of pixel i.
@@ -104,23 +103,26 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
       ASSIGN_OR_RETURN(const ImageBatch unworded, SampleTinyStage2(folder, Caption(plain), given, sampling));
       const Vec3 colour = StyleColourRgb(truth.colour);
       const size_t plane = size_t(high) * high;
-      auto mean_score = [&](const ImageBatch& b, bool any_pose = false) {
-        double sum = 0;
-        for (int k = 0; k < b.batch; ++k)
-          sum += Score(pattern, part, pixels, colour, [&](int p, int c) { return b.image(k)[c * plane + p]; }, any_pose);
-        return sum / b.batch;
+      auto sample = [&](const ImageBatch& b, int k) {
+        return Painted(pixels, colour, [&](int p, int c) { return b.image(k)[c * plane + p]; });
       };
-      auto upsampled = [&](int p, int c) { return Upsampled(given, high, p, c); };
-      const double t = Score(pattern, part, pixels, colour,
-                             [&](int p, int c) { return render.at(p % high, p / high, c); });
-      const double d = mean_score(drawn);
-      const double g = Score(pattern, part, pixels, colour, upsampled);
+      const PaintedPart upsampled = Painted(pixels, colour, [&](int p, int c) { return Upsampled(given, high, p, c); });
+      const double t = TrainedPosePatternScore(
+          pattern, part, Painted(pixels, colour, [&](int p, int c) { return render.at(p % high, p / high, c); }));
+      const double g = TrainedPosePatternScore(pattern, part, upsampled);
+      double d = 0, d_any = 0, u = 0;
+      for (int k = 0; k < drawn.batch; ++k) {
+        const PaintedPart painted = sample(drawn, k);
+        d += TrainedPosePatternScore(pattern, part, painted) / drawn.batch;
+        d_any += AnyPosePatternScore(pattern, part, painted) / drawn.batch;
+      }
+      for (int k = 0; k < unworded.batch; ++k) u += TrainedPosePatternScore(pattern, part, sample(unworded, k)) / unworded.batch;
       result.truth += t;
       result.given += g;
       result.drawn += d;
-      result.unworded += mean_score(unworded);
-      result.given_any_pose += Score(pattern, part, pixels, colour, upsampled, true);
-      result.drawn_any_pose += mean_score(drawn, true);
+      result.unworded += u;
+      result.given_any_pose += AnyPosePatternScore(pattern, part, upsampled);
+      result.drawn_any_pose += d_any;
       auto& cell = result.by_part[std::find(parts.begin(), parts.end(), truth.part) - parts.begin()];
       cell[0] += 1, cell[1] += d, cell[2] += g;
       ++result.renders;

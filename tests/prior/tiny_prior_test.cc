@@ -241,14 +241,30 @@ TEST(TinyPriorTraining, DetailWeightTrainsOnlyStageTwoOtherwise) {
   EXPECT_THAT(std::string(TrainTinyPrior(Training(), o).message()), HasSubstr("detail_weight must be >= 0"));
 }
 
+// `config` with the stages of `architecture`: a newer architecture over older weights.
+TinyPriorConfig WithStages(TinyPriorConfig config, const std::string& architecture) {
+  config.stages = DefaultTinyPriorConfig(config.vocabulary, architecture).stages;
+  return config;
+}
+
+// Stage 2's eps on fixed inputs (a captioned row and an unconditional one), the same every call.
+torch::Tensor StageTwoOutput(TinyStageNet& net, const TinyPriorConfig& config) {
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(11);
+  const torch::Tensor z = torch::randn({2, 3, 64, 64}), low = torch::randn({2, 3, 16, 16});
+  const torch::Tensor t = torch::tensor({100, 700}, torch::kInt64), s = torch::tensor({20, 300}, torch::kInt64);
+  const torch::Tensor tokens = torch::stack({torch::tensor(TokenizePrompt(config, "a 3d render of a gray creature with red tail")),
+                                             torch::tensor(TokenizePrompt(config, ""))});
+  return net(z, t, tokens, low, s);
+}
+
 // Warm start: v3 is v2 plus stage-2 attention at 16^2, whose output starts at zero, so a v3 net
 // loaded from v2 weights is the v2 net; training then moves only what it trains.
 TEST(TinyPriorTraining, V3WarmStartsFromV2WeightsAsTheSameNetwork) {
   test_support::ScratchDir v2, v3;
   ASSERT_TRUE(TrainTinyPrior(Training(), MicroV2Options(v2.path(), {3, 3})).ok());
   const TinyPriorConfig old_config = ReadTinyPriorConfig(v2.path()).value();
-  TinyPriorConfig new_config = old_config;
-  new_config.stages = DefaultTinyPriorConfig(old_config.vocabulary, "v3").stages;
+  const TinyPriorConfig new_config = WithStages(old_config, "v3");
   EXPECT_EQ(new_config.stages[1].attention_resolution, 16);
   EXPECT_EQ(new_config.stages[0].attention_resolution, old_config.stages[0].attention_resolution);
 
@@ -262,12 +278,7 @@ TEST(TinyPriorTraining, V3WarmStartsFromV2WeightsAsTheSameNetwork) {
   for (const auto& p : narrow->named_parameters())
     EXPECT_TRUE(torch::equal(p.value(), wide->named_parameters()[p.key()])) << p.key();
   wide->eval();
-  torch::NoGradGuard no_grad;
-  const torch::Tensor z = torch::randn({2, 3, 64, 64}), low = torch::randn({2, 3, 16, 16});
-  const torch::Tensor t = torch::tensor({100, 700}, torch::kInt64), s = torch::tensor({20, 300}, torch::kInt64);
-  const torch::Tensor tokens = torch::stack({torch::tensor(TokenizePrompt(old_config, "a 3d render of a gray creature with red tail")),
-                                             torch::tensor(TokenizePrompt(old_config, ""))});
-  EXPECT_TRUE(torch::allclose(wide(z, t, tokens, low, s), narrow(z, t, tokens, low, s), 1e-5, 1e-6));
+  EXPECT_TRUE(torch::allclose(StageTwoOutput(wide, old_config), StageTwoOutput(narrow, old_config), 1e-5, 1e-6));
 
   // A file that is not a subset of the net is named, not half-loaded: v3 weights into v2.
   TinyStageNet v3_net(new_config, 2);
@@ -337,8 +348,7 @@ TEST(TinyPriorTraining, V4WarmStartsFromV2WeightsAsTheSameNetwork) {
   test_support::ScratchDir v2, v4;
   ASSERT_TRUE(TrainTinyPrior(Training(), MicroV2Options(v2.path(), {2, 2})).ok());
   const TinyPriorConfig old_config = ReadTinyPriorConfig(v2.path()).value();
-  TinyPriorConfig deep_config = old_config;
-  deep_config.stages = DefaultTinyPriorConfig(old_config.vocabulary, "v4").stages;
+  const TinyPriorConfig deep_config = WithStages(old_config, "v4");
   EXPECT_EQ(deep_config.stages[1].blocks, 2);
   EXPECT_EQ(deep_config.stages[0].blocks, 1);
   EXPECT_EQ(old_config.stages[1].blocks, 1) << "v2's prior.json";
@@ -351,16 +361,14 @@ TEST(TinyPriorTraining, V4WarmStartsFromV2WeightsAsTheSameNetwork) {
   for (const std::string& name : *fresh) EXPECT_THAT(name, HasSubstr("_more.")) << name;
   TinyStageNet shallow = LoadTinyStage(v2.path(), old_config, 2).value();
   deep->eval();
-  torch::NoGradGuard no_grad;
-  const torch::Tensor z = torch::randn({2, 3, 64, 64}), low = torch::randn({2, 3, 16, 16});
-  const torch::Tensor t = torch::tensor({150, 650}, torch::kInt64), s = torch::tensor({40, 200}, torch::kInt64);
-  const torch::Tensor tokens = torch::stack({torch::tensor(TokenizePrompt(old_config, "a 3d render of a gray creature with blue striped body")),
-                                             torch::tensor(TokenizePrompt(old_config, ""))});
-  const torch::Tensor before = shallow(z, t, tokens, low, s);
-  EXPECT_TRUE(torch::allclose(deep(z, t, tokens, low, s), before, 1e-5, 1e-6));
-  for (const auto& p : deep->unet->up_more->named_parameters())
-    if (p.key().find("conv2.weight") != std::string::npos) p.value().normal_(0, 0.05);
-  EXPECT_GT((deep(z, t, tokens, low, s) - before).abs().max().item<double>(), 1e-3) << "the blocks are in the path";
+  const torch::Tensor before = StageTwoOutput(shallow, old_config);
+  EXPECT_TRUE(torch::allclose(StageTwoOutput(deep, old_config), before, 1e-5, 1e-6));
+  {
+    torch::NoGradGuard no_grad;
+    for (const auto& p : deep->unet->up_more->named_parameters())
+      if (p.key().find("conv2.weight") != std::string::npos) p.value().normal_(0, 0.05);
+  }
+  EXPECT_GT((StageTwoOutput(deep, old_config) - before).abs().max().item<double>(), 1e-3) << "the blocks are in the path";
 
   // Through train-prior --init: the count is written and read back, stage 1 is the init's.
   PriorTrainingOptions w = MicroOptions(v4.path());
