@@ -138,7 +138,9 @@ absl::StatusOr<EditScores> ScoreFields(const Mesh& mesh, const BenchTask& task, 
   if (pattern != Pattern::kSolid) {
     s.pattern_score = TrainedPosePatternScore(pattern, part, part_paint);
     s.pattern_any_pose = AnyPosePatternScore(pattern, part, part_paint);
-    s.pattern_any_scale = AnyScalePatternScore(pattern, part, part_paint);
+    const ScaleFit scale = AnyScalePatternFit(pattern, part, part_paint);
+    s.pattern_any_scale = scale.score;
+    s.pattern_period = scale.period;
     part_paint.weight = std::move(seen_weight);
     s.pattern_seen = TrainedPosePatternScore(pattern, part, part_paint);
   }
@@ -241,6 +243,7 @@ constexpr Metric kMetrics[] = {{"IoU", "iou", &EditScores::iou, false, 3},
                                {"pattern (seen)", "pattern_seen", &EditScores::pattern_seen, true, 3},
                                {"pattern (any pose)", "pattern_any_pose", &EditScores::pattern_any_pose, true, 3},
                                {"pattern (any scale)", "pattern_any_scale", &EditScores::pattern_any_scale, true, 3},
+                               {"its period (× trained)", "pattern_period", &EditScores::pattern_period, true, 2},
                                {"precision", "precision", &EditScores::precision, false, 3},
                                {"recall", "recall", &EditScores::recall, false, 3},
                                {"seconds", "seconds", &EditScores::seconds, false, 0}};

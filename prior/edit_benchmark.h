@@ -34,6 +34,7 @@ struct EditScores {
   double pattern_seen = -2;   // the same over the part's seen surface
   double pattern_any_pose = -2;  // the same in the best pose: any rotation of the pattern (pattern_match.h)
   double pattern_any_scale = -2;  // the trained pose at the best period (pattern_match.h)
+  double pattern_period = -2;     // that period, as a multiple of the trained one
   // Which way the IoU misses, on the outer surface: the share of the localized area inside the
   // part (precision; low = spills over) and of the part's area localized (recall; low = falls short).
   double precision = 0, recall = 0;

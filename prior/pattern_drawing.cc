@@ -78,6 +78,7 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
     PatternDrawing& result = results.emplace_back();
     result.pattern = PatternWords()[int(pattern)];
     result.by_part.assign(parts.size(), {0, 0, 0});
+    double log_periods = 0, given_log_periods = 0;
     for (int i = 0; result.renders < o.renders_per_pattern; ++i) {
       if (i >= 20 * o.renders_per_pattern)
         return absl::InternalError(absl::StrCat("eval-prior drawings: fewer than ", o.min_part_pixels,
@@ -110,11 +111,14 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
       const double t = TrainedPosePatternScore(
           pattern, part, Painted(pixels, colour, [&](int p, int c) { return render.at(p % high, p / high, c); }));
       const double g = TrainedPosePatternScore(pattern, part, upsampled);
-      double d = 0, d_any = 0, u = 0;
+      double d = 0, d_any = 0, d_scale = 0, log_period = 0, u = 0;
       for (int k = 0; k < drawn.batch; ++k) {
         const PaintedPart painted = sample(drawn, k);
         d += TrainedPosePatternScore(pattern, part, painted) / drawn.batch;
         d_any += AnyPosePatternScore(pattern, part, painted) / drawn.batch;
+        const ScaleFit fit = AnyScalePatternFit(pattern, part, painted);
+        d_scale += fit.score / drawn.batch;
+        log_period += std::log(fit.period) / drawn.batch;
       }
       for (int k = 0; k < unworded.batch; ++k) u += TrainedPosePatternScore(pattern, part, sample(unworded, k)) / unworded.batch;
       result.truth += t;
@@ -123,14 +127,19 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
       result.unworded += u;
       result.given_any_pose += AnyPosePatternScore(pattern, part, upsampled);
       result.drawn_any_pose += d_any;
+      result.drawn_any_scale += d_scale;
+      log_periods += log_period;
+      given_log_periods += std::log(AnyScalePatternFit(pattern, part, upsampled).period);
       auto& cell = result.by_part[std::find(parts.begin(), parts.end(), truth.part) - parts.begin()];
       cell[0] += 1, cell[1] += d, cell[2] += g;
       ++result.renders;
       if (o.progress) o.progress(int(results.size() - 1) * o.renders_per_pattern + result.renders, 3 * o.renders_per_pattern);
     }
     for (double* v : {&result.truth, &result.given, &result.drawn, &result.unworded, &result.given_any_pose,
-                      &result.drawn_any_pose})
+                      &result.drawn_any_pose, &result.drawn_any_scale})
       *v /= result.renders;
+    result.drawn_period = std::exp(log_periods / result.renders);
+    result.given_period = std::exp(given_log_periods / result.renders);
   }
   return results;
 }
@@ -141,12 +150,12 @@ std::string PatternDrawingTable(const std::vector<PatternDrawing>& results) {
       "Drawing: the pattern score of stage-2 samples over the true low-resolution image (1 = the "
       "training pattern, 0 = none of it), on the painted part's pixels:\n\n"
       "| pattern | renders | true render | given image, upsampled | drawn | drawn without the pattern word | "
-      "given, any pose | drawn, any pose |\n"
-      "|---|---|---|---|---|---|---|---|\n";
+      "given, any pose | drawn, any pose | drawn, any scale | its period (× trained) | given image's period |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const PatternDrawing& r : results)
-    absl::StrAppend(&md, absl::StrFormat("| %s | %d | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f |\n", r.pattern,
+    absl::StrAppend(&md, absl::StrFormat("| %s | %d | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.2f | %.2f |\n", r.pattern,
                                          r.renders, r.truth, r.given, r.drawn, r.unworded, r.given_any_pose,
-                                         r.drawn_any_pose));
+                                         r.drawn_any_pose, r.drawn_any_scale, r.drawn_period, r.given_period));
   md += "\nDrawn / given image by part (renders):\n\n| pattern |";
   for (const std::string& p : parts) absl::StrAppend(&md, " ", p, " |");
   md += "\n|---|";

@@ -38,6 +38,10 @@ struct PatternDrawing {
   /// The same in the best pose (AnyPosePatternScore): drawn well above trained-pose drawn means
   /// the pattern is drawn, but turned from the pose the training renders paint it in.
   double given_any_pose = 0, drawn_any_pose = 0;
+  /// The drawings at their best period (AnyScalePatternFit), and that period as a multiple of the
+  /// trained one (geometric mean over samples): whether the prior draws the pattern at its 3D size.
+  /// The given image's period is the control: what the low-resolution image itself suggests.
+  double drawn_any_scale = 0, drawn_period = 1, given_period = 1;
   /// Per part (SemanticPartNames order): {renders, sum of drawn, sum of given}.
   std::vector<std::array<double, 3>> by_part;
 };

@@ -151,7 +151,7 @@ class PoseFit {
 };
 
 constexpr int kPoseDraws = 512;
-constexpr double kScaleStep = 1.04, kMaxScale = 1.6;
+constexpr double kScaleStep = 1.04, kMaxScale = 2.0;
 constexpr int kSearchStarts = 6;
 constexpr int kFinalists = 3;
 
@@ -198,10 +198,10 @@ double AnyPosePatternScore(Pattern pattern, const PartFrame& part, const Painted
   return best;
 }
 
-double AnyScalePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted) {
-  if (pattern == Pattern::kSolid) return 0;
+ScaleFit AnyScalePatternFit(Pattern pattern, const PartFrame& part, const PaintedPart& painted) {
+  if (pattern == Pattern::kSolid) return {};
   const Correlator correlate(part, painted);
-  if (correlate.empty()) return 0;
+  if (correlate.empty()) return {};
   // Geometric steps of 4% from 1/kMaxScale to kMaxScale times the period (1 is one of them),
   // then the best few climbed in finer steps: a lattice decorrelates within a step's error.
   const std::vector<Vec3> phases = TrainedPoseGrid(pattern);
@@ -214,7 +214,7 @@ double AnyScalePatternScore(Pattern pattern, const PartFrame& part, const Painte
   // The climbed scales at the any-pose score's finer phase grid: the coarse one misses a
   // lattice's phase by up to a twelfth of a cell per axis.
   const std::vector<Vec3> fine = Phases(pattern, pattern == Pattern::kStriped ? 32 : 10);
-  double best = trained;
+  ScaleFit best{trained, 1};
   for (int i = 0; i < kFinalists; ++i) {
     auto [score, ls] = scored[i];
     for (double h : {step / 2, step / 4, step / 8})
@@ -223,9 +223,14 @@ double AnyScalePatternScore(Pattern pattern, const PartFrame& part, const Painte
           const double v = correlate.BestPhase(pattern, kIdentity, phases, float(std::exp(next)));
           if (v > score) score = v, ls = next;
         }
-    best = std::max(best, correlate.BestPhase(pattern, kIdentity, fine, float(std::exp(ls))));
+    const double v = correlate.BestPhase(pattern, kIdentity, fine, float(std::exp(ls)));
+    if (v > best.score) best = {v, std::exp(-ls)};  // scale k reads a period 1/k on the painting
   }
   return best;
+}
+
+double AnyScalePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted) {
+  return AnyScalePatternFit(pattern, part, painted).score;
 }
 
 }  // namespace pb

@@ -29,11 +29,19 @@ double TrainedPosePatternScore(Pattern pattern, const PartFrame& part, const Pai
 /// higher here than there (docs/benchmark.md has the controls).
 double AnyPosePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted);
 
-/// The correlation with `pattern` in the trained pose at the best period: from 1/1.6 to 1.6
-/// times the trained one (4% steps) and the best phase. A 2D prior reads the pattern's size
-/// from how big the creature looks, so stripes can come out right but a fifth too fine, which
-/// the trained-pose score (one period) rates like no stripes. Never below
-/// TrainedPosePatternScore; like the any-pose score, more freedom lifts a pattern-less texture too.
+/// The best period's score and which period it is, as a multiple of the trained one.
+struct ScaleFit {
+  double score = 0;
+  double period = 1;  // 1.25: the painted pattern is a quarter coarser than the training renders'
+};
+
+/// The correlation with `pattern` in the trained pose at the best period: from 1/2 to 2
+/// times the trained one (4% steps, the best refined to 0.5%) and the best phase. A 2D prior
+/// reads the pattern's size from how big the creature looks, so stripes can come out right but
+/// a fifth too fine, which the trained-pose score (one period) rates like no stripes. Never
+/// below TrainedPosePatternScore (period 1 where nothing scores more); like the any-pose score,
+/// more freedom lifts a pattern-less texture too.
+ScaleFit AnyScalePatternFit(Pattern pattern, const PartFrame& part, const PaintedPart& painted);
 double AnyScalePatternScore(Pattern pattern, const PartFrame& part, const PaintedPart& painted);
 
 }  // namespace pb

@@ -109,10 +109,13 @@ TEST(BenchScores, TheGroundTruthScoresPerfectly) {
     EXPECT_DOUBLE_EQ(s.recall, 1) << task.name;
     EXPECT_NEAR(s.colour_error, 0, 1e-5) << task.name;
     EXPECT_DOUBLE_EQ(s.leakage, 0) << task.name;
-    if (task.style.find(' ') != std::string::npos)
+    if (task.style.find(' ') != std::string::npos) {
       EXPECT_GT(s.pattern_score, 0.99) << task.name;
-    else
+      EXPECT_NEAR(s.pattern_period, 1, 0.01) << task.name << ": the truth is at the trained period";
+    } else {
       EXPECT_EQ(s.pattern_score, -2) << "solid tasks have no pattern score";
+      EXPECT_EQ(s.pattern_period, -2) << task.name;
+    }
   }
 }
 
@@ -324,7 +327,7 @@ TEST(BenchEditsCommand, RunsTasksAndWritesTheTables) {
   ASSERT_EQ(rows.size(), 1u + 4 + 2 * 2) << "header, 2 tasks x 2 methods, a mean and an sd per method";
   EXPECT_THAT(rows[0], ::testing::ElementsAre("task", "method", "seed", "iou", "iou_seen", "iou_all_faces",
                                               "colour_error", "leakage", "pattern_score", "pattern_seen",
-                                              "pattern_any_pose", "pattern_any_scale", "precision", "recall", "seconds",
+                                              "pattern_any_pose", "pattern_any_scale", "pattern_period", "precision", "recall", "seconds",
                                               "error"));
   for (size_t i = 1; i <= 4; ++i) {
     EXPECT_EQ(rows[i][2], "0") << "the seed";

@@ -42,6 +42,13 @@ TEST(PatternDrawing, TheTrueRenderScoresItsPatternAndTheGivenImageFarLess) {
     EXPECT_GE(r[i].given_any_pose, r[i].given - 1e-9);
     EXPECT_GE(r[i].drawn_any_pose, r[i].drawn - 1e-9);
     EXPECT_LE(r[i].drawn_any_pose, 1 + 1e-9);
+    // So does the best period; the period found lies in the searched range.
+    EXPECT_GE(r[i].drawn_any_scale, r[i].drawn - 1e-9);
+    EXPECT_LE(r[i].drawn_any_scale, 1 + 1e-9);
+    for (double period : {r[i].drawn_period, r[i].given_period}) {
+      EXPECT_GE(period, 0.5 - 1e-6);
+      EXPECT_LE(period, 2 + 1e-6);
+    }
     double renders = 0, drawn = 0, given = 0;
     for (const auto& [n, d, g] : r[i].by_part) renders += n, drawn += d, given += g;
     EXPECT_EQ(renders, 3);
@@ -53,7 +60,7 @@ TEST(PatternDrawing, TheTrueRenderScoresItsPatternAndTheGivenImageFarLess) {
   for (size_t i = 0; i < r.size(); ++i) EXPECT_EQ(again[i].drawn, r[i].drawn);
   const std::string md = PatternDrawingTable(r);
   EXPECT_THAT(md, HasSubstr("| pattern | renders | true render | given image, upsampled | drawn |"));
-  EXPECT_THAT(md, HasSubstr("| given, any pose | drawn, any pose |"));
+  EXPECT_THAT(md, HasSubstr("| given, any pose | drawn, any pose | drawn, any scale | its period (× trained) | given image's period |"));
   EXPECT_THAT(md, HasSubstr("| striped | 3 |"));
 }
 

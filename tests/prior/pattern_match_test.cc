@@ -137,15 +137,20 @@ TEST(PatternMatch, APatternAFifthTooFineScoresOnlyAtTheBestPeriod) {
     SCOPED_TRACE(int(pattern));
     const PaintedPart trained_size = Patterned(body, pattern, {0, 0, 1}, 0, {0, 0, 0});
     EXPECT_GT(AnyScalePatternScore(pattern, body.frame, trained_size), 0.99);
+    EXPECT_NEAR(AnyScalePatternFit(pattern, body.frame, trained_size).period, 1, 0.01);
     for (double k : {1.25, 0.8}) {
       const PaintedPart painted = Scaled(body, pattern, k, {0.3f, 0.1f, 0.6f});
       const double trained = TrainedPosePatternScore(pattern, body.frame, painted);
-      const double any_scale = AnyScalePatternScore(pattern, body.frame, painted);
+      const ScaleFit fit = AnyScalePatternFit(pattern, body.frame, painted);
       EXPECT_LT(trained, 0.35) << k;
-      EXPECT_GT(any_scale, 0.8) << k;
-      EXPECT_GE(any_scale, trained);
+      EXPECT_GT(fit.score, 0.8) << k;
+      EXPECT_GE(fit.score, trained);
+      EXPECT_EQ(fit.score, AnyScalePatternScore(pattern, body.frame, painted));
+      // It says which period it found: 1/k of the trained one, within half the coarse step (the
+      // checker's refinement runs on the coarse phase grid, so it settles to about 1%).
+      EXPECT_NEAR(fit.period, 1 / k, 0.02 / k) << k;
     }
-    // Outside the searched range (1/1.6 to 1.6) it is not found.
+    // Outside the searched range (1/2 to 2) it is not found.
     EXPECT_LT(AnyScalePatternScore(pattern, body.frame, Scaled(body, pattern, 2.5, {0, 0, 0})), 0.5);
   }
   // The controls of the any-pose score hold here too: noise and another pattern stay low.
