@@ -111,6 +111,10 @@ double LearningRate(const PriorTrainingOptions& o, int stage, int step) {
   return o.learning_rate * (0.1 + 0.9 * 0.5 * (1 + std::cos(M_PI * std::min(1.0, progress))));
 }
 
+bool WarmStarts(const PriorTrainingOptions& o, int stage) {
+  return !o.init_from.empty() && std::find(o.init_stages.begin(), o.init_stages.end(), stage) != o.init_stages.end();
+}
+
 // Loads init_from's stage into `net`; the names of the tensors it did not have.
 absl::StatusOr<std::vector<std::string>> WarmStart(TinyStageNet& net, const PriorTrainingOptions& o, int stage) {
   const std::string from = (fs::path(o.init_from) / absl::StrCat("stage", stage, ".pt")).string();
@@ -136,7 +140,7 @@ absl::Status TrainStage(Shared& sh, int stage) {
   }
   const std::string ckpt = CheckpointPath(o, stage);
   const int total = o.steps[stage - 1], batch = o.batch[stage - 1];
-  if (!fs::exists(ckpt) && !o.init_from.empty()) {
+  if (!fs::exists(ckpt) && WarmStarts(o, stage)) {
     ASSIGN_OR_RETURN(const std::vector<std::string> fresh, WarmStart(net, o, stage));
     if (!o.quiet)
       std::fprintf(stderr, "stage %d: warm start from %s (%zu new tensors%s%s)\n", stage, o.init_from.c_str(),
@@ -237,6 +241,11 @@ absl::Status CheckWarmStart(const PriorTrainingOptions& o) {
   if (fs::exists(fs::path(o.out) / "checkpoint" / "prior.json")) return absl::OkStatus();
   const TinyPriorConfig target = DefaultTinyPriorConfig(init.vocabulary, o.architecture);
   for (int stage = 1; stage <= 2; ++stage) {
+    if (!WarmStarts(o, stage)) {
+      if (o.steps[stage - 1] == 0)
+        return absl::InvalidArgumentError(absl::StrCat("stage ", stage, " has 0 steps but is not among the warm-started stages: it would keep untrained weights"));
+      continue;
+    }
     TinyStageNet net(target, stage);
     RETURN_IF_ERROR(WarmStart(net, o, stage).status());
   }
@@ -255,6 +264,9 @@ absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOp
     return absl::InvalidArgumentError("steps and batch: one number per stage (steps >= 0, batch >= 1)");
   if ((o.steps[0] == 0 || o.steps[1] == 0) && o.init_from.empty())
     return absl::InvalidArgumentError("a stage of 0 steps keeps its warm-start weights: give init_from");
+  for (int stage = 1; stage <= 2; ++stage)
+    if (o.steps[stage - 1] == 0 && !WarmStarts(o, stage))
+      return absl::InvalidArgumentError(absl::StrCat("stage ", stage, " has 0 steps but is not among the warm-started stages: it would keep untrained weights"));
   if (o.checkpoint_every < 1) return absl::InvalidArgumentError("checkpoint_every must be >= 1");
   RETURN_IF_ERROR(EnsureWritableDir((fs::path(o.out) / "checkpoint").string()));
 

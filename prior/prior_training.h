@@ -19,6 +19,9 @@ struct PriorTrainingOptions {
   /// tensors (LoadMatchingWeights); the architecture may add blocks to the folder's. A stage of 0
   /// steps is then not trained: its weights are the folder's, which must be all of it.
   std::string init_from;
+  /// The stages init_from warm-starts; the others start from fresh weights (e.g. {1}: a new
+  /// stage-2 architecture over a trained stage 1).
+  std::vector<int> init_stages{1, 2};
   uint64_t seed = 0;
   std::vector<int> steps{6000, 7000};  // per stage (0: keep init_from's)
   std::vector<int> batch{64, 32};

@@ -34,10 +34,12 @@ TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary, cons
   c.vocabulary = {"<pad>", "<unk>"};
   for (std::string& w : vocabulary)
     if (w != "<pad>" && w != "<unk>") c.vocabulary.push_back(std::move(w));
-  if (architecture == "v2" || architecture == "v3" || architecture == "v4") {
+  if (architecture == "v2" || architecture == "v3" || architecture == "v4" || architecture == "v5") {
     c.text_encoder = "tokens";
     c.stages = {{1, 16, 0, {32, 64, 96}, 1, "v", 8}, {2, 64, 16, {32, 64, 96}, 2, "v", architecture == "v3" ? 16 : 8}};
     if (architecture == "v4") c.stages[1].blocks = 2;
+    // Full resolution: its levels are 64, 32 and 16, so it attends at 16 (it has no 8).
+    if (architecture == "v5") c.stages[1].space_to_depth = 1, c.stages[1].attention_resolution = 16;
   } else {
     c.stages = {{1, 16, 0, {32, 64, 64}, 1, "epsilon"}, {2, 64, 16, {32, 64, 96}, 2, "v"}};
   }

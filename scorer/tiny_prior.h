@@ -65,7 +65,8 @@ struct TinyPriorConfig {
 /// prompt, stage 1 predicts eps (the first committed weights); "v2": per-token cross-attention
 /// at 8^2 and below, a wider middle in stage 1, v prediction in both stages; "v3": v2 with stage 2
 /// attending at 16^2 as well; "v4": v2 with two blocks per level in stage 2 (both add blocks
-/// that start at zero, so v2 weights warm-start them).
+/// that start at zero, so v2 weights warm-start them); "v5": v2 with stage 2 at full resolution
+/// (no space-to-depth, attending at 16^2), whose patterns need not fit a 32^2 grid.
 TinyPriorConfig DefaultTinyPriorConfig(std::vector<std::string> vocabulary, const std::string& architecture = "v1");
 absl::StatusOr<TinyPriorConfig> ReadTinyPriorConfig(const std::string& folder);
 absl::Status WriteTinyPriorConfig(const TinyPriorConfig& config, const std::string& folder);

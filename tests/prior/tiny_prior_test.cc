@@ -397,6 +397,48 @@ TEST(TinyPriorTraining, V4WarmStartsFromV2WeightsAsTheSameNetwork) {
               HasSubstr("stages[].blocks must be in [1, 4], got 0"));
 }
 
+// v5 runs stage 2 at full resolution: no space-to-depth, so its first and last convolutions
+// change shape and v2's stage 2 cannot warm-start it; --init-stages 1 keeps v2's stage 1 and
+// starts stage 2 fresh.
+TEST(TinyPriorTraining, V5TrainsAFullResolutionStageTwoOverAWarmStartedStageOne) {
+  test_support::ScratchDir v2, v5, refused, unstarted;
+  ASSERT_TRUE(TrainTinyPrior(Training(), MicroV2Options(v2.path(), {2, 2})).ok());
+  const TinyPriorConfig full = WithStages(ReadTinyPriorConfig(v2.path()).value(), "v5");
+  EXPECT_EQ(full.stages[1].space_to_depth, 1);
+  EXPECT_EQ(full.stages[1].attention_resolution, 16) << "its coarsest level: 64 / 2^2";
+  EXPECT_EQ(full.stages[0].space_to_depth, 1);
+
+  PriorTrainingOptions w = MicroOptions(v5.path());
+  w.architecture = "v5";
+  w.init_from = v2.path();
+  w.steps = {0, 2};
+  // Both stages from v2: the shapes differ, and the check names the tensor before any data.
+  w.out = refused.path();
+  const absl::Status both = CheckWarmStart(w);
+  EXPECT_THAT(std::string(both.message()), HasSubstr(" there and ")) << both;
+  EXPECT_FALSE(TrainTinyPrior(Training(), w).ok());
+  // Stage 1 at 0 steps must be warm-started, or it would keep untrained weights.
+  w.out = unstarted.path();
+  w.init_stages = {2};
+  EXPECT_THAT(std::string(CheckWarmStart(w).message()), HasSubstr("stage 1 has 0 steps but is not among the warm-started"));
+  EXPECT_THAT(std::string(TrainTinyPrior(Training(), w).message()), HasSubstr("stage 1 has 0 steps"));
+
+  w.out = v5.path();
+  w.init_stages = {1};
+  ASSERT_TRUE(CheckWarmStart(w).ok());
+  ASSERT_TRUE(TrainTinyPrior(Training(), w).ok());
+  const TinyPriorConfig written = ReadTinyPriorConfig(v5.path()).value();
+  EXPECT_EQ(written.stages[1].space_to_depth, 1);
+  EXPECT_EQ(written.stages[1].attention_resolution, 16);
+  ExpectSameWeights(v2.path(), v5.path(), 1);
+  TinyStageNet stage2 = LoadTinyStage(v5.path(), written, 2).value();
+  const torch::Tensor out = StageTwoOutput(stage2, written);
+  EXPECT_EQ(out.size(-1), 64);
+  EXPECT_TRUE(torch::isfinite(out).all().item<bool>());
+  // v5 weights under v2's prior.json are refused by name, not half-loaded.
+  EXPECT_FALSE(LoadTinyStage(v5.path(), ReadTinyPriorConfig(v2.path()).value(), 2).ok());
+}
+
 TEST(TinyBackend, ChecksItsConfigAgainstTheWeights) {
   RegisterTinyBackend();
   EXPECT_TRUE(CreateStage(TinyConfig(1, MicroPrior())).ok());

@@ -85,8 +85,9 @@ int TrainPriorCommand(int argc, char** argv) {
             "Writes OUT/prior.json, stage1.pt, stage2.pt, log.csv and samples.png.");
   args.Value("out", "DIR", "output folder (the weights folder of scorer type tiny)")
       .Value("seed", "S", "seed of the data, the initial weights and every draw", "0")
-      .Value("arch", "NAME", "architecture: v1 (FiLM from the averaged prompt), v2 (per-token cross-attention, v in both stages), v3 (v2, stage 2 attending at 16x16 too) or v4 (v2, two blocks per level in stage 2)", "v1")
+      .Value("arch", "NAME", "architecture: v1 (FiLM from the averaged prompt), v2 (per-token cross-attention, v in both stages), v3 (v2, stage 2 attending at 16x16 too), v4 (v2, two blocks per level in stage 2) or v5 (v2, stage 2 at full resolution)", "v1")
       .Value("init", "DIR", "warm start (first run only): a prior folder whose weights initialize the same-named ones")
+      .Value("init-stages", "LIST", "the stages --init warm-starts (1, 2 or 1,2); the others start fresh", "1,2")
       .Value("examples", "N", "training renders", "40000")
       .Value("mesh-seeds", "N", "creatures: builtin:creature seeds [0, N)", "400")
       .Value("steps1", "N", "base-stage optimizer steps (0 with --init: keep its stage 1)", "6000")
@@ -112,9 +113,14 @@ int TrainPriorCommand(int argc, char** argv) {
   options.out = args.Get("out");
   options.architecture = args.Get("arch");
   if (options.architecture != "v1" && options.architecture != "v2" && options.architecture != "v3" &&
-      options.architecture != "v4")
-    return Fail(2, absl::InvalidArgumentError(absl::StrCat("--arch: \"", options.architecture, "\" is not v1, v2, v3 or v4")), "train-prior");
+      options.architecture != "v4" && options.architecture != "v5")
+    return Fail(2, absl::InvalidArgumentError(absl::StrCat("--arch: \"", options.architecture, "\" is not v1, v2, v3, v4 or v5")), "train-prior");
   options.init_from = args.Get("init");
+  const std::string init_stages = args.Get("init-stages");
+  if (init_stages == "1" || init_stages == "2" || init_stages == "1,2")
+    options.init_stages = init_stages == "1" ? std::vector<int>{1} : init_stages == "2" ? std::vector<int>{2} : std::vector<int>{1, 2};
+  else
+    return Fail(2, absl::InvalidArgumentError(absl::StrCat("--init-stages: \"", init_stages, "\" is not 1, 2 or 1,2")), "train-prior");
   auto seed = args.GetInt("seed", 0, 1 << 30);
   auto examples = args.GetInt("examples", 16, 1 << 22);
   auto mesh_seeds = args.GetInt("mesh-seeds", 1, 100000);
