@@ -115,6 +115,14 @@ bool WarmStarts(const PriorTrainingOptions& o, int stage) {
   return !o.init_from.empty() && std::find(o.init_stages.begin(), o.init_stages.end(), stage) != o.init_stages.end();
 }
 
+// A stage of 0 steps is not trained, so it must come from init_from.
+absl::Status UntrainedStagesWarmStart(const PriorTrainingOptions& o) {
+  for (int stage = 1; stage <= 2; ++stage)
+    if (o.steps.at(stage - 1) == 0 && !WarmStarts(o, stage))
+      return absl::InvalidArgumentError(absl::StrCat("stage ", stage, " has 0 steps but is not among the warm-started stages: it would keep untrained weights"));
+  return absl::OkStatus();
+}
+
 // Loads init_from's stage into `net`; the names of the tensors it did not have.
 absl::StatusOr<std::vector<std::string>> WarmStart(TinyStageNet& net, const PriorTrainingOptions& o, int stage) {
   const std::string from = (fs::path(o.init_from) / absl::StrCat("stage", stage, ".pt")).string();
@@ -240,12 +248,9 @@ absl::Status CheckWarmStart(const PriorTrainingOptions& o) {
   // A resume keeps its checkpoint's architecture and weights; the folder is not loaded then.
   if (fs::exists(fs::path(o.out) / "checkpoint" / "prior.json")) return absl::OkStatus();
   const TinyPriorConfig target = DefaultTinyPriorConfig(init.vocabulary, o.architecture);
+  RETURN_IF_ERROR(UntrainedStagesWarmStart(o));
   for (int stage = 1; stage <= 2; ++stage) {
-    if (!WarmStarts(o, stage)) {
-      if (o.steps[stage - 1] == 0)
-        return absl::InvalidArgumentError(absl::StrCat("stage ", stage, " has 0 steps but is not among the warm-started stages: it would keep untrained weights"));
-      continue;
-    }
+    if (!WarmStarts(o, stage)) continue;
     TinyStageNet net(target, stage);
     RETURN_IF_ERROR(WarmStart(net, o, stage).status());
   }
@@ -264,9 +269,7 @@ absl::Status TrainTinyPrior(const PriorTrainingData& data, const PriorTrainingOp
     return absl::InvalidArgumentError("steps and batch: one number per stage (steps >= 0, batch >= 1)");
   if ((o.steps[0] == 0 || o.steps[1] == 0) && o.init_from.empty())
     return absl::InvalidArgumentError("a stage of 0 steps keeps its warm-start weights: give init_from");
-  for (int stage = 1; stage <= 2; ++stage)
-    if (o.steps[stage - 1] == 0 && !WarmStarts(o, stage))
-      return absl::InvalidArgumentError(absl::StrCat("stage ", stage, " has 0 steps but is not among the warm-started stages: it would keep untrained weights"));
+  RETURN_IF_ERROR(UntrainedStagesWarmStart(o));
   if (o.checkpoint_every < 1) return absl::InvalidArgumentError("checkpoint_every must be >= 1");
   RETURN_IF_ERROR(EnsureWritableDir((fs::path(o.out) / "checkpoint").string()));
 
