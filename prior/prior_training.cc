@@ -126,7 +126,18 @@ absl::Status UntrainedStagesWarmStart(const PriorTrainingOptions& o) {
 // Loads init_from's stage into `net`; the names of the tensors it did not have.
 absl::StatusOr<std::vector<std::string>> WarmStart(TinyStageNet& net, const PriorTrainingOptions& o, int stage) {
   const std::string from = (fs::path(o.init_from) / absl::StrCat("stage", stage, ".pt")).string();
-  ASSIGN_OR_RETURN(std::vector<std::string> fresh, LoadMatchingWeights(net, from));
+  ASSIGN_OR_RETURN(const TinyPriorConfig init, ReadTinyPriorConfig(o.init_from));
+  if (int(init.stages.size()) < stage) return absl::InvalidArgumentError(absl::StrCat(o.init_from, ": has no stage ", stage));
+  std::vector<std::string> fresh;
+  if (init.stages[stage - 1].space_to_depth != net->unet->config.space_to_depth) {
+    // E.g. v2's stage 2 (a 32x32 UNet over 2x2 pixel blocks) starting v5's (the same UNet at 64x64).
+    ASSIGN_OR_RETURN(TinyStageNet folded, LoadTinyStage(o.init_from, init, stage));
+    absl::StatusOr<std::vector<std::string>> unfolded = UnfoldSpaceToDepth(folded, net);
+    if (!unfolded.ok()) return absl::InvalidArgumentError(absl::StrCat(from, ": ", unfolded.status().message()));
+    fresh = *std::move(unfolded);
+  } else {
+    ASSIGN_OR_RETURN(fresh, LoadMatchingWeights(net, from));
+  }
   if (o.steps.at(stage - 1) == 0 && !fresh.empty())
     return absl::InvalidArgumentError(absl::StrCat("stage ", stage, " has 0 steps, but ", from, " lacks ",
                                                    fresh.size(), " of its tensors (", fresh.front(), ", ...)"));

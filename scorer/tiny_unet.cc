@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -301,6 +302,47 @@ absl::StatusOr<std::vector<std::string>> LoadMatchingWeights(TinyStageNet& net, 
   } catch (const std::exception& e) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read these weights: ", e.what()));
   }
+  return fresh;
+}
+
+absl::StatusOr<std::vector<std::string>> UnfoldSpaceToDepth(TinyStageNet& from, TinyStageNet& into) {
+  const int f = from->unet->config.space_to_depth;
+  if (into->unet->config.space_to_depth != 1 || f < 2)
+    return absl::InvalidArgumentError(absl::StrCat("unfolding space-to-depth goes from a factor above 1 to 1, not from ", f,
+                                                   " to ", into->unet->config.space_to_depth));
+  std::map<std::string, torch::Tensor> source;
+  for (const auto& p : from->named_parameters()) source[p.key()] = p.value();
+  for (const auto& b : from->named_buffers()) source[b.key()] = b.value();
+  std::vector<std::string> fresh;
+  torch::NoGradGuard no_grad;
+  auto copy = [&](const std::string& name, torch::Tensor& to) -> absl::Status {
+    auto it = source.find(name);
+    if (it == source.end()) {
+      fresh.push_back(name);
+      return absl::OkStatus();
+    }
+    const torch::Tensor& w = it->second;
+    if (w.sizes() == to.sizes()) {
+      to.copy_(w);
+    } else if (name == "unet.stem.weight" && w.dim() == 4 && w.size(1) == to.size(1) * f * f) {
+      // pixel_unshuffle puts sub-pixel (i, j) of channel c at c*f*f + i*f + j.
+      to.copy_(w.view({w.size(0), to.size(1), f * f, w.size(2), w.size(3)}).sum(2));
+    } else if ((name == "unet.head.weight" || name == "unet.head.bias") && w.size(0) == to.size(0) * f * f) {
+      std::vector<int64_t> shape = w.sizes().vec();
+      shape[0] = to.size(0);
+      shape.insert(shape.begin() + 1, f * f);
+      to.copy_(w.view(shape).mean(1));
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat(name, " is ", c10::str(w.sizes()), " there and ", c10::str(to.sizes()),
+                                                     " here: not the same network at another space-to-depth"));
+    }
+    source.erase(it);
+    return absl::OkStatus();
+  };
+  for (auto& p : into->named_parameters()) RETURN_IF_ERROR(copy(p.key(), p.value()));
+  for (auto& b : into->named_buffers()) RETURN_IF_ERROR(copy(b.key(), b.value()));
+  if (!source.empty())
+    return absl::InvalidArgumentError(absl::StrCat("holds ", source.begin()->first, ", which the full-resolution network does not have"));
   return fresh;
 }
 

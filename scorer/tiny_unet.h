@@ -104,6 +104,13 @@ absl::Status SaveStageWeights(TinyStageNet& net, const std::string& path);
 /// as the older network. Returns the names of `net`'s tensors the file did not have.
 absl::StatusOr<std::vector<std::string>> LoadMatchingWeights(TinyStageNet& net, const std::string& path);
 
+/// Warm start across space-to-depth: `into` is `from`'s architecture run at full resolution
+/// (space_to_depth 1, `from`'s f > 1). Every tensor is copied except the first and last
+/// convolutions, which fold their f*f sub-pixel weights: the stem's are summed (a flat image gets
+/// the same features) and the head's averaged (each f x f block's mean output is kept). Returns the
+/// names of `into`'s tensors that `from` lacks (fresh blocks); any other shape difference is refused.
+absl::StatusOr<std::vector<std::string>> UnfoldSpaceToDepth(TinyStageNet& from, TinyStageNet& into);
+
 /// abar_t of the prior's schedule as a tensor [T] (float64).
 torch::Tensor AlphasCumprod(const TinyPriorConfig& prior);
 

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <cmath>
 #include <filesystem>
+#include <map>
 
 #include "common/atomic_file.h"
 #include "prior/prior_dataset.h"
@@ -398,10 +399,10 @@ TEST(TinyPriorTraining, V4WarmStartsFromV2WeightsAsTheSameNetwork) {
 }
 
 // v5 runs stage 2 at full resolution: no space-to-depth, so its first and last convolutions
-// change shape and v2's stage 2 cannot warm-start it; --init-stages 1 keeps v2's stage 1 and
-// starts stage 2 fresh.
+// change shape. v2's stage 2 warm-starts it by unfolding them; --init-stages 1 keeps v2's stage 1
+// and starts stage 2 fresh instead.
 TEST(TinyPriorTraining, V5TrainsAFullResolutionStageTwoOverAWarmStartedStageOne) {
-  test_support::ScratchDir v2, v5, refused, unstarted;
+  test_support::ScratchDir v2, v5, unstarted;
   ASSERT_TRUE(TrainTinyPrior(Training(), MicroV2Options(v2.path(), {2, 2})).ok());
   const TinyPriorConfig full = WithStages(ReadTinyPriorConfig(v2.path()).value(), "v5");
   EXPECT_EQ(full.stages[1].space_to_depth, 1);
@@ -412,11 +413,6 @@ TEST(TinyPriorTraining, V5TrainsAFullResolutionStageTwoOverAWarmStartedStageOne)
   w.architecture = "v5";
   w.init_from = v2.path();
   w.steps = {0, 2};
-  // Both stages from v2: the shapes differ, and the check names the tensor before any data.
-  w.out = refused.path();
-  const absl::Status both = CheckWarmStart(w);
-  EXPECT_THAT(std::string(both.message()), HasSubstr(" there and ")) << both;
-  EXPECT_FALSE(TrainTinyPrior(Training(), w).ok());
   // Stage 1 at 0 steps must be warm-started, or it would keep untrained weights.
   w.out = unstarted.path();
   w.init_stages = {2};
@@ -437,6 +433,73 @@ TEST(TinyPriorTraining, V5TrainsAFullResolutionStageTwoOverAWarmStartedStageOne)
   EXPECT_TRUE(torch::isfinite(out).all().item<bool>());
   // v5 weights under v2's prior.json are refused by name, not half-loaded.
   EXPECT_FALSE(LoadTinyStage(v5.path(), ReadTinyPriorConfig(v2.path()).value(), 2).ok());
+}
+
+// v2's stage 2 runs its UNet on 2x2 pixel blocks; v5's is the same UNet on pixels. The warm start
+// copies every inner tensor and folds the stem (summed over the block: a flat image gets v2's
+// features) and the head (averaged: each block's mean output is v2's).
+TEST(TinyPriorTraining, V2StageTwoWarmStartsV5ByUnfoldingItsFirstAndLastConvolutions) {
+  test_support::ScratchDir v2, v5, trained, v4, refused;
+  ASSERT_TRUE(TrainTinyPrior(Training(), MicroV2Options(v2.path(), {2, 2})).ok());
+  PriorTrainingOptions w = MicroOptions(v5.path());
+  w.architecture = "v5";
+  w.init_from = v2.path();
+  w.steps = {0, 0};
+  ASSERT_TRUE(CheckWarmStart(w).ok()) << CheckWarmStart(w);
+  ASSERT_TRUE(TrainTinyPrior(Training(), w).ok());
+
+  const TinyPriorConfig folded_config = ReadTinyPriorConfig(v2.path()).value();
+  const TinyPriorConfig full_config = ReadTinyPriorConfig(v5.path()).value();
+  ASSERT_EQ(full_config.stages[1].space_to_depth, 1);
+  TinyStageNet folded = LoadTinyStage(v2.path(), folded_config, 2).value();
+  TinyStageNet full = LoadTinyStage(v5.path(), full_config, 2).value();
+  std::map<std::string, torch::Tensor> before;
+  for (const auto& p : folded->named_parameters()) before[p.key()] = p.value();
+  int copied = 0;
+  for (const auto& p : full->named_parameters()) {
+    ASSERT_TRUE(before.count(p.key())) << p.key();
+    if (p.key() == "unet.stem.weight" || p.key() == "unet.head.weight" || p.key() == "unet.head.bias") {
+      EXPECT_NE(before[p.key()].sizes(), p.value().sizes()) << p.key();
+    } else {
+      EXPECT_TRUE(torch::equal(before[p.key()], p.value())) << p.key();
+      ++copied;
+    }
+  }
+  EXPECT_EQ(copied + 3, int(before.size()));
+
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(3);
+  // The stem on a flat 6-channel image (z_t and the upsampled z_s): the same features inside.
+  const torch::Tensor flat = torch::randn({1, 6, 1, 1}).expand({1, 6, 16, 16}).contiguous();
+  const torch::Tensor v2_features = folded->unet->stem(torch::pixel_unshuffle(flat, 2));
+  const torch::Tensor v5_features = full->unet->stem(flat);
+  EXPECT_TRUE(torch::allclose(v2_features.index({0, torch::indexing::Slice(), 4, 4}),
+                              v5_features.index({0, torch::indexing::Slice(), 8, 8}), 1e-4, 1e-6));
+  // The head on flat features: v5's output is the mean of v2's over each 2x2 block.
+  const torch::Tensor h = torch::randn({1, 32, 1, 1}).expand({1, 32, 8, 8}).contiguous();
+  const torch::Tensor v2_out = torch::pixel_shuffle(folded->unet->head(h), 2);
+  const torch::Tensor v5_out = full->unet->head(h);
+  EXPECT_GT(v2_out.abs().max().item<double>(), 0) << "a trained head, not the zero it starts at";
+  EXPECT_TRUE(torch::allclose(torch::avg_pool2d(v2_out, 2).index({0, torch::indexing::Slice(), 4, 4}),
+                              v5_out.index({0, torch::indexing::Slice(), 4, 4}), 1e-4, 1e-6));
+
+  // Training on from the unfolded weights works.
+  w.out = trained.path();
+  w.steps = {0, 2};
+  ASSERT_TRUE(TrainTinyPrior(Training(), w).ok());
+  const TinyPriorConfig trained_config = ReadTinyPriorConfig(trained.path()).value();
+  TinyStageNet stage2 = LoadTinyStage(trained.path(), trained_config, 2).value();
+  EXPECT_TRUE(torch::isfinite(StageTwoOutput(stage2, trained_config)).all().item<bool>());
+
+  // v4's stage 2 has a second block per level, which v5 lacks: refused by name, before any data.
+  PriorTrainingOptions o4 = MicroV2Options(v4.path(), {2, 2});
+  o4.architecture = "v4";
+  ASSERT_TRUE(TrainTinyPrior(Training(), o4).ok());
+  w.init_from = v4.path();
+  w.out = refused.path();
+  const absl::Status extra = CheckWarmStart(w);
+  EXPECT_THAT(std::string(extra.message()), HasSubstr("stage2.pt: holds unet.down_more")) << extra;
+  EXPECT_THAT(std::string(extra.message()), HasSubstr("which the full-resolution network does not have"));
 }
 
 TEST(TinyBackend, ChecksItsConfigAgainstTheWeights) {
