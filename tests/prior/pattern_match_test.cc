@@ -165,5 +165,22 @@ TEST(PatternMatch, APatternAFifthTooFineScoresOnlyAtTheBestPeriod) {
   EXPECT_LT(AnyScalePatternScore(Pattern::kStriped, body.frame, dots), 0.5);
 }
 
+// The period is the pattern's, not the blotches' it is painted over: half pattern, half blotches
+// (which alone land at the coarse end), at the trained period and at 1.25 times it.
+TEST(PatternMatch, APatternOverBlotchesIsFoundAtItsOwnPeriod) {
+  const Part body = BodyOf(1000004, "body");
+  Rng rng(3);
+  const PaintedPart blotches = Blotches(body, rng);
+  for (Pattern pattern : {Pattern::kStriped, Pattern::kDotted, Pattern::kCheckered})
+    for (double k : {1.0, 0.8}) {
+      SCOPED_TRACE(testing::Message() << int(pattern) << " at " << 1 / k);
+      PaintedPart mix = Scaled(body, pattern, k, {0.3f, 0.1f, 0.6f});
+      for (size_t i = 0; i < mix.value.size(); ++i) mix.value[i] = 0.5 * mix.value[i] + 0.5 * blotches.value[i];
+      const ScaleFit fit = AnyScalePatternFit(pattern, body.frame, mix);
+      EXPECT_GT(fit.score, 0.6);
+      EXPECT_NEAR(fit.period, 1 / k, 0.03 / k);
+    }
+}
+
 }  // namespace
 }  // namespace pb
