@@ -78,7 +78,9 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
     PatternDrawing& result = results.emplace_back();
     result.pattern = PatternWords()[int(pattern)];
     result.by_part.assign(parts.size(), {0, 0, 0});
-    double log_periods = 0, given_log_periods = 0;
+    double log_periods = 0, given_log_periods = 0, near_log_periods = 0, far_log_periods = 0;
+    const CameraSampling cameras;
+    const float middle_radius = 0.5f * (cameras.radius_min + cameras.radius_max);
     for (int i = 0; result.renders < o.renders_per_pattern; ++i) {
       if (i >= 20 * o.renders_per_pattern)
         return absl::InternalError(absl::StrCat("eval-prior drawings: fewer than ", o.min_part_pixels,
@@ -90,7 +92,7 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
       truth.part = parts[rng.UniformInt(0, int(parts.size()) - 1)];
       truth.colour = colours[rng.UniformInt(0, int(colours.size()) - 1)];
       truth.pattern = pattern;
-      const Camera camera = SampleCameras(CameraSampling{}, rng.Next(), 1)[0];
+      const Camera camera = SampleCameras(cameras, rng.Next(), 1)[0];
       PriorSampleOptions sampling = o.sampling;
       sampling.seed = rng.Next();
       ASSIGN_OR_RETURN(const PartFrame part, FindPart(mesh, truth.part));
@@ -129,6 +131,11 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
       result.drawn_any_pose += d_any;
       result.drawn_any_scale += d_scale;
       log_periods += log_period;
+      if (camera.radius < middle_radius) {
+        near_log_periods += log_period, ++result.near_renders;
+      } else {
+        far_log_periods += log_period, ++result.far_renders;
+      }
       given_log_periods += std::log(AnyScalePatternFit(pattern, part, upsampled).period);
       auto& cell = result.by_part[std::find(parts.begin(), parts.end(), truth.part) - parts.begin()];
       cell[0] += 1, cell[1] += d, cell[2] += g;
@@ -140,6 +147,8 @@ absl::StatusOr<std::vector<PatternDrawing>> EvaluatePatternDrawing(const std::st
       *v /= result.renders;
     result.drawn_period = std::exp(log_periods / result.renders);
     result.given_period = std::exp(given_log_periods / result.renders);
+    if (result.near_renders) result.drawn_period_near = std::exp(near_log_periods / result.near_renders);
+    if (result.far_renders) result.drawn_period_far = std::exp(far_log_periods / result.far_renders);
   }
   return results;
 }
@@ -150,12 +159,16 @@ std::string PatternDrawingTable(const std::vector<PatternDrawing>& results) {
       "Drawing: the pattern score of stage-2 samples over the true low-resolution image (1 = the "
       "training pattern, 0 = none of it), on the painted part's pixels:\n\n"
       "| pattern | renders | true render | given image, upsampled | drawn | drawn without the pattern word | "
-      "given, any pose | drawn, any pose | drawn, any scale | its period (× trained) | given image's period |\n"
-      "|---|---|---|---|---|---|---|---|---|---|---|\n";
+      "given, any pose | drawn, any pose | drawn, any scale | its period (× trained) | given image's period | "
+      "its period, nearer / farther views (renders) |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  auto period = [](double p) { return p > 0 ? absl::StrFormat("%.2f", p) : std::string("-"); };
   for (const PatternDrawing& r : results)
-    absl::StrAppend(&md, absl::StrFormat("| %s | %d | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.2f | %.2f |\n", r.pattern,
-                                         r.renders, r.truth, r.given, r.drawn, r.unworded, r.given_any_pose,
-                                         r.drawn_any_pose, r.drawn_any_scale, r.drawn_period, r.given_period));
+    absl::StrAppend(&md, absl::StrFormat("| %s | %d | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.2f | %.2f | %s / %s (%d / %d) |\n",
+                                         r.pattern, r.renders, r.truth, r.given, r.drawn, r.unworded, r.given_any_pose,
+                                         r.drawn_any_pose, r.drawn_any_scale, r.drawn_period, r.given_period,
+                                         period(r.drawn_period_near), period(r.drawn_period_far), r.near_renders,
+                                         r.far_renders));
   md += "\nDrawn / given image by part (renders):\n\n| pattern |";
   for (const std::string& p : parts) absl::StrAppend(&md, " ", p, " |");
   md += "\n|---|";

@@ -42,6 +42,11 @@ struct PatternDrawing {
   /// trained one (geometric mean over samples): whether the prior draws the pattern at its 3D size.
   /// The given image's period is the control: what the low-resolution image itself suggests.
   double drawn_any_scale = 0, drawn_period = 1, given_period = 1;
+  /// drawn_period over the nearer and the farther half of the camera distances (split at the
+  /// sampling range's middle): a prior that draws a pattern at a fixed width in pixels paints it
+  /// coarser in 3D from farther away (by up to the 1.5 : 1 of the distances).
+  double drawn_period_near = 0, drawn_period_far = 0;  // 0: no render at that distance
+  int near_renders = 0, far_renders = 0;
   /// Per part (SemanticPartNames order): {renders, sum of drawn, sum of given}.
   std::vector<std::array<double, 3>> by_part;
 };

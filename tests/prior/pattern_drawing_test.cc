@@ -49,6 +49,15 @@ TEST(PatternDrawing, TheTrueRenderScoresItsPatternAndTheGivenImageFarLess) {
       EXPECT_GE(period, 0.5 - 1e-6);
       EXPECT_LE(period, 2 + 1e-6);
     }
+    // Every render is nearer or farther, and the two halves make up the whole geometric mean.
+    EXPECT_EQ(r[i].near_renders + r[i].far_renders, r[i].renders);
+    double log_sum = 0;
+    for (const auto& [n, period] : {std::pair{r[i].near_renders, r[i].drawn_period_near},
+                                    std::pair{r[i].far_renders, r[i].drawn_period_far}}) {
+      EXPECT_EQ(period == 0, n == 0) << "no renders there, no period";
+      if (n) log_sum += n * std::log(period);
+    }
+    EXPECT_NEAR(std::exp(log_sum / r[i].renders), r[i].drawn_period, 1e-9);
     double renders = 0, drawn = 0, given = 0;
     for (const auto& [n, d, g] : r[i].by_part) renders += n, drawn += d, given += g;
     EXPECT_EQ(renders, 3);
@@ -60,7 +69,8 @@ TEST(PatternDrawing, TheTrueRenderScoresItsPatternAndTheGivenImageFarLess) {
   for (size_t i = 0; i < r.size(); ++i) EXPECT_EQ(again[i].drawn, r[i].drawn);
   const std::string md = PatternDrawingTable(r);
   EXPECT_THAT(md, HasSubstr("| pattern | renders | true render | given image, upsampled | drawn |"));
-  EXPECT_THAT(md, HasSubstr("| given, any pose | drawn, any pose | drawn, any scale | its period (× trained) | given image's period |"));
+  EXPECT_THAT(md, HasSubstr("| given, any pose | drawn, any pose | drawn, any scale | its period (× trained) | given image's period | "
+                            "its period, nearer / farther views (renders) |"));
   EXPECT_THAT(md, HasSubstr("| striped | 3 |"));
 }
 
