@@ -64,6 +64,11 @@ TEST(PatternDrawing, TheTrueRenderScoresItsPatternAndTheGivenImageFarLess) {
     EXPECT_NEAR(drawn / 3, r[i].drawn, 1e-9);
     EXPECT_NEAR(given / 3, r[i].given, 1e-9);
   }
+  // The views' distances (1 to 1.5) reach both halves: the split reads each camera's own radius.
+  int near = 0, far = 0;
+  for (const PatternDrawing& d : r) near += d.near_renders, far += d.far_renders;
+  EXPECT_GT(near, 0);
+  EXPECT_GT(far, 0);
   // The same options draw the same samples.
   const std::vector<PatternDrawing> again = EvaluatePatternDrawing(DefaultTinyPriorFolder(), Small()).value();
   for (size_t i = 0; i < r.size(); ++i) EXPECT_EQ(again[i].drawn, r[i].drawn);
